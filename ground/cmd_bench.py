@@ -1,0 +1,33 @@
+"""`adcs bench`: print the flight-software figures (device heap from the twin's
+accountant, desktop time per step). Each benchmark is a module
+`ground/benchmarks/bench_<topic>.py` with `TITLE` and `run(args)`; they run in
+name order and print their own tables."""
+import importlib
+import pkgutil
+import time
+
+NAME = "bench"
+HELP = "flight-software benchmarks: device-heap peaks and desktop time per step"
+
+
+def add_arguments(parser):
+    parser.add_argument("--only", default=None, help="run only benchmarks whose name contains this")
+    parser.add_argument("--repeat", type=int, default=20, help="timed repetitions per figure (default 20)")
+
+
+def run(args):
+    from ground import benchmarks
+
+    names = sorted(i.name for i in pkgutil.iter_modules(benchmarks.__path__) if i.name.startswith("bench_"))
+    if args.only:
+        names = [n for n in names if args.only in n]
+    if not names:
+        print("no benchmarks found")
+        return 1
+    for name in names:
+        mod = importlib.import_module("ground.benchmarks." + name)
+        print("\n== %s (%s)" % (mod.TITLE, name))
+        t0 = time.perf_counter()
+        mod.run(args)
+        print("   [%s took %.1f s]" % (name, time.perf_counter() - t0))
+    return 0
