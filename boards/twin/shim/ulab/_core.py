@@ -1,0 +1,565 @@
+"""Strict CPython stand-in for ulab 6.5.3 ``ndarray`` and ``ulab.numpy`` (CircuitPython 9.2/10, pycubed_v05).
+
+Not a numpy subclass: an ndarray here wraps a numpy array (``_a``) of one of the
+device dtypes, so that every method/operator ulab lacks raises an error naming
+it.  Behaviour choices (documented in boards/twin/README.md):
+
+* float32 data, default dtype ``float`` (typecode 102); dtypes are the int
+  typecodes bool=63, uint8=66, int8=98, uint16=72, int16=104, float=102.
+* at most 2 dimensions.
+* indexing: ints, slices, tuples of them, and a 1-D boolean ndarray mask on a
+  1-D array.  A list/tuple-of-list/float/integer-array index *raises* (the device
+  silently returns None, or raises NotImplementedError).
+* ``==`` / ``!=`` on an ndarray *raise* TypeError (CircuitPython gives
+  "unexpected results"); use ``np.equal`` / ``np.not_equal``.
+* ``bool(a)`` raises (the device returns ``len(a) != 0``, not the contents).
+* integer-by-integer ``/`` truncates toward zero like ulab's C loop.
+* scalars leaving an array (indexing, ``dot`` of vectors, ``norm``, reductions,
+  ``tolist``) are Python floats truncated to the device's 30-bit REPR_C
+  float (low two bits of the float32 cleared).  Set the environment variable
+  ``ADCS_SHIM_SCALAR30=0`` before import to keep full float32 scalars.
+"""
+
+import os as _os
+import sys as _sys
+
+import numpy as _np
+
+try:
+    from boards.twin import heap as _heap
+except ImportError:  # shim used without the repo root on sys.path
+    _root = _os.path.dirname(_os.path.dirname(_os.path.dirname(_os.path.dirname(
+        _os.path.dirname(_os.path.abspath(__file__))))))
+    if _root not in _sys.path:
+        _sys.path.append(_root)
+    from boards.twin import heap as _heap
+
+ULAB_VERSION = "6.5.3-2D"
+MAX_DIMS = 2
+LINALG_EPSILON = _np.float32(1.2e-7)
+SCALAR30 = _os.environ.get("ADCS_SHIM_SCALAR30", "1") != "0"
+
+# --- dtypes -----------------------------------------------------------------
+BOOL, UINT8, INT8, UINT16, INT16, FLOAT = 63, 66, 98, 72, 104, 102
+_NP_OF = {BOOL: _np.dtype(_np.bool_), UINT8: _np.dtype(_np.uint8), INT8: _np.dtype(_np.int8),
+          UINT16: _np.dtype(_np.uint16), INT16: _np.dtype(_np.int16), FLOAT: _np.dtype(_np.float32)}
+_CODE_OF = {v: k for k, v in _NP_OF.items()}
+_NAME_OF = {BOOL: "bool", UINT8: "uint8", INT8: "int8", UINT16: "uint16", INT16: "int16", FLOAT: "float"}
+_INTS = (UINT8, INT8, UINT16, INT16)
+
+# ulab's binary-operator upcasting table (bool behaves as uint8)
+_UP = {}
+for _a_, _b_, _r_ in [(UINT8, UINT8, UINT8), (UINT8, INT8, INT16), (UINT8, UINT16, UINT16),
+                      (UINT8, INT16, INT16), (INT8, INT8, INT8), (INT8, UINT16, UINT16),
+                      (INT8, INT16, INT16), (UINT16, UINT16, UINT16), (UINT16, INT16, FLOAT),
+                      (INT16, INT16, INT16)]:
+    _UP[(_a_, _b_)] = _r_
+    _UP[(_b_, _a_)] = _r_
+
+
+def _result_code(ca, cb):
+    ca = UINT8 if ca == BOOL else ca
+    cb = UINT8 if cb == BOOL else cb
+    if ca == FLOAT or cb == FLOAT:
+        return FLOAT
+    return _UP[(ca, cb)]
+
+
+class UlabAbsentError(AttributeError):
+    """A name that exists in NumPy/SciPy but not in ulab 6.5.3 on CircuitPython."""
+
+
+def absent(what, hint=""):
+    msg = "%s does not exist in ulab 6.5.3 (CircuitPython 9.2/10)" % what
+    if hint:
+        msg += ": " + hint
+    return UlabAbsentError(msg)
+
+
+def check_dtype(dtype):
+    if dtype in _NP_OF and not isinstance(dtype, bool):
+        return dtype
+    raise TypeError("dtype %r is not a ulab dtype: use np.bool, np.uint8, np.int8, np.uint16, "
+                    "np.int16 or np.float (int32/float32/float64/complex do not exist)" % (dtype,))
+
+
+# --- 30-bit scalar floats ---------------------------------------------------
+def s30(x):
+    """A float32 value as the device's Python float (REPR_C: 2 low bits dropped)."""
+    f = _np.float32(x)
+    if not SCALAR30:
+        return float(f)
+    u = _np.array(f).view(_np.uint32)
+    if (int(u) & 0x7F800000) == 0x7F800000:   # inf/nan keep their meaning
+        return float(f)
+    return float((u & _np.uint32(0xFFFFFFFC)).view(_np.float32))
+
+
+def _scalar_out(v, code):
+    if code == FLOAT:
+        return s30(v)
+    if code == BOOL:
+        return bool(v)
+    return int(v)
+
+
+# --- ndarray ----------------------------------------------------------------
+class ndarray:
+    """ulab ndarray stand-in (see module docstring)."""
+
+    __slots__ = ("_a", "_code", "_tok", "_cost", "_base", "__weakref__")
+
+    # construction helpers (not part of the ulab API)
+    @classmethod
+    def _wrap(cls, npa, code=None, view=False, base=None):
+        if npa.ndim > MAX_DIMS:
+            raise ValueError("ulab on the PyCubed supports at most 2 dimensions (ULAB_MAX_DIMS=2), got shape %r"
+                             % (npa.shape,))
+        if npa.ndim == 0:
+            npa = npa.reshape(1)
+        if code is None:
+            code = _CODE_OF[npa.dtype]
+        self = object.__new__(cls)
+        self._a = npa
+        self._code = code
+        self._base = base
+        cost = _heap.array_cost(npa.itemsize, npa.size, view=view)
+        self._cost = cost
+        self._tok = _heap.charge(cost)
+        if not view:
+            _heap.transient(16)   # the temporary strides vector of a new dense array
+        return self
+
+    def __del__(self):
+        try:
+            _heap.free(self._tok, self._cost)
+        except Exception:
+            pass
+
+    def __init__(self, *args, **kwargs):
+        raise TypeError("create ulab arrays with np.array/zeros/ones/...; ndarray() is not a constructor here")
+
+    # --- absent API -----------------------------------------------------
+    def __getattr__(self, name):
+        hints = {"sum": "use np.sum(a)", "mean": "use np.mean(a)", "max": "use np.max(a)",
+                 "min": "use np.min(a)", "astype": "use np.array(a, dtype=...)",
+                 "fill": "use a[:] = value", "dot": "use np.dot(a, b)", "ndim": "use len(a.shape)",
+                 "std": "use np.std(a)", "argmax": "use np.argmax(a)", "argmin": "use np.argmin(a)",
+                 "any": "use np.any(a)", "all": "use np.all(a)", "clip": "use np.clip(a, lo, hi)",
+                 "ravel": "use a.flatten()", "squeeze": "use reshape", "item": "use a[i]",
+                 "real": "complex is disabled", "imag": "complex is disabled", "nbytes": "use a.size * a.itemsize",
+                 "trace": "use np.trace(a)", "round": "use np.around(a)", "cumsum": "no cumsum in ulab",
+                 "prod": "no prod in ulab", "view": "no views by dtype in ulab", "conj": "complex is disabled"}
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise absent("ndarray.%s" % name, hints.get(name, ""))
+
+    def __matmul__(self, other):
+        raise TypeError("'@' (matmul) does not exist in ulab 6.5.3 (ulab issue #277): use np.dot(a, b)")
+
+    __rmatmul__ = __imatmul__ = __matmul__
+
+    def __mod__(self, other):
+        raise TypeError("'%' on ndarrays does not exist in ulab 6.5.3 (it arrived in ulab 6.9)")
+
+    __rmod__ = __imod__ = __divmod__ = __rdivmod__ = __mod__
+
+    def __eq__(self, other):
+        raise TypeError("'==' on ulab arrays gives unexpected results in CircuitPython (ulab manual): "
+                        "use np.equal(a, b), or compare scalars")
+
+    def __ne__(self, other):
+        raise TypeError("'!=' on ulab arrays gives unexpected results in CircuitPython (ulab manual): "
+                        "use np.not_equal(a, b), or compare scalars")
+
+    __hash__ = object.__hash__
+
+    def __bool__(self):
+        raise TypeError("truth value of a ulab ndarray: on the device it is len(a) != 0, not its contents; "
+                        "use np.any(a)/np.all(a) or len(a)")
+
+    def __array__(self, dtype=None, copy=None):   # lets desktop tests hand shim arrays to numpy
+        return _np.array(self._a, dtype=dtype, copy=True)
+
+    # --- properties -----------------------------------------------------
+    @property
+    def shape(self):
+        return tuple(self._a.shape)
+
+    @shape.setter
+    def shape(self, new):
+        if not isinstance(new, tuple):
+            raise TypeError("shape must be a tuple")
+        if not self._a.flags["C_CONTIGUOUS"]:
+            raise ValueError("cannot assign a new shape to a non-dense array (a view): copy() it first")
+        n = _np.reshape(self._a, _check_shape(new, self._a.size))
+        self._a = n
+
+    @property
+    def size(self):
+        return int(self._a.size)
+
+    @property
+    def itemsize(self):
+        return int(self._a.itemsize)
+
+    @property
+    def strides(self):
+        return tuple(int(s) for s in self._a.strides)
+
+    @property
+    def dtype(self):
+        return self._code
+
+    @property
+    def T(self):
+        return self.transpose()
+
+    @property
+    def flat(self):
+        return _FlatIter(self)
+
+    # --- methods --------------------------------------------------------
+    def transpose(self):
+        return ndarray._wrap(self._a.T, self._code, view=True, base=self)
+
+    def reshape(self, shape):
+        if not isinstance(shape, tuple):
+            raise TypeError("shape must be a tuple (ulab's reshape takes one tuple argument)")
+        shape = _check_shape(shape, self._a.size)
+        if self._a.flags["C_CONTIGUOUS"]:
+            return ndarray._wrap(self._a.reshape(shape), self._code, view=True, base=self)
+        return ndarray._wrap(_np.ascontiguousarray(self._a).reshape(shape), self._code)
+
+    def copy(self):
+        return ndarray._wrap(_np.array(self._a, copy=True, order="C"), self._code)
+
+    def flatten(self, order="C"):
+        if order not in ("C", "F"):
+            raise ValueError("flattening order must be either 'C', or 'F'")
+        return ndarray._wrap(self._a.flatten(order=order), self._code)
+
+    def tolist(self):
+        if self._a.ndim == 1:
+            return [_scalar_out(v, self._code) for v in self._a]
+        return [[_scalar_out(v, self._code) for v in row] for row in self._a]
+
+    def tobytes(self):
+        if not self._a.flags["C_CONTIGUOUS"]:
+            raise ValueError("tobytes can be invoked for dense arrays only")
+        return bytearray(self._a.tobytes())
+
+    def byteswap(self, inplace=False):
+        if inplace:
+            self._a.byteswap(inplace=True)
+            return self
+        return ndarray._wrap(self._a.byteswap(inplace=False), self._code)
+
+    def sort(self, axis=-1):
+        if axis is None:
+            raise TypeError("sort in place needs an axis (ulab)")
+        self._a.sort(axis=axis)
+        return None
+
+    # --- container protocol -------------------------------------------
+    def __len__(self):
+        return int(self._a.shape[0])
+
+    def __iter__(self):
+        if self._a.ndim == 1:
+            for v in self._a:
+                yield _scalar_out(v, self._code)
+        else:
+            for i in range(self._a.shape[0]):
+                yield ndarray._wrap(self._a[i], self._code, view=True, base=self)
+
+    def __repr__(self):
+        body = _np.array2string(self._a, separator=", ", threshold=_PRINT["threshold"],
+                                edgeitems=_PRINT["edgeitems"])
+        return "array(%s, dtype=%s)" % (body, _NAME_OF[self._code] if self._code != FLOAT else "float32")
+
+    __str__ = __repr__
+
+    def __getitem__(self, key):
+        kind, k = _index(self, key)
+        if kind == "mask":
+            return ndarray._wrap(self._a[k], self._code)
+        r = self._a[k]
+        if isinstance(r, _np.ndarray) and r.ndim > 0:
+            return ndarray._wrap(r, self._code, view=True, base=self)
+        return _scalar_out(r, self._code)
+
+    def __setitem__(self, key, value):
+        kind, k = _index(self, key)
+        if isinstance(value, ndarray):
+            v = value._a
+        elif isinstance(value, (list, tuple)):
+            v = _np.asarray(value, dtype=_np.float64)
+        elif isinstance(value, (int, float)):
+            v = value
+        else:
+            raise TypeError("cannot assign %s to an ndarray element/slice" % type(value).__name__)
+        with _np.errstate(all="ignore"):
+            self._a[k] = v
+
+    # --- arithmetic -----------------------------------------------------
+    def _binop(self, other, op, reflected=False):
+        x, cx = self._a, self._code
+        y, cy = _operand(other, cx)
+        if reflected:
+            x, cx, y, cy = y, cy, x, cx
+        return _apply(op, x, cx, y, cy)
+
+    def __add__(self, o): return self._binop(o, "add")
+    def __radd__(self, o): return self._binop(o, "add", True)
+    def __sub__(self, o): return self._binop(o, "sub")
+    def __rsub__(self, o): return self._binop(o, "sub", True)
+    def __mul__(self, o): return self._binop(o, "mul")
+    def __rmul__(self, o): return self._binop(o, "mul", True)
+    def __truediv__(self, o): return self._binop(o, "div")
+    def __rtruediv__(self, o): return self._binop(o, "div", True)
+    def __floordiv__(self, o): return self._binop(o, "fdiv")
+    def __rfloordiv__(self, o): return self._binop(o, "fdiv", True)
+    def __pow__(self, o): return self._binop(o, "pow")
+    def __rpow__(self, o): return self._binop(o, "pow", True)
+    def __lt__(self, o): return self._binop(o, "lt")
+    def __le__(self, o): return self._binop(o, "le")
+    def __gt__(self, o): return self._binop(o, "gt")
+    def __ge__(self, o): return self._binop(o, "ge")
+    def __and__(self, o): return self._binop(o, "and")
+    def __rand__(self, o): return self._binop(o, "and", True)
+    def __or__(self, o): return self._binop(o, "or")
+    def __ror__(self, o): return self._binop(o, "or", True)
+    def __xor__(self, o): return self._binop(o, "xor")
+    def __rxor__(self, o): return self._binop(o, "xor", True)
+    def __lshift__(self, o): raise absent("'<<' on ndarrays", "use np.left_shift(a, b)")
+    def __rshift__(self, o): raise absent("'>>' on ndarrays", "use np.right_shift(a, b)")
+
+    def _inplace(self, other, op):
+        y, cy = _operand(other, self._code)
+        rc = _result_code(self._code, cy) if op != "div" else FLOAT
+        if rc != self._code:
+            raise TypeError("in-place %s would change the dtype from %s to %s (ulab cannot cast the output)"
+                            % (op, _NAME_OF[self._code], _NAME_OF[rc]))
+        res = _apply(op, self._a, self._code, y, cy, wrap=False)
+        try:
+            _np.broadcast_to(res, self._a.shape)
+        except ValueError:
+            raise ValueError("operands could not be broadcast together (in-place %s)" % op) from None
+        self._a[...] = res
+        return self
+
+    def __iadd__(self, o): return self._inplace(o, "add")
+    def __isub__(self, o): return self._inplace(o, "sub")
+    def __imul__(self, o): return self._inplace(o, "mul")
+    def __itruediv__(self, o): return self._inplace(o, "div")
+    def __ipow__(self, o): return self._inplace(o, "pow")
+
+    def __ifloordiv__(self, o):
+        raise absent("in-place '//='", "write a = a // b")
+
+    def __neg__(self):
+        return ndarray._wrap(-self._a, self._code) if self._code != BOOL else \
+            ndarray._wrap(-(self._a.astype(_np.uint8)), UINT8)
+
+    def __pos__(self):
+        return self.copy()
+
+    def __abs__(self):
+        if self._code in (UINT8, UINT16, BOOL):
+            return self.copy()
+        return ndarray._wrap(_np.abs(self._a), self._code)
+
+    def __invert__(self):
+        if self._code == FLOAT:
+            raise TypeError("'~' is not supported for float arrays in ulab")
+        if self._code == BOOL:
+            return ndarray._wrap(~self._a, BOOL)
+        return ndarray._wrap(~self._a, self._code)
+
+
+class _FlatIter:
+    __slots__ = ("_arr",)
+
+    def __init__(self, arr):
+        self._arr = arr
+
+    def __iter__(self):
+        code = self._arr._code
+        for v in self._arr._a.flat:
+            yield _scalar_out(v, code)
+
+    def __getattr__(self, name):
+        raise absent("ndarray.flat.%s" % name, "ulab's flatiter only iterates")
+
+
+_PRINT = {"threshold": 10, "edgeitems": 3}
+
+
+def _check_shape(shape, size):
+    if len(shape) == 0 or len(shape) > MAX_DIMS:
+        raise ValueError("ulab on the PyCubed supports 1 or 2 dimensions (ULAB_MAX_DIMS=2), got shape %r" % (shape,))
+    for s in shape:
+        if not isinstance(s, int) or isinstance(s, bool):
+            raise TypeError("shape entries must be ints, got %r" % (shape,))
+    neg = [s for s in shape if s < 0]
+    if neg:
+        if len(neg) > 1 or neg[0] != -1:
+            raise ValueError("bad shape %r" % (shape,))
+        known = 1
+        for s in shape:
+            if s >= 0:
+                known *= s
+        if known == 0 or size % known:
+            raise ValueError("cannot reshape array of size %d into shape %r" % (size, shape))
+        shape = tuple(size // known if s < 0 else s for s in shape)
+    n = 1
+    for s in shape:
+        n *= s
+    if n != size:
+        raise ValueError("cannot reshape array of size %d into shape %r" % (size, shape))
+    return shape
+
+
+_SILENT = ("on the device (ulab 6.5.3) a %s index silently returns None (and assignment through it is "
+           "silently ignored): index with ints, slices or a 1-D boolean ndarray")
+
+
+def _index(arr, key):
+    """Validate an index the way ulab understands it; returns (kind, numpy_key)."""
+    if isinstance(key, ndarray):
+        if key._code != BOOL:
+            raise NotImplementedError("operation is implemented for 1D Boolean arrays only "
+                                      "(integer-array indexing does not exist in ulab)")
+        if key._a.ndim != 1 or arr._a.ndim != 1:
+            raise NotImplementedError("operation is implemented for 1D Boolean arrays only "
+                                      "(mask and array must both be 1-D)")
+        if key._a.shape[0] != arr._a.shape[0]:
+            raise ValueError("array and index length must be equal")
+        return "mask", key._a
+    parts = key if isinstance(key, tuple) else (key,)
+    if isinstance(key, tuple) and len(key) > arr._a.ndim:
+        raise IndexError("too many indices for a %d-D array" % arr._a.ndim)
+    for p in parts:
+        if isinstance(p, bool) or isinstance(p, (int, _np.integer)):
+            continue
+        if isinstance(p, slice):
+            for f in (p.start, p.stop, p.step):
+                if f is not None and not isinstance(f, int):
+                    raise TypeError("slice indices must be ints, got %r" % (p,))
+            continue
+        if isinstance(p, list):
+            raise TypeError(_SILENT % "list")
+        if isinstance(p, float):
+            raise TypeError(_SILENT % "float")
+        if p is None or p is Ellipsis:
+            raise IndexError("None/newaxis and ... indexing do not exist in ulab")
+        if isinstance(p, ndarray):
+            raise NotImplementedError("operation is implemented for 1D Boolean arrays only "
+                                      "(an ndarray inside a tuple index is not supported)")
+        raise TypeError(_SILENT % type(p).__name__)
+    for axis, p in enumerate(parts):
+        if not isinstance(p, slice):
+            n = arr._a.shape[axis]
+            if not -n <= int(p) < n:
+                raise IndexError("index %d is out of bounds for axis %d with size %d" % (int(p), axis, n))
+    return "basic", key
+
+
+def _int_scalar_code(v, other):
+    if other in (INT8, INT16):
+        if 0 <= v <= 127:
+            return INT8
+        if 128 <= v <= 32767:
+            return INT16
+    else:
+        if 0 <= v <= 255:
+            return UINT8
+        if 256 <= v <= 32767:
+            return UINT16
+    if -127 <= v <= -1:
+        return INT8
+    if -32767 <= v <= -128:
+        return INT16
+    return FLOAT
+
+
+def _operand(other, other_code):
+    """Turn the second operand into (numpy array, code) as ulab does (scalars become 1-element arrays)."""
+    if isinstance(other, ndarray):
+        return other._a, other._code
+    if isinstance(other, bool):
+        other = int(other)
+    if isinstance(other, int):
+        code = _int_scalar_code(other, other_code)
+        _heap.transient(_heap.array_cost(_NP_OF[code].itemsize, 1))
+        return _np.array([other], dtype=_NP_OF[code]), code
+    if isinstance(other, float):
+        _heap.transient(_heap.array_cost(4, 1))
+        return _np.array([other], dtype=_np.float32), FLOAT
+    if isinstance(other, (_np.floating, _np.integer)):
+        raise TypeError("numpy scalar %r in a ulab expression: the device has no numpy; use a Python float/int"
+                        % (other,))
+    raise TypeError("unsupported operand type for a ulab ndarray operation: %s (wrap lists with np.array)"
+                    % type(other).__name__)
+
+
+_CMP = {"lt": _np.less, "le": _np.less_equal, "gt": _np.greater, "ge": _np.greater_equal,
+        "eq": _np.equal, "ne": _np.not_equal}
+
+
+def _apply(op, x, cx, y, cy, wrap=True):
+    try:
+        _np.broadcast_shapes(x.shape, y.shape)
+    except ValueError:
+        raise ValueError("operands could not be broadcast together with shapes %r %r" % (x.shape, y.shape)) from None
+    xb = x.astype(_np.uint8) if cx == BOOL else x
+    yb = y.astype(_np.uint8) if cy == BOOL else y
+    with _np.errstate(all="ignore"):
+        if op in _CMP:
+            rc = FLOAT if FLOAT in (cx, cy) else None
+            if rc == FLOAT:
+                res = _CMP[op](xb.astype(_np.float32), yb.astype(_np.float32))
+            else:
+                res = _CMP[op](xb.astype(_np.int32), yb.astype(_np.int32))
+            code = BOOL
+        elif op in ("and", "or", "xor"):
+            if FLOAT in (cx, cy):
+                raise TypeError("bitwise operation '%s' is not supported for float arrays" % op)
+            code = _result_code(cx, cy)
+            if cx == BOOL and cy == BOOL:
+                code = BOOL
+                xb, yb = x, y
+            dt = _NP_OF[code]
+            f = {"and": _np.bitwise_and, "or": _np.bitwise_or, "xor": _np.bitwise_xor}[op]
+            res = f(xb.astype(dt), yb.astype(dt))
+        else:
+            code = _result_code(cx, cy)
+            dt = _NP_OF[code]
+            if op == "div":
+                if code != FLOAT:
+                    if _np.any(yb == 0):
+                        raise ZeroDivisionError("integer division by zero in a ulab array expression")
+                    q = _np.trunc(xb.astype(_np.float64) / yb.astype(_np.float64))
+                    res = q.astype(_np.float32)
+                else:
+                    res = _np.divide(xb.astype(_np.float32), yb.astype(_np.float32))
+                code = FLOAT
+            elif op == "fdiv":
+                if code != FLOAT:
+                    if _np.any(yb == 0):
+                        raise ZeroDivisionError("integer division by zero in a ulab array expression")
+                    res = _np.trunc(xb.astype(_np.float64) / yb.astype(_np.float64)).astype(dt)
+                else:
+                    res = _np.floor(_np.divide(xb.astype(_np.float32), yb.astype(_np.float32)))
+            elif op == "pow":
+                if code == FLOAT:
+                    res = _np.power(xb.astype(_np.float32), yb.astype(_np.float32))
+                else:
+                    res = _np.power(xb.astype(_np.float64), yb.astype(_np.float64)).astype(_np.int64).astype(dt)
+            else:
+                f = {"add": _np.add, "sub": _np.subtract, "mul": _np.multiply}[op]
+                res = f(xb.astype(dt), yb.astype(dt))
+    if not wrap:
+        return res
+    return ndarray._wrap(_np.ascontiguousarray(res), code)
