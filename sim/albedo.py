@@ -128,6 +128,26 @@ def _cart2sph(v):
 # Precomputed per-grid geometry
 # --------------------------------------------------------------------------------------------
 
+class _Cells:
+    """A set of grid cells as contiguous arrays (structure of arrays): flat index, polar-angle
+    terms, centre (3, n) in m, outward unit normal (3, n), area (m²) and reflectivity."""
+
+    __slots__ = ("idx", "sinphi", "cosphi", "theta", "xyz", "unit", "area", "refl")
+
+    def take(self, pos):
+        """The subset at positions ``pos`` of this set, as new contiguous arrays."""
+        out = _Cells()
+        for k in self.__slots__:
+            v = getattr(self, k)
+            if v is None:
+                setattr(out, k, None)
+            elif v.ndim == 2:                      # (3, n) component rows
+                setattr(out, k, np.ascontiguousarray(np.take(v, pos, axis=1)))
+            else:
+                setattr(out, k, np.take(v, pos))
+        return out
+
+
 class _Geometry:
     """Cell centres, areas, unit normals and polar-angle terms of an (sy, sx) grid, flattened in
     C order (index = row*sx + col).  Values are computed with the toolbox's own expressions."""
@@ -161,20 +181,23 @@ class _Geometry:
         z_r = EARTH_RADIUS_M * np.sin(elev)
         rc_r = EARTH_RADIUS_M * np.cos(elev)
         n = sy * sx
-        theta = np.tile(theta_c, sy)
         rows = np.repeat(np.arange(sy), sx)
-        xyz = np.empty((n, 3))
-        xyz[:, 0] = rc_r[rows] * np.cos(theta)
-        xyz[:, 1] = rc_r[rows] * np.sin(theta)
-        xyz[:, 2] = z_r[rows]
-        norm = np.sqrt(np.einsum("ij,ij->i", xyz, xyz))
-        self.theta = theta
-        self.sinphi = np.sin(phi_r)[rows]
-        self.cosphi = np.cos(phi_r)[rows]
-        self.area = area_r[rows]
-        self.xyz = xyz
-        self.unit = xyz / norm[:, None]                   # outward normal = grid/norm(grid)
-        self.all_idx = np.arange(n)
+        c = _Cells()
+        c.idx = np.arange(n)
+        c.theta = np.tile(theta_c, sy)
+        c.sinphi = np.sin(phi_r)[rows]
+        c.cosphi = np.cos(phi_r)[rows]
+        c.area = area_r[rows]
+        xyz = np.empty((3, n))
+        xyz[0] = rc_r[rows] * np.cos(c.theta)
+        xyz[1] = rc_r[rows] * np.sin(c.theta)
+        xyz[2] = z_r[rows]
+        norm = np.sqrt(xyz[0] * xyz[0] + xyz[1] * xyz[1] + xyz[2] * xyz[2])
+        c.xyz = xyz
+        c.unit = xyz / norm                 # outward normal grid/norm(grid)
+        c.refl = None
+        self.cells = c
+        self.unit_rows = np.ascontiguousarray(c.unit.T)   # (n, 3), for candidate selection
 
 
 def _cap_mask(theta0, phi0, r0, sinphi, cosphi, theta):
@@ -184,47 +207,71 @@ def _cap_mask(theta0, phi0, r0, sinphi, cosphi, theta):
     if r0 < EARTH_RADIUS_M:          # the toolbox's "LEO shortcut"
         r0 = r0 + EARTH_RADIUS_M
     rho = math.acos(EARTH_RADIUS_M / r0)
-    c = math.sin(phi0) * sinphi * np.cos(theta0 - theta) + math.cos(phi0) * cosphi
-    np.clip(c, -1.0, 1.0, out=c)
-    return np.arccos(c) <= rho
+    c = np.cos(theta0 - theta)
+    c *= math.sin(phi0) * sinphi
+    c += math.cos(phi0) * cosphi
+    _clip1(c)
+    return np.arccos(c, out=c) <= rho
 
 
-def _cell_kernel(sat, sun, geo, refl_flat, idx, c_sinphi, c_cosphi, c_theta):
-    """albedo.m restricted to the candidate cells ``idx`` (with their gathered polar terms).
+def _cell_kernel(sat, sun, sy, sx, cs, bound=None):
+    """albedo.m on the cell set ``cs`` (a _Cells with refl).
 
-    Returns (cells, P, d) : flat indices of contributing cells, P in W/m², and the
-    satellite-minus-cell vectors (m,3) (for ĝ = -d/|d|)."""
-    sy, sx = geo.sy, geo.sx
+    ``bound`` = (u0, lim), optional: every cell of ``cs`` is known to lie within the angle ``lim``
+    of the unit vector ``u0``.  When that whole disc is inside (or outside) the sunlit cap by more
+    than 1e-6 rad, the per-cell sunlit test is skipped, because it would return all True (or all
+    False); this is exact, the test's rounding error being far below 1e-6 rad near the cap edge.
+
+    Returns None when no cell is both visible and sunlit, else (P, d, dist): P in W/m² per cell
+    of ``cs`` (0 for cells that do not count), the (3, n) satellite-minus-cell vectors and |d|."""
     th_sat, ph_sat, r_sat = _cart2sph(sat)
     th_sun, ph_sun, r_sun = _cart2sph(sun)
-    # satellite field of view on the candidates
-    m = _cap_mask(th_sat, ph_sat, r_sat, c_sinphi, c_cosphi, c_theta)
-    sel = idx[m]
-    if sel.size == 0:
-        return sel, np.empty(0), np.empty((0, 3))
-    sp, cp, th = c_sinphi[m], c_cosphi[m], c_theta[m]
-    # sunlit part of it
-    m2 = _cap_mask(th_sun, ph_sun, r_sun, sp, cp, th)
-    sel = sel[m2]
-    if sel.size == 0:
-        return sel, np.empty(0), np.empty((0, 3))
-    sp, cp, th = sp[m2], cp[m2], th[m2]
+    # satellite field of view and sunlit cap
+    lit = None
+    if bound is not None:
+        u0, lim = bound
+        rho_sun = math.acos(EARTH_RADIUS_M / (r_sun if r_sun >= EARTH_RADIUS_M
+                                              else r_sun + EARTH_RADIUS_M))
+        ang = math.acos(max(-1.0, min(1.0, float(u0 @ sun) / r_sun)))
+        if ang - lim > rho_sun + 1e-6:
+            return None                     # the whole candidate disc is on the night side
+        if ang + lim < rho_sun - 1e-6:
+            lit = True                      # the whole candidate disc is sunlit
+    m = _cap_mask(th_sat, ph_sat, r_sat, cs.sinphi, cs.cosphi, cs.theta)
+    if lit is None:
+        m &= _cap_mask(th_sun, ph_sun, r_sun, cs.sinphi, cs.cosphi, cs.theta)
+    if not m.any():
+        return None
     # incident angle from the centre of the sub-solar grid cell (gridangle.m), clipped at 90°
     si, sj = _rad2idx(th_sun, ph_sun, sy, sx)
     th2, ph2 = _idx2rad(si, sj, sy, sx)
-    c = sp * math.sin(ph2) * np.cos(th - th2) + cp * math.cos(ph2)
-    np.clip(c, -1.0, 1.0, out=c)
-    phi_in = np.minimum(np.arccos(c), _HALF_PI)
-    e_in = AM0_W_M2 * geo.area[sel] * np.cos(phi_in)
+    c = np.cos(cs.theta - th2)
+    c *= cs.sinphi * math.sin(ph2)
+    c += cs.cosphi * math.cos(ph2)
+    _clip1(c)
+    np.arccos(c, out=c)
+    np.minimum(c, _HALF_PI, out=c)
+    np.cos(c, out=c)
+    e_in = (AM0_W_M2 * cs.area) * c
     # cell -> satellite geometry
-    d = sat[None, :] - geo.xyz[sel]
-    dist2 = np.einsum("ij,ij->i", d, d)
-    dist = np.sqrt(dist2)
-    cos_out = np.einsum("ij,ij->i", d, geo.unit[sel]) / dist
-    np.clip(cos_out, -1.0, 1.0, out=cos_out)
-    cos_out = np.cos(np.arccos(cos_out))   # the toolbox's cos(acos(.)), kept for fidelity
-    p = e_in * refl_flat[sel] * cos_out / (math.pi * dist2)
-    return sel, p, d
+    d = sat[:, None] - cs.xyz
+    dist = np.sqrt(np.einsum("ij,ij->j", d, d))
+    cos_out = np.einsum("ij,ij->j", d, cs.unit)
+    cos_out /= dist
+    _clip1(cos_out)
+    np.cos(np.arccos(cos_out, out=cos_out), out=cos_out)   # the toolbox's cos(acos(.))
+    p = e_in * cs.refl
+    p *= cos_out
+    p /= math.pi * (dist * dist)
+    p *= m
+    return p, d, dist
+
+
+def _clip1(a):
+    """In-place clip to [-1, 1] (np.clip has a larger per-call overhead)."""
+    np.minimum(a, 1.0, out=a)
+    np.maximum(a, -1.0, out=a)
+    return a
 
 
 # --------------------------------------------------------------------------------------------
@@ -295,11 +342,19 @@ def albedo_cells(r_sat_ecef_m, r_sun_ecef_m, refl):
     sat, sun = _check_sat_sun(r_sat_ecef_m, r_sun_ecef_m)
     refl = _check_refl(refl)
     geo = _Geometry.of(*refl.shape)
-    sel, p, _ = _cell_kernel(sat, sun, geo, refl.ravel(), geo.all_idx,
-                             geo.sinphi, geo.cosphi, geo.theta)
-    out = np.zeros(refl.size)
-    out[sel] = p
-    return out.reshape(refl.shape)
+    cs = _with_refl(geo.cells, refl)
+    res = _cell_kernel(sat, sun, geo.sy, geo.sx, cs)
+    if res is None:
+        return np.zeros(refl.shape)
+    return res[0].reshape(refl.shape)
+
+
+def _with_refl(cells, refl):
+    out = _Cells()
+    for k in _Cells.__slots__:
+        setattr(out, k, getattr(cells, k))
+    out.refl = np.ascontiguousarray(refl, dtype=np.float64).ravel()
+    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -412,8 +467,8 @@ class AlbedoModel:
             raise ValueError("margin_rad must be a finite angle >= 0, got %r" % (margin_rad,))
         self.margin_rad = float(margin_rad)
         self._geo = _Geometry.of(*self.shape)
-        self._refl_flat = self.refl.ravel()
-        self._cand = None          # (u0, rho0, idx, sinphi, cosphi, theta)
+        self._all = _with_refl(self._geo.cells, self.refl)
+        self._cand = None          # (u0, rho0, _Cells, rho0 + margin)
         self.rebuilds = 0
 
     # -- construction ------------------------------------------------------------------------
@@ -445,31 +500,32 @@ class AlbedoModel:
         geo = self._geo
         lim = rho + self.margin_rad
         if lim >= math.pi:
-            idx = geo.all_idx
+            cs = self._all
         else:
-            idx = np.flatnonzero(geo.unit @ u >= math.cos(lim))
-        c = (u, rho, idx, geo.sinphi[idx], geo.cosphi[idx], geo.theta[idx])
+            cs = self._all.take(np.flatnonzero(geo.unit_rows @ u >= math.cos(lim)))
+        c = (u, rho, cs, lim)
         self._cand = c
         self.rebuilds += 1
         return c
 
     def _eval(self, r_sat, r_sun):
         sat, sun = _check_sat_sun(r_sat, r_sun)
-        _, _, idx, sp, cp, th = self._candidates(sat)
-        return _cell_kernel(sat, sun, self._geo, self._refl_flat, idx, sp, cp, th)
+        u0, _, cs, lim = self._candidates(sat)
+        return cs, _cell_kernel(sat, sun, self.shape[0], self.shape[1], cs, (u0, lim))
 
     # -- outputs -----------------------------------------------------------------------------
     def cells(self, r_sat_ecef_m, r_sun_ecef_m):
         """(sy, sx) per-cell irradiance in W/m², identical to ``albedo_cells``."""
-        sel, p, _ = self._eval(r_sat_ecef_m, r_sun_ecef_m)
+        cs, res = self._eval(r_sat_ecef_m, r_sun_ecef_m)
         out = np.zeros(self.refl.size)
-        out[sel] = p
+        if res is not None:
+            out[cs.idx] = res[0]
         return out.reshape(self.shape)
 
     def total_irradiance(self, r_sat_ecef_m, r_sun_ecef_m):
         """Σ_cells P / E_AM0: albedo on a surface facing every cell at once (the toolbox total)."""
-        _, p, _ = self._eval(r_sat_ecef_m, r_sun_ecef_m)
-        return float(p.sum()) / AM0_W_M2
+        _, res = self._eval(r_sat_ecef_m, r_sun_ecef_m)
+        return 0.0 if res is None else float(res[0].sum()) / AM0_W_M2
 
     def diode_irradiance(self, r_sat_ecef_m, r_sun_ecef_m, normals_ecef):
         """Albedo on each diode over AM0:  E_a,j / E_AM0 = Σ P·max(0, n_jᵀĝ) / E_AM0.
@@ -480,13 +536,13 @@ class AlbedoModel:
                        the attitude: n_ECEF = R_ECEF<-ECI · Q(q) · n_B).
         Returns an (n,) float64 array (shape (1,) for a single normal)."""
         nrm = _normals(normals_ecef)
-        sel, p, d = self._eval(r_sat_ecef_m, r_sun_ecef_m)
-        if sel.size == 0:
+        _, res = self._eval(r_sat_ecef_m, r_sun_ecef_m)
+        if res is None:
             return np.zeros(nrm.shape[0])
-        # ĝ = unit(cell - sat) = -d/|d|;  weight P/|d| folded in to skip one division pass
-        w = p / np.sqrt(np.einsum("ij,ij->i", d, d))
-        proj = nrm @ d.T                  # (n, m) = n_j · d = -|d| n_j·ĝ
-        np.negative(proj, out=proj)
+        p, d, dist = res
+        # ĝ = unit(cell - sat) = -d/|d|, so n_j·ĝ = -(n_j·d)/|d|; the 1/|d| goes into the weight
+        w = p / dist
+        proj = (-nrm) @ d                  # (n, m)
         np.maximum(proj, 0.0, out=proj)
         return (proj @ w) / AM0_W_M2
 
@@ -522,13 +578,18 @@ def _nominal_normals_body():
     return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=1)
 
 
-def bench(model=None, n_calls=2000, alt_m=420e3, out=sys.stdout):
-    """Time ``diode_irradiance`` for six diodes along a circular 51.6° orbit sampled at 5 Hz
-    (ECEF: Earth rotation included), with a sunlit geometry.  Prints and returns µs per call."""
+def bench(model=None, n_calls=None, alt_m=420e3, out=None):
+    """Time ``diode_irradiance`` for six diodes at 5 Hz along one circular 51.64° orbit (ECEF, so
+    Earth rotation is included), Sun in the orbit's rough plane so the run has day and night.
+    Prints and returns the mean µs per call over the whole orbit."""
+    if out is None:
+        out = sys.stdout
     if model is None:
         model = AlbedoModel.load()
     r = EARTH_RADIUS_M + alt_m
     n_orbit = math.sqrt(3.986004418e14 / r ** 3)
+    if n_calls is None:
+        n_calls = int(2 * math.pi / n_orbit / 0.2)        # one orbit at 5 Hz
     w_e = 7.2921150e-5
     inc = math.radians(51.64)
     nb = _nominal_normals_body()
@@ -540,30 +601,42 @@ def bench(model=None, n_calls=2000, alt_m=420e3, out=sys.stdout):
     ce, se = np.cos(ang), np.sin(ang)
     sats_e = np.stack([ce * sats[:, 0] - se * sats[:, 1], se * sats[:, 0] + ce * sats[:, 1],
                        sats[:, 2]], 1)
-    # keep the run sunlit-ish: the Sun along +x ECEF, and the satellite on the day side
-    model.diode_irradiance(sats_e[0], sun, nb)
-    rb0 = model.rebuilds
-    t0 = time.perf_counter()
-    acc = 0.0
-    lit = 0
+    # a rotating attitude, so the normals (in ECEF) change every call as in the simulator
+    spin = 0.05 * t
+    normals = []
     for k in range(n_calls):
-        e = model.diode_irradiance(sats_e[k], sun, nb)
-        acc += float(e.sum())
-        lit += bool(e.any())
-    dt = time.perf_counter() - t0
-    us = dt / n_calls * 1e6
+        c, s = math.cos(spin[k]), math.sin(spin[k])
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        normals.append(nb @ rot.T)
+    model.diode_irradiance(sats_e[0], sun, normals[0])
+    rb0 = model.rebuilds
+    times = np.empty(n_calls)
+    lit = np.zeros(n_calls, dtype=bool)
+    clock = time.perf_counter
+    t_all = clock()
+    for k in range(n_calls):
+        t0 = clock()
+        e = model.diode_irradiance(sats_e[k], sun, normals[k])
+        times[k] = clock() - t0
+        lit[k] = e.any()
+    wall = clock() - t_all
+    us = times.mean() * 1e6
+    day = times[lit].mean() * 1e6 if lit.any() else float("nan")
+    night = times[~lit].mean() * 1e6 if (~lit).any() else float("nan")
     tot = model.total_irradiance(np.array([r, 0.0, 0.0]), np.array([1.496e11, 0.0, 0.0]))
     print("albedo grid: %s %s" % (model.source, model.shape), file=out)
-    print("diode_irradiance, 6 diodes, %d calls at 5 Hz along a %.0f km orbit: %.1f us/call "
-          "(%d day-side calls, %d candidate rebuilds)"
-          % (n_calls, alt_m / 1e3, us, lit, model.rebuilds - rb0), file=out)
-    print("  -> albedo at 5 Hz costs %.2f ms per simulated second (%.0fx real time if alone)"
-          % (5 * us / 1e3, 1e6 / (5 * us)), file=out)
+    print("diode_irradiance, 6 diodes, %d calls (one orbit at 5 Hz, %.0f km): mean %.1f us/call; "
+          "albedo-lit calls %.1f us (%d), dark calls %.1f us (%d); median %.1f us, max %.1f us; "
+          "%d candidate rebuilds"
+          % (n_calls, alt_m / 1e3, us, day, lit.sum(), night, (~lit).sum(),
+             np.median(times) * 1e6, times.max() * 1e6, model.rebuilds - rb0), file=out)
+    print("  -> albedo at 5 Hz costs %.2f ms per simulated second (%.0fx real time if alone; "
+          "loop wall %.2f s)" % (5 * us / 1e3, 1e6 / (5 * us), wall), file=out)
     print("total albedo at %.0f km, Sun at zenith: %.4f AM0" % (alt_m / 1e3, tot), file=out)
-    t0 = time.perf_counter()
+    t0 = clock()
     albedo_cells(sats_e[0], sun, model.refl)
-    print("albedo_cells (full grid, no culling): %.2f ms/call"
-          % ((time.perf_counter() - t0) * 1e3), file=out)
+    print("albedo_cells (full grid, no culling, reference path): %.2f ms/call"
+          % ((clock() - t0) * 1e3), file=out)
     return us
 
 
@@ -572,7 +645,7 @@ def _main(argv):
     ap = argparse.ArgumentParser(prog="python -m sim.albedo", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     b = sub.add_parser("bench", help="time diode_irradiance")
-    b.add_argument("--calls", type=int, default=2000)
+    b.add_argument("--calls", type=int, default=None, help="default: one orbit at 5 Hz")
     b.add_argument("--grid", default=None, help="grid file (default: the usual search)")
     i = sub.add_parser("install", help="copy a grid file into the user cache")
     i.add_argument("path")
