@@ -57,6 +57,7 @@ __all__ = [
     "install_grid",
     "fallback_grid",
     "load_grid",
+    "find_grid",
     "bench",
 ]
 
@@ -633,10 +634,12 @@ def bench(model=None, n_calls=None, alt_m=420e3, out=None):
     print("  -> albedo at 5 Hz costs %.2f ms per simulated second (%.0fx real time if alone; "
           "loop wall %.2f s)" % (5 * us / 1e3, 1e6 / (5 * us), wall), file=out)
     print("total albedo at %.0f km, Sun at zenith: %.4f AM0" % (alt_m / 1e3, tot), file=out)
-    t0 = clock()
     albedo_cells(sats_e[0], sun, model.refl)
+    t0 = clock()
+    for k in range(20):
+        albedo_cells(sats_e[k * (n_calls // 20)], sun, model.refl)
     print("albedo_cells (full grid, no culling, reference path): %.2f ms/call"
-          % ((clock() - t0) * 1e3), file=out)
+          % ((clock() - t0) / 20 * 1e3), file=out)
     return us
 
 
