@@ -1,0 +1,81 @@
+"""Sensor and actuator models of the truth simulator (thesis §3.2), vectorised
+over samples (rows). All outputs are in the body frame B (the board rotates its
+sensors into B, boards/README.md).
+
+* magnetometer (Eqs. 3.10-3.11, additive noise):  B~ = T B_B + beta_B + eta, uT
+* gyroscope (Eq. 3.12):                           w~ = w + beta + eta, rad/s
+* sun-sensor diodes (Eqs. 3.13-3.14, corrected):
+      I_j = C_j (lit * (AU/d)^2 * max(0, n_j . s_B) + E_a,j / E_AM0) + eta
+  the direct term is clipped at zero BEFORE the albedo is added; in eclipse the
+  direct term is zero and the albedo of any sunlit Earth still in view remains.
+* position (Eq. 3.15):                            r~ = r + eta, km
+* coils: m = N I A per axis, I = V/R with V from the DRV8830's 64 VSET steps.
+"""
+import math
+
+import numpy as np
+
+DRV8830_V_PER_STEP = 4 * 1.285 / 64.0   # ~0.0803 V per VSET count
+DRV8830_VSET_MIN = 6                    # 0x06 = 0.48 V, lowest valid setting
+DRV8830_VSET_MAX = 63                   # 0x3F = 5.06 V
+
+
+def mag_T(a, b, c, rho, lam, phi):
+    """Thesis Eq. 3.11 (angles in rad)."""
+    return np.array([[a, 0.0, 0.0],
+                     [b * math.sin(rho), b * math.cos(rho), 0.0],
+                     [c * math.sin(lam), c * math.sin(phi) * math.cos(lam), c * math.cos(phi) * math.cos(lam)]])
+
+
+def diode_normals(alpha, eps):
+    """(n,3) unit normals n = [cos e cos a, cos e sin a, sin e] (boards/README.md)."""
+    alpha = np.asarray(alpha, float)
+    eps = np.asarray(eps, float)
+    return np.stack([np.cos(eps) * np.cos(alpha), np.cos(eps) * np.sin(alpha), np.sin(eps)], axis=-1)
+
+
+NOMINAL_ALPHA = np.array([0.0, math.pi, math.pi / 2, -math.pi / 2, 0.0, math.pi])
+NOMINAL_EPS = np.array([-math.pi / 4, math.pi / 4, 0.0, 0.0, math.pi / 4, -math.pi / 4])
+
+
+def quantise(x, lsb, lo, hi):
+    """Round to the LSB and clip to the range (device realism)."""
+    return np.clip(np.round(np.asarray(x) / lsb) * lsb, lo, hi)
+
+
+class CoilSet:
+    """Three magnetorquer coils (one per body axis), each driven by a DRV8830.
+
+    The commanded dipole is converted to the nearest VSET count (sign = bridge
+    direction); counts below VSET_MIN coast (0 A). m = N * (V/R) * A per axis.
+    The coils' field at the magnetometer is leak_uT_per_Am2 @ m (3x3).
+    """
+
+    def __init__(self, cfg):
+        self.n = np.asarray(cfg["turns"], float)
+        self.area = np.asarray(cfg["area_m2"], float)
+        self.r = np.asarray(cfg["resistance_ohm"], float)
+        self.driver = cfg["driver"]
+        self.m_per_volt = self.n * self.area / self.r
+        vmax = DRV8830_VSET_MAX * DRV8830_V_PER_STEP
+        self.m_max = self.m_per_volt * vmax
+        leak = np.asarray(cfg["leak_uT_per_Am2"], float)
+        self.leak = np.diag(leak) if leak.ndim == 1 else leak
+        self.m = np.zeros(3)
+
+    def command(self, m_cmd):
+        m_cmd = np.asarray(m_cmd, dtype=float).reshape(3)
+        if not np.all(np.isfinite(m_cmd)):
+            raise ValueError("dipole command must be finite, got %r" % (m_cmd,))
+        if self.driver == "ideal":
+            m = np.clip(m_cmd, -self.m_max, self.m_max)
+        else:
+            v = np.abs(m_cmd) / self.m_per_volt
+            vset = np.minimum(np.round(v / DRV8830_V_PER_STEP), DRV8830_VSET_MAX)
+            vset = np.where(vset < DRV8830_VSET_MIN, 0.0, vset)
+            m = np.sign(m_cmd) * vset * DRV8830_V_PER_STEP * self.m_per_volt
+        self.m = m
+        return m
+
+    def leak_field_uT(self):
+        return self.leak @ self.m
