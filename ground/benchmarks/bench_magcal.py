@@ -137,13 +137,9 @@ def run_flight(case, **kw):
 
 
 def _paths():
-    import os
-    import sys
+    from boards.twin import shimpath
 
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    for p in (os.path.join(root, "firmware", "lib"), os.path.join(root, "boards", "twin", "shim"), root):
-        if p not in sys.path:
-            sys.path.insert(0, p)
+    shimpath.activate()
 
 
 def run(args):
@@ -165,12 +161,15 @@ def run(args):
     for label, kw in (("thesis-stated (0.3 uT noise, exact position)", dict(noise_uT=0.3)),
                       ("thesis-stated + 20 km position error", dict(noise_uT=0.3, pos_err_km=20.0)),
                       ("thesis-effective (no mag noise, 20 km position error)",
-                       dict(noise_uT=0.0, pos_err_km=20.0))):
+                       dict(noise_uT=0.0, pos_err_km=20.0)),
+                      ("thesis-effective, 30-s sampling (n=372)",
+                       dict(noise_uT=0.0, pos_err_km=20.0, n=372, dt_s=30.0))):
         before, after, clean = [], [], []
         for seed in range(10):
             case = synth_orbit_case(100 + seed, **kw)
             cal = run_flight(case)
             res = cal.solve()
+            assert res.converged, res
             e0, _ = field_errors(case, np.eye(3), np.zeros(3))
             e1, e1c = field_errors(case, np.array(res.T.tolist()), np.array(res.bias.tolist()))
             before.append(e0.mean())
@@ -180,3 +179,10 @@ def run(args):
               "calibration-only %.3f deg [thesis Table 5.4: 8.04 (3.24) -> 0.26 (0.09)]"
               % (label, np.mean(before), np.std(before), np.nanmean(after), np.nanstd(after),
                  np.nanmean(clean)))
+    case = synth_orbit_case(7, noise_uT=0.3)
+    for fg, label in (("ellipsoid", "ellipsoid (magnitudes, no attitude)"),
+                      ("identity", "identity (thesis code's start)"),
+                      ("body", "Eq. 5.4 with inertial predictions (thesis defect #12)")):
+        res = run_flight(case, first_guess=fg).solve()
+        print("   first guess %-52s used=%-9s initial rms %.3f uT -> %.3f uT in %d iterations"
+              % (label, res.first_guess, res.initial_rms_uT, res.residual_rms_uT, res.iterations))
