@@ -1,0 +1,219 @@
+"""Coarse sun sensor: six photodiodes, their model, and the body-frame Sun vector.
+
+Flight code (CircuitPython + ulab 6.5.3). Conventions of boards/README.md:
+
+* diodes in the order +X, -X, +Y, -Y, +Z, -Z of the frame rotated +45 deg about
+  body Y (thesis section 5); nominal azimuth ``alpha = [0, pi, pi/2, -pi/2, 0, pi]``
+  and elevation ``eps = [-pi/4, pi/4, 0, 0, pi/4, -pi/4]``;
+* normal (thesis Eq. 5.16) ``n = [cos eps cos alpha, cos eps sin alpha, sin eps]``
+  in the body frame B;
+* signal normalised so that 1.0 is AM0 at normal incidence on a diode of C = 1.
+
+Diode model (thesis Eq. 5.15 with the clipping the reference code lacked,
+defect #6)::
+
+    I_j = C_j * (lit * max(0, n_j^T s_B) + a_j)
+
+with ``s_B`` the unit satellite->Sun vector in B, ``lit`` in [0, 1] the
+geometric illumination (0 in umbra) and ``a_j`` the Earth-albedo irradiance on
+diode j in units of AM0 (0 if not modelled).
+
+Albedo handling in :func:`sun_vector`: when ``albedo`` is given it is
+subtracted from every calibrated current before the fit (``I_j/C_j - a_j``),
+which removes the albedo bias to the accuracy of the albedo model (it must be
+evaluated at an attitude estimate, so at the very first TRIAD it is usually
+not available). Without it the fitted Sun vector is pulled toward the
+sunlit Earth by up to the albedo fraction (~0.1-0.3 AM0 at 400 km, i.e. up to
+~10 deg); the MEKF does model it in its diode rows (see mekf.py).
+"""
+import math
+
+from ulab import numpy as np
+
+N_DIODES = 6
+PI = math.pi
+# Nominal normals (boards/README.md): R_y(+45 deg) applied to +-x, +-y, +-z.
+ALPHA_NOMINAL = (0.0, PI, 0.5 * PI, -0.5 * PI, 0.0, PI)
+EPS_NOMINAL = (-0.25 * PI, 0.25 * PI, 0.0, 0.0, 0.25 * PI, -0.25 * PI)
+# Opposite-face pairs (nominal normals are exact negatives of each other).
+PAIRS = ((0, 1), (2, 3), (4, 5))
+
+LIT_THRESHOLD = 0.05      # calibrated current above which a diode counts as lit
+_DET_MIN = 1e-3           # det(N^T N) below this: lit normals are (near) coplanar
+
+
+def nominal_alpha():
+    return np.array(ALPHA_NOMINAL)
+
+
+def nominal_eps():
+    return np.array(EPS_NOMINAL)
+
+
+def normals(alpha, eps, out=None):
+    """Unit normals (thesis Eq. 5.16) as the rows of ``out`` (N x 3), body frame.
+
+    ``alpha``, ``eps``: azimuth and elevation in rad (length N).
+    """
+    n = len(alpha)
+    if len(eps) != n:
+        raise ValueError("normals: alpha and eps differ in length (%d, %d)" % (n, len(eps)))
+    if out is None:
+        out = np.zeros((n, 3))
+    for j in range(n):
+        a = alpha[j]
+        e = eps[j]
+        ce = math.cos(e)
+        out[j, 0] = ce * math.cos(a)
+        out[j, 1] = ce * math.sin(a)
+        out[j, 2] = math.sin(e)
+    return out
+
+
+def dnormal_dalpha(a, e):
+    """d n / d alpha (thesis Eq. 5.20): ``[-cos e sin a, cos e cos a, 0]`` as a tuple."""
+    ce = math.cos(e)
+    return (-ce * math.sin(a), ce * math.cos(a), 0.0)
+
+
+def dnormal_deps(a, e):
+    """d n / d eps (correct form of the garbled thesis Eq. 5.21): ``[-sin e cos a, -sin e sin a, cos e]``."""
+    se = math.sin(e)
+    return (-se * math.cos(a), -se * math.sin(a), math.cos(e))
+
+
+def predict_currents(s_body, C, nrm, lit=1.0, albedo=None, out=None):
+    """Diode model ``I_j = C_j (lit max(0, n_j^T s_B) + a_j)`` (thesis Eq. 5.15, clipped)."""
+    n = len(C)
+    if out is None:
+        out = np.zeros(n)
+    sx = s_body[0]
+    sy = s_body[1]
+    sz = s_body[2]
+    for j in range(n):
+        c = nrm[j, 0] * sx + nrm[j, 1] * sy + nrm[j, 2] * sz
+        if c < 0.0:
+            c = 0.0
+        c = lit * c
+        if albedo is not None:
+            c += albedo[j]
+        out[j] = C[j] * c
+    return out
+
+
+def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
+    # symmetric 3x3 solve by Cramer's rule; returns None if (near) singular
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not (abs(det) > _DET_MIN):
+        return None
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    k = 1.0 / det
+    x0 = (c00 * b0 + c01 * b1 + c02 * b2) * k
+    x1 = (c01 * b0 + c11 * b1 + c12 * b2) * k
+    x2 = (c02 * b0 + c12 * b1 + c22 * b2) * k
+    return x0, x1, x2
+
+
+def _finish(x, out):
+    if x is None:
+        return None
+    nn = x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+    if not (nn > 1e-12) or nn != nn or nn > 1e30:
+        return None
+    k = 1.0 / math.sqrt(nn)
+    out[0] = x[0] * k
+    out[1] = x[1] * k
+    out[2] = x[2] * k
+    return out
+
+
+def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD):
+    """Unit Sun vector in B from the diode currents, or None.
+
+    1. Calibrate: ``I~_j = I_j / C_j - a_j`` (``a_j`` = albedo, 0 if None).
+    2. If at least three diodes have ``I~_j > threshold`` and their normals are
+       not coplanar: least squares ``s = (N^T N)^-1 N^T I~`` over the lit
+       diodes (N = their normals), normalised.
+    3. Otherwise (one or two lit, e.g. the Sun along a diode normal) the
+       opposite-face fallback: for each pair (+X/-X, +Y/-Y, +Z/-Z) the lit
+       diode gives ``n^T s = I~`` and an unlit pair gives ``n_+^T s = 0``
+       (the Sun is edge-on to that pair), i.e. the differences of opposite
+       diodes; the 3x3 system is solved and normalised.
+    4. None when no diode is lit (eclipse, or everything below threshold), on
+       non-finite input, or when the system is degenerate.
+    """
+    n = len(currents)
+    if len(C) != n or nrm.shape[0] != n:
+        raise ValueError("sun_vector: currents, C and normals differ in length")
+    if out is None:
+        out = np.zeros(3)
+    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+    b0 = b1 = b2 = 0.0
+    k = 0
+    for j in range(n):
+        cj = C[j]
+        ij = currents[j]
+        if ij != ij or cj != cj or not (abs(cj) > 1e-6) or ij > 1e30 or ij < -1e30:
+            return None
+        v = ij / cj
+        if albedo is not None:
+            v -= albedo[j]
+        if v > threshold:
+            x = nrm[j, 0]
+            y = nrm[j, 1]
+            z = nrm[j, 2]
+            a00 += x * x
+            a01 += x * y
+            a02 += x * z
+            a11 += y * y
+            a12 += y * z
+            a22 += z * z
+            b0 += x * v
+            b1 += y * v
+            b2 += z * v
+            k += 1
+    if k == 0:
+        return None
+    if k >= 3:
+        r = _finish(_solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2), out)
+        if r is not None or n != 6:
+            return r
+    if n != 6:
+        return None
+    # opposite-face fallback (6 diodes in three opposite pairs)
+    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+    b0 = b1 = b2 = 0.0
+    for p in PAIRS:
+        jp = p[0]
+        jm = p[1]
+        vp = currents[jp] / C[jp]
+        vm = currents[jm] / C[jm]
+        if albedo is not None:
+            vp -= albedo[jp]
+            vm -= albedo[jm]
+        if vp >= vm:
+            j = jp
+            v = vp
+        else:
+            j = jm
+            v = vm
+        if v <= threshold:
+            v = 0.0          # pair edge-on: n^T s ~ 0
+        x = nrm[j, 0]
+        y = nrm[j, 1]
+        z = nrm[j, 2]
+        a00 += x * x
+        a01 += x * y
+        a02 += x * z
+        a11 += y * y
+        a12 += y * z
+        a22 += z * z
+        b0 += x * v
+        b1 += y * v
+        b2 += z * v
+    return _finish(_solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2), out)
