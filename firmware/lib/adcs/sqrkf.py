@@ -161,8 +161,8 @@ class SqrtKF:
     updates with small batches are fine. Both calls update ``F`` **in place**
     unless ``out`` is given.
 
-    Workspace allocated here (float32): ``max(2 n_max, n_max + m_max) x n_max``
-    stack, plus ``m_max x n_max`` twice, ``n_max x m_max``; per distinct ``m``
+    Workspace allocated here (float32): ``max(2 n_max, n_max + m_max) x
+    max(n_max, m_max)`` stack, plus ``m_max x n_max`` twice, ``n_max x m_max``; per distinct ``m``
     three small dense arrays (2 m^2 + m floats) on first use.
 
     After :meth:`update`, ``self.nis`` holds the normalised innovation squared
@@ -182,7 +182,8 @@ class SqrtKF:
         rows = 2 * n_max
         if n_max + m_max > rows:
             rows = n_max + m_max
-        self._M = np.zeros((rows, n_max))         # stacked pre-array, factored in place
+        cols = n_max if n_max >= m_max else m_max
+        self._M = np.zeros((rows, cols))          # stacked pre-array, factored in place
         self._v = np.zeros((rows, 1))             # Householder vector (a column)
         self._Ct = np.zeros((m_max, n_max))       # whitened C~
         self._Kt = np.zeros((m_max, n_max))       # whitened gain, transposed: K~^T
