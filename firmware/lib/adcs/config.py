@@ -26,7 +26,7 @@ CONFIG_VERSION = 1
 SPEC = {
     # --- loop timing -------------------------------------------------------
     "cycle_ms": (1000, int, 50, 60000, "control/estimation period (thesis used 200 ms = 5 Hz)"),
-    "settle_ms": (20, int, 0, 5000, "coils-off settle time before the magnetometer is read"),
+    "settle_ms": (100, int, 0, 5000, "coils-off settle time before the magnetometer is read"),
     "status_every": (60, int, 0, 1000000, "print a one-line status every N cycles (0 = never)"),
     "beacon_every": (10, int, 0, 1000000, "pack a telemetry beacon every N cycles (0 = never)"),
     # --- detumble (thesis tau_1) --------------------------------------------

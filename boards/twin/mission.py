@@ -1,0 +1,380 @@
+"""Software-in-the-loop mission on the desktop twin.
+
+    from boards.twin.mission import run_mission
+    res = run_mission("pycubed_1u", seed=1, duration_s=3 * 5580, out_dir="out/mission")
+
+1. activates the strict shim (boards/twin/shimpath.activate),
+2. builds the truth simulator (sim/) and the twin board (boards/twin/adcs_board.py),
+3. runs the UNCHANGED flight entry: ``main(board, cfg)`` of firmware/code.py,
+   which builds ``adcs.app.ADCS`` and runs its loop until the board raises
+   ``MissionComplete``,
+4. records truth and flight estimates every cycle (numpy, desktop side) via
+   the board's ``on_cycle`` hook,
+5. computes the errors with desktop code independent of the flight modules
+   (its own quaternion algebra and least-squares Sun vector),
+6. returns a result dict and, with ``out_dir``, writes ``mission.npz`` and
+   ``summary.json``.
+
+Desktop Python (numpy); never imported by flight code.
+"""
+import importlib.util
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from boards.twin import shimpath
+
+REPO = shimpath.REPO
+CODE_PY = os.path.join(REPO, "firmware", "code.py")
+
+# ---------------------------------------------------------------- desktop math (independent of firmware/)
+
+
+def q_err_deg(q_est, q_true):
+    """Rotation angle (deg) between quaternion arrays (..., 4), sign-invariant:
+    2 acos |<q_est, q_true>|."""
+    q_est = np.asarray(q_est, float)
+    q_true = np.asarray(q_true, float)
+    qe = q_est / np.linalg.norm(q_est, axis=-1, keepdims=True)
+    qt = q_true / np.linalg.norm(q_true, axis=-1, keepdims=True)
+    d = np.clip(np.abs(np.sum(qe * qt, axis=-1)), 0.0, 1.0)
+    return np.degrees(2.0 * np.arccos(d))
+
+
+def vec_angle_deg(a, b):
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    na = np.linalg.norm(a, axis=-1)
+    nb = np.linalg.norm(b, axis=-1)
+    c = np.sum(a * b, axis=-1) / np.maximum(na * nb, 1e-300)
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def diode_normals(alpha, eps):
+    alpha = np.asarray(alpha, float)
+    eps = np.asarray(eps, float)
+    return np.stack([np.cos(eps) * np.cos(alpha), np.cos(eps) * np.sin(alpha), np.sin(eps)], axis=-1)
+
+
+NOMINAL_ALPHA = np.array([0.0, np.pi, np.pi / 2, -np.pi / 2, 0.0, np.pi])
+NOMINAL_EPS = np.array([-np.pi / 4, np.pi / 4, 0.0, 0.0, np.pi / 4, -np.pi / 4])
+
+
+def ls_sun_vectors(I, C, N, threshold=0.05):
+    """Least-squares unit Sun vectors (rows) from diode currents I (n, 6) with
+    scale factors C (6) and normals N (6, 3): lit diodes I/C > threshold, s =
+    (N^T N)^-1 N^T (I/C), normalised; NaN rows where fewer than 3 are lit or the
+    system is singular (the thesis metric's estimator, thesis-reference-code 4.2)."""
+    I = np.asarray(I, float)
+    out = np.full((len(I), 3), np.nan)
+    v = I / np.asarray(C, float)[None, :]
+    for k in range(len(I)):
+        m = v[k] > threshold
+        if m.sum() < 3:
+            continue
+        A = N[m]
+        try:
+            s = np.linalg.lstsq(A, v[k][m], rcond=None)[0]
+        except np.linalg.LinAlgError:
+            continue
+        n = np.linalg.norm(s)
+        if n > 1e-9:
+            out[k] = s / n
+    return out
+
+
+def mag_T(a, b, c, rho, lam, phi):
+    """Thesis Eq. 3.11, desktop copy."""
+    return np.array([[a, 0.0, 0.0],
+                     [b * math.sin(rho), b * math.cos(rho), 0.0],
+                     [c * math.sin(lam), c * math.sin(phi) * math.cos(lam), c * math.cos(phi) * math.cos(lam)]])
+
+
+# ---------------------------------------------------------------- recorder
+
+FIELDS = {
+    # name: (shape per row, source)
+    "t_s": (), "mode": (), "rate_deg_s": (), "sigma_att_deg": (), "sigma_bias_deg_s": (), "mem_free": (),
+    "est_ready": (), "in_sun": (), "sun_valid": (), "lit_true": (), "magcal_n": (),
+    "q_est": (4,), "q_true": (4,), "bias_est": (3,), "bias_true": (3,), "omega_true": (3,), "gyro": (3,),
+    "mag_raw": (3,), "mag_body": (3,), "B_body_true": (3,), "sun_raw": (6,), "sun_body_est": (3,),
+    "sun_body_true": (3,), "dipole_cmd": (3,), "dipole_true": (3,), "C_est": (6,), "alpha_est": (6,),
+    "eps_est": (6,),
+}
+
+
+class Recorder:
+    """board.on_cycle hook: one row of truth + flight state per ADCS cycle."""
+
+    def __init__(self, sim, n_rows, pbar=None, every=1):
+        self.sim = sim
+        self.n = 0
+        self.every = max(1, int(every))
+        self.k = 0
+        self.data = {k: np.zeros((n_rows,) + s) for k, s in FIELDS.items()}
+        self.pbar = pbar
+        self.adcs = None
+        self.t0_ns = None
+
+    def _grow(self):
+        for k, v in self.data.items():
+            self.data[k] = np.concatenate([v, np.zeros_like(v)], axis=0)
+
+    def __call__(self, adcs):
+        self.adcs = adcs
+        self.k += 1
+        if self.pbar is not None:
+            self.pbar.update(1)
+        if (self.k - 1) % self.every:
+            return
+        if self.n >= len(self.data["t_s"]):
+            self._grow()
+        tr = self.sim.truth()
+        if self.t0_ns is None:
+            self.t0_ns = int(tr.t_ns)
+        i = self.n
+        d = self.data
+        d["t_s"][i] = (int(tr.t_ns) - self.t0_ns) / 1e9
+        d["mode"][i] = adcs.mode
+        d["rate_deg_s"][i] = adcs.rate_deg_s
+        d["sigma_att_deg"][i] = adcs.sigma_att_deg
+        d["sigma_bias_deg_s"][i] = adcs.sigma_bias_deg_s
+        d["mem_free"][i] = adcs.mem_free
+        d["est_ready"][i] = 1.0 if adcs.est_ready else 0.0
+        d["in_sun"][i] = 1.0 if adcs.in_sun else 0.0
+        d["sun_valid"][i] = 1.0 if adcs.sun_valid else 0.0
+        d["lit_true"][i] = tr.lit_fraction
+        d["magcal_n"][i] = adcs.magcal.n if adcs.magcal is not None else 0
+        d["q_est"][i] = _arr(adcs.q_est)
+        d["q_true"][i] = tr.q
+        d["bias_est"][i] = _arr(adcs.bias_est)
+        d["bias_true"][i] = tr.gyro_bias_rad_s
+        d["omega_true"][i] = tr.omega_rad_s
+        d["gyro"][i] = _arr(adcs.gyro)
+        d["mag_raw"][i] = _arr(adcs.mag_raw)
+        d["mag_body"][i] = _arr(adcs.mag_body)
+        d["B_body_true"][i] = tr.B_body_uT
+        d["sun_raw"][i] = _arr(adcs.sun_raw)
+        d["sun_body_est"][i] = _arr(adcs.sun_body) if adcs.sun_valid else np.nan
+        d["sun_body_true"][i] = tr.sun_body
+        d["dipole_cmd"][i] = _arr(adcs.dipole)
+        d["dipole_true"][i] = tr.dipole_Am2
+        if adcs.C_est is not None:
+            d["C_est"][i] = _arr(adcs.C_est)
+            d["alpha_est"][i] = _arr(adcs.alpha_est)
+            d["eps_est"][i] = _arr(adcs.eps_est)
+        self.n += 1
+
+    def arrays(self):
+        return {k: v[: self.n].copy() for k, v in self.data.items()}
+
+
+def _arr(a):
+    """ulab-shim array (or list) -> float64 numpy."""
+    try:
+        return np.array([float(a[i]) for i in range(len(a))])
+    except TypeError:
+        return np.asarray(a, float)
+
+
+# ---------------------------------------------------------------- runner
+
+def load_code_module():
+    """firmware/code.py as a module (its __main__ guard keeps it from running)."""
+    spec = importlib.util.spec_from_file_location("adcs_code_py", CODE_PY)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, config=None, config_path=None,
+                sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0):
+    """Fly the flight software on the twin.
+
+    scenario: sim scenario name or path; seed: int; duration_s: mission length
+    (default ``orbits`` orbital periods); config: dict of flight-config
+    overrides (validated by adcs.config; bad keys reported in the summary),
+    config_path: a config file to load instead; sim_overrides: dotted scenario
+    overrides; progress: tqdm bar; log: callable for the flight REPL output
+    (default: collected, not printed).  Returns a dict with 'summary' (JSON-able)
+    and 'arrays' (numpy).
+    """
+    shimpath.activate()
+    from sim import Simulator, load_scenario
+    from boards.twin import heap
+    from boards.twin.adcs_board import Board, MissionComplete
+    from adcs import config as fconfig
+
+    sc = load_scenario(scenario, sim_overrides) if sim_overrides else load_scenario(scenario)
+    sim = Simulator(sc, seed=int(seed))
+    if duration_s is None:
+        duration_s = orbits * sim.orbit_period_s
+    duration_s = float(duration_s)
+    if config_path:
+        cfg = fconfig.load(config_path)
+        if config:
+            cfg.update(config)
+    else:
+        cfg = fconfig.Config(config or {})
+    board = Board(sim, duration_s=duration_s)
+    n_cycles = int(duration_s * 1000 / cfg.cycle_ms) + 2
+    pbar = None
+    if progress:
+        from tqdm import tqdm
+        pbar = tqdm(total=n_cycles, unit="cyc", desc="mission", mininterval=0.5)
+    rec = Recorder(sim, n_cycles // max(1, record_every) + 2, pbar=pbar, every=record_every)
+    board.on_cycle = rec
+    lines = []
+    printer = log if log is not None else lines.append
+    code = load_code_module()
+    wall0 = time.perf_counter()
+    heap.reset_peak()
+    ended = "duration"
+    with heap.measure() as hm:
+        try:
+            code.main(board=board, cfg=cfg, log=printer)
+            ended = "returned"
+        except MissionComplete:
+            ended = "duration"
+    wall = time.perf_counter() - wall0
+    if pbar is not None:
+        pbar.close()
+    adcs = rec.adcs
+    arrays = rec.arrays()
+    summary = summarize(arrays, adcs, sim, cfg)
+    summary.update({
+        "scenario": sc["meta"]["name"], "seed": int(seed), "duration_s": duration_s,
+        "orbit_period_s": float(sim.orbit_period_s), "cycle_ms": int(cfg.cycle_ms),
+        "settle_ms": int(cfg.settle_ms), "cycles": int(adcs.cycle) if adcs else 0, "ended": ended,
+        "wall_s": wall, "heap_peak_bytes": int(hm.peak_bytes), "heap_live_bytes": int(hm.live_bytes),
+        "heap_device_bytes": int(heap.HEAP_BYTES), "config_errors": list(cfg.errors),
+        "config": cfg.as_dict(),
+    })
+    result = {"summary": summary, "arrays": arrays, "adcs": adcs, "log": lines}
+    if out_dir:
+        os.makedirs(out_dir, exist_ok=True)
+        np.savez_compressed(os.path.join(out_dir, "mission.npz"), **arrays)
+        with open(os.path.join(out_dir, "summary.json"), "w") as f:
+            json.dump(summary, f, indent=2, default=_json_default)
+        with open(os.path.join(out_dir, "flight_log.txt"), "w") as f:
+            f.write("\n".join(str(x) for x in lines) + "\n")
+    return result
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+# ---------------------------------------------------------------- metrics
+
+MODE_NAMES = ("BOOT", "DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING", "SAFE")
+
+
+def _mean(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.mean(x)) if len(x) else None
+
+
+def summarize(a, adcs, sim, cfg):
+    s = {}
+    t = a["t_s"]
+    mode = a["mode"].astype(int)
+    # phase timeline from the flight's own transition log
+    tl = []
+    if adcs is not None:
+        t0 = adcs.timeline[0][0] if adcs.timeline else adcs.t_boot_ns
+        for tn, m in adcs.timeline:
+            tl.append({"t_s": (tn - adcs.t_boot_ns) / 1e9, "mode": MODE_NAMES[m]})
+        s["events"] = [{"t_s": (e[0] - adcs.t_boot_ns) / 1e9, "text": e[2]} for e in adcs.events]
+        s["faults"] = adcs.faults
+        s["mem_errors"] = adcs.mem_errors
+        s["read_errors"] = adcs.read_errors
+        s["final_mode"] = adcs.mode_name
+        _ = t0
+    s["timeline"] = tl
+    # rates
+    wt = np.degrees(np.linalg.norm(a["omega_true"], axis=1)) if len(t) else np.array([])
+    s["rate_true_deg_s_initial"] = float(wt[0]) if len(wt) else None
+    s["rate_true_deg_s_final"] = float(wt[-1]) if len(wt) else None
+    det = mode == 1
+    if det.any():
+        s["rate_true_deg_s_end_detumble"] = float(wt[np.nonzero(det)[0][-1]])
+    # attitude
+    ready = a["est_ready"] > 0.5
+    if ready.any():
+        err = q_err_deg(a["q_est"], a["q_true"])
+        idx = np.nonzero(ready)[0]
+        s["att_err_deg_final"] = float(np.mean(err[idx[-10:]]))
+        s["att_err_deg_first"] = float(err[idx[0]])
+        for name, num in (("DIODE_CAL", 3), ("FINE_DETUMBLE", 4), ("MEKF", 5), ("POINTING", 6)):
+            m = ready & (mode == num)
+            if m.any():
+                e = err[m]
+                s["att_err_deg_%s" % name] = {"mean": float(np.mean(e)), "median": float(np.median(e)),
+                                               "last": float(e[-1]), "n": int(m.sum())}
+        be = np.degrees(np.linalg.norm(a["bias_est"] - a["bias_true"], axis=1))
+        s["bias_err_deg_s_final"] = float(be[idx[-1]])
+    s["bias_true_deg_s"] = float(np.degrees(np.linalg.norm(a["bias_true"][0]))) if len(t) else None
+    # magnetometer: field-vector error over the MAG_CAL window (thesis metric)
+    tr = sim.truth()
+    mc = mode == 2
+    if mc.any():
+        raw = a["mag_raw"][mc]
+        Bt = a["B_body_true"][mc]
+        s["field_err_deg_initial"] = _mean(vec_angle_deg(raw, Bt))
+        if adcs is not None and adcs.magcal is not None and adcs.magcal.calibrated:
+            Ti = np.array([[float(adcs.magcal.T_inv[i, j]) for j in range(3)] for i in range(3)])
+            bb = np.array([float(adcs.magcal.bias[i]) for i in range(3)])
+            corr = (raw - bb) @ Ti.T
+            s["field_err_deg_final"] = _mean(vec_angle_deg(corr, Bt))
+    if adcs is not None and adcs.magcal is not None and adcs.magcal.result is not None:
+        r = adcs.magcal.result
+        p = np.array([float(r.params[i]) for i in range(9)])
+        tp = np.asarray(tr.mag_params, float)
+        tb = np.asarray(tr.mag_bias_uT, float)
+        s["magcal"] = {
+            "converged": bool(r.converged), "reason": r.reason, "n_samples": int(r.n_samples),
+            "tries": adcs.magcal_tries, "residual_rms_uT": float(r.residual_rms_uT),
+            "scale_err": (p[0:3] - tp[0:3]).tolist(), "angle_err_deg": np.degrees(p[3:6] - tp[3:6]).tolist(),
+            "bias_err_uT": (p[6:9] - tb).tolist(),
+            "scale_err_max": float(np.max(np.abs(p[0:3] - tp[0:3]))),
+            "angle_err_deg_max": float(np.degrees(np.max(np.abs(p[3:6] - tp[3:6])))),
+            "bias_err_uT_max": float(np.max(np.abs(p[6:9] - tb))),
+        }
+    # magnetometer as flown: calibrated reading vs truth whenever calibrated
+    post = mode >= 3
+    if post.any():
+        s["field_err_deg_flight_after_cal"] = _mean(vec_angle_deg(a["mag_body"][post], a["B_body_true"][post]))
+    # sun vector: thesis metric (LS diode vector, nominal vs final params), lit samples
+    lit = (a["lit_true"] > 0.5) & (np.linalg.norm(a["sun_raw"], axis=1) > 0.1)
+    if lit.any():
+        I = a["sun_raw"][lit]
+        st = a["sun_body_true"][lit]
+        s_nom = ls_sun_vectors(I, np.ones(6), diode_normals(NOMINAL_ALPHA, NOMINAL_EPS))
+        s["sun_err_deg_initial"] = _mean(vec_angle_deg(s_nom, st))
+        if len(a["C_est"]) and np.any(a["C_est"][-1] != 0):
+            s_fin = ls_sun_vectors(I, a["C_est"][-1], diode_normals(a["alpha_est"][-1], a["eps_est"][-1]))
+            s["sun_err_deg_final"] = _mean(vec_angle_deg(s_fin, st))
+        sv = a["sun_valid"][lit] > 0.5
+        if sv.any():
+            s["sun_err_deg_flight"] = _mean(vec_angle_deg(a["sun_body_est"][lit][sv], st[sv]))
+    if len(a["C_est"]) and np.any(a["C_est"][-1] != 0):
+        s["diode"] = {
+            "C_err_max": float(np.max(np.abs(a["C_est"][-1] - tr.diode_C))),
+            "C_err_mean": float(np.mean(np.abs(a["C_est"][-1] - tr.diode_C))),
+            "C_err_initial_mean": float(np.mean(np.abs(1.0 - tr.diode_C))),
+            "angle_err_deg_mean": float(np.degrees(np.mean(np.abs(np.concatenate(
+                [a["alpha_est"][-1] - tr.diode_alpha, a["eps_est"][-1] - tr.diode_eps]))))),
+            "angle_err_deg_initial_mean": float(np.degrees(np.mean(np.abs(np.concatenate(
+                [NOMINAL_ALPHA - tr.diode_alpha, NOMINAL_EPS - tr.diode_eps]))))),
+        }
+    s["mem_free_min"] = float(np.min(a["mem_free"])) if len(t) else None
+    return s
