@@ -34,6 +34,8 @@ _M_DEN = 360000 * frames.NS_PER_CENTURY
 
 def sun_eci(t_ns, out):
     """out[0:3] = unit Earth->Sun vector in ECI (EME2000); returns the distance in km."""
+    if not isinstance(t_ns, int):
+        raise TypeError("t_ns must be an int (UTC ns since J2000), got %r" % (t_ns,))
     tt_ns = t_ns + frames.tt_minus_utc_ns(t_ns) - 64184000000     # TT since J2000.0 TT
     t = tt_ns / frames.NS_PER_CENTURY                               # slow terms only
     m_turn = frames._turns(tt_ns, 35999049, _M_DEN) + 357.5256 / 360.0
