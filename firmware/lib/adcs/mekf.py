@@ -294,18 +294,14 @@ class MEKF:
         mm = max(3, self.N)
         self._kf = None                   # drop the old workspace before the new one
         self._kf = sqrkf.SqrtKF(n, mm)    # preallocated QR / gain workspace
-        self._Fb = np.eye(n)              # spare factor: results land here, then swap
-        self._A = np.eye(n)               # normalised dynamics Jacobian (Eq. 5.12/5.33)
+        # spare factor: update results land here and are swapped in when accepted;
+        # predict uses it as the buffer of its dynamics Jacobian A (Eq. 5.12/5.33)
+        self._Fb = np.eye(n)
         self._sw = np.zeros(n)            # sqrt(W) diagonal for this dt
         self._dx = np.zeros(n)
-        self._H = np.zeros((mm, n))       # physical Jacobian rows
-        self._Hn = np.zeros((mm, n))      # normalised Jacobian rows
-        # exact-length innovation / noise vectors per block size m (SqrtKF checks shapes)
-        self._zb = [None]
-        self._svb = [None]
-        for m in range(1, mm + 1):
-            self._zb.append(np.zeros(m))
-            self._svb.append(np.zeros(m))
+        self._H = np.zeros((mm, n))       # Jacobian rows (physical, then normalised in place)
+        self._z = np.zeros(mm)            # innovation (normalised)
+        self._sv = np.zeros(mm)           # sqrt(V) diagonal (normalised)
         if reset != "none":
             self.reset_covariance(reset)
 
@@ -510,26 +506,43 @@ class MEKF:
         PhiT = quat.Q(dq, self._PhiT)                 # exp([w]x dt) = Phi^T
         ok = True
         try:
-            Fn = self._predict_factor(PhiT, dt)
+            self._predict_factor(PhiT, dt)
         except (ValueError, ZeroDivisionError):
             self.rejected["linalg"] += 1
             ok = False
         except MemoryError:
             self.rejected["memory"] += 1
             ok = False
-        if ok:
-            self._Fb = self.F
-            self.F = Fn
+        if not ok:
+            self._check_factor()
         for i in range(4):
             self.q[i] = qc[i]
         self.n_predict += 1
         return ok
 
+    def _check_factor(self):
+        # After a failed in-place predict: keep F if it is still a valid factor
+        # (the normal case: the failure happened before F was written), else
+        # fall back to the initial covariance (never keep a broken factor).
+        F = self.F
+        good = _finite(np.sum(F))
+        if good:
+            for i in range(self.n):
+                if not (F[i, i] > 0.0):
+                    good = False
+                    break
+        if not good:
+            self.reset_covariance("all")
+            self.rejected["nonfinite_result"] += 1
+
     def _predict_factor(self, PhiT, dt):
         # F- = qr_r([F A^T; sqrt(W)]) (Algorithm 1 line 5) in normalised units, into
         # the spare buffer; raises on failure (self.F untouched).
         n = self.n
-        A = self._A
+        A = self._Fb
+        A[:, :] = 0.0
+        for i in range(n):
+            A[i, i] = 1.0
         c = -dt * self.D[3] / self.D[0]          # -dt I of Eq. 5.12 in normalised units
         for i in range(3):
             for j in range(3):
@@ -540,10 +553,8 @@ class MEKF:
         wd = self._wd
         for i in range(n):
             sw[i] = wd[i] * rdt                  # sqrt(W): density * sqrt(dt)
-        Fn = self._kf.predict(self.F, A, sw, out=self._Fb)
-        if not _finite(np.sum(Fn)):
-            raise ValueError("non-finite factor")
-        return Fn
+        # in place: SqrtKF.predict reads F and A first and writes F only at the end
+        self._kf.predict(self.F, A, sw, out=self.F)
 
     # ------------------------------------------------------ measurement models
     def _mag_rows(self, mag_uT, B_eci_uT):
@@ -803,20 +814,20 @@ class MEKF:
         n = self.n
         D = self.D
         H = self._H
-        Hn = self._Hn
-        z = self._zb[m]
-        sv = self._svb[m]
+        z = self._z[0:m]
+        sv = self._sv[0:m]
+        Dn = D[0:n]
         for r in range(m):
             k = 1.0 / self._scale[r]
             z[r] = (self._y[r] - self._h[r]) * k
             sv[r] = self._sig[r] * k
-            Hn[r, :] = H[r, :] * D[0:n]
-            Hn[r, :] *= k
+            H[r, :] *= Dn
+            H[r, :] *= k
         if not _finite_vec(z, m):
             self.rejected["nonfinite_result"] += 1
             return 0
         kf = self._kf
-        dx, Fn = kf.update(self.F, Hn[0:m, :], sv, z, dx=self._dx, out=self._Fb)
+        dx, Fn = kf.update(self.F, H[0:m, :], sv, z, dx=self._dx, out=self._Fb)
         chi2 = kf.nis
         if not _finite(chi2):
             self.rejected["nonfinite_result"] += 1
