@@ -37,6 +37,7 @@ _peak = 0                # high-water mark of _live since reset_peak()
 _seq = 0                 # allocation sequence number
 _active = []             # open Measurement objects, outermost first
 _largest = 0             # largest single allocation since reset_peak()
+_limit = None            # optional device-heap limit (bytes of live arrays), see set_limit()
 
 
 def block_round(nbytes):
@@ -57,6 +58,9 @@ def array_cost(itemsize, size, view=False):
 def charge(nbytes):
     """Charge ``nbytes`` (already rounded); returns a token for :func:`free`."""
     global _live, _peak, _seq, _largest
+    if _limit is not None and _live + nbytes > _limit:
+        raise MemoryError("memory allocation failed, allocating %d bytes (twin heap limit %d B, %d B live)"
+                          % (nbytes, _limit, _live))
     _seq += 1
     _live += nbytes
     if _live > _peak:
@@ -84,6 +88,14 @@ def free(token, nbytes):
 def transient(nbytes):
     """An allocation that becomes garbage at once (counts toward peaks only)."""
     free(charge(nbytes), nbytes)
+
+
+def set_limit(nbytes):
+    """Make array allocations raise MemoryError once live array bytes would exceed ``nbytes``
+    (None: no limit).  Returns the previous limit.  Only shim arrays count, not Python objects."""
+    global _limit
+    old, _limit = _limit, (None if nbytes is None else int(nbytes))
+    return old
 
 
 def live_bytes():

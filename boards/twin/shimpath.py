@@ -35,3 +35,138 @@ def install_gc():
     if getattr(gc, "mem_free", None) is not heap.mem_free:
         gc.mem_free = heap.mem_free
         gc.mem_alloc = heap.mem_alloc
+
+
+# --------------------------------------------------------------------------------------
+# The twin's clock.  CircuitPython's time functions are derived from the SAMD51 RTC
+# (16384 counts/s, 1/1024-s ticks): monotonic_ns() has ~61 µs granularity, monotonic()
+# is a 30-bit float of whole milliseconds (resolution degrades with uptime), and
+# supervisor.ticks_ms() wraps at 2**29.  Flight code calls time.monotonic_ns() etc.;
+# the real CPython ``time`` module is patched only inside ``patched_time()`` (used by
+# ``python -m boards.twin.run`` and by tests/twins that want it), never globally.
+
+import contextlib  # noqa: E402
+import time as _time  # noqa: E402
+
+RTC_HZ = 16384                  # monotonic_ns granularity 1e9/16384 ns ≈ 61.04 µs
+TICK_HZ = 1024                  # supervisor tick
+TICKS_PERIOD = 1 << 29          # supervisor.ticks_ms() wraps here
+TICKS_OFFSET = TICKS_PERIOD - 65536   # first wrap ~65.5 s after power-on
+J2000_UNIX_S = 946728000        # 2000-01-01T12:00:00 UTC
+_real_monotonic_ns = _time.monotonic_ns
+_real_sleep = _time.sleep
+
+
+class Clock:
+    """Time since power-on as the board sees it.
+
+    ``simulated=True`` (default): time stands still until :meth:`advance`/:meth:`set`
+    or a flight-code ``time.sleep`` (which advances it, and calls ``on_sleep``).
+    ``simulated=False``: real elapsed time (``time.monotonic_ns`` of the host).
+    """
+
+    def __init__(self, simulated=True, start_ns=0, rtc_unix_s=J2000_UNIX_S):
+        self.simulated = bool(simulated)
+        self._t = int(start_ns)
+        self._real0 = _real_monotonic_ns() - int(start_ns)
+        self.rtc_unix_s = int(rtc_unix_s)    # RTC reading (Unix s) at power-on
+        self.on_sleep = None                 # callable(t_from_ns, t_to_ns) for the twin
+
+    # exact time (not what the board reports)
+    def now_ns(self):
+        if self.simulated:
+            return self._t
+        return _real_monotonic_ns() - self._real0
+
+    def advance(self, dt_ns):
+        if not self.simulated:
+            raise RuntimeError("cannot advance a real-time clock")
+        dt_ns = int(dt_ns)
+        if dt_ns < 0:
+            raise ValueError("clock cannot run backwards (dt_ns=%d)" % dt_ns)
+        self._t += dt_ns
+        _check_watchdog()
+
+    def set(self, t_ns):
+        if int(t_ns) < self.now_ns():
+            raise ValueError("clock cannot run backwards")
+        self.advance(int(t_ns) - self._t)
+
+    # what CircuitPython reports
+    def monotonic_ns(self):
+        t = self.now_ns()
+        return (t * RTC_HZ // 1_000_000_000) * 1_000_000_000 // RTC_HZ
+
+    def ticks_ms64(self):
+        return (self.now_ns() * TICK_HZ // 1_000_000_000) * 1000 // TICK_HZ
+
+    def monotonic(self):
+        return float30(self.ticks_ms64() / 1000.0)
+
+    def ticks_ms(self):
+        return (self.ticks_ms64() + TICKS_OFFSET) % TICKS_PERIOD
+
+    def time(self):
+        """time.time() on CircuitPython: an int of RTC seconds."""
+        return self.rtc_unix_s + self.now_ns() // 1_000_000_000
+
+    def sleep(self, seconds):
+        if seconds < 0:
+            raise ValueError("sleep length must be non-negative")
+        if not self.simulated:
+            _real_sleep(seconds)
+            _check_watchdog()
+            return
+        t0 = self._t
+        self.advance(int(round(seconds * 1e9)))
+        if self.on_sleep is not None:
+            self.on_sleep(t0, self._t)
+
+
+def float30(x):
+    """A Python float as CircuitPython's REPR_C 30-bit float (float32, low 2 bits cleared)."""
+    import struct
+    (u,) = struct.unpack("<I", struct.pack("<f", x))
+    if (u & 0x7F800000) != 0x7F800000:
+        u &= 0xFFFFFFFC
+    return struct.unpack("<f", struct.pack("<I", u))[0]
+
+
+clock = Clock()
+
+
+def set_clock(new_clock):
+    """Replace the process-wide twin clock (returns the old one)."""
+    global clock
+    old, clock = clock, new_clock
+    return old
+
+
+def _check_watchdog():
+    wd = sys.modules.get("microcontroller")
+    if wd is not None and hasattr(wd, "watchdog"):
+        wd.watchdog._check()
+
+
+@contextlib.contextmanager
+def patched_time(clk=None):
+    """Within the block, ``time.monotonic_ns/monotonic/sleep/time`` follow the twin clock.
+
+    The real module object is patched and restored afterwards (process-wide while the
+    block runs).  ``time.perf_counter`` etc. are left alone.
+    """
+    global clock
+    old_clock = clock
+    if clk is not None:
+        clock = clk
+    saved = {n: getattr(_time, n) for n in ("monotonic_ns", "monotonic", "sleep", "time")}
+    _time.monotonic_ns = lambda: clock.monotonic_ns()
+    _time.monotonic = lambda: clock.monotonic()
+    _time.sleep = lambda s: clock.sleep(s)
+    _time.time = lambda: clock.time()
+    try:
+        yield clock
+    finally:
+        for n, f in saved.items():
+            setattr(_time, n, f)
+        clock = old_clock

@@ -287,6 +287,7 @@ class ndarray:
         r = self._a[k]
         if isinstance(r, _np.ndarray) and r.ndim > 0:
             return ndarray._wrap(r, self._code, view=True, base=self)
+        _heap.transient(_heap.HEADER_BYTES)   # ulab builds a view, then reads the item
         return _scalar_out(r, self._code)
 
     def __setitem__(self, key, value):
@@ -372,7 +373,7 @@ class ndarray:
 
     def __invert__(self):
         if self._code == FLOAT:
-            raise TypeError("'~' is not supported for float arrays in ulab")
+            raise ValueError("operation is not supported for given type ('~' on a float array)")
         if self._code == BOOL:
             return ndarray._wrap(~self._a, BOOL)
         return ndarray._wrap(~self._a, self._code)

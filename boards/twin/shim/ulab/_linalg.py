@@ -53,7 +53,6 @@ def qr(A, mode="reduced"):
     W = _np.zeros((m, n + m), dtype=_np.float32)
     W[:, :n] = Ro._a
     W[:, n:] = _np.eye(m, dtype=_np.float32)
-    G = _np.empty((2, 2), dtype=_np.float32)
     absf = abs
     for j in range(n):
         col = W[:, j]
@@ -65,7 +64,7 @@ def qr(A, mode="reduced"):
                 s = _f32(0.0)
             elif absf(rim) < EPS:
                 c = _f32(0.0)
-                s = ONE if rij >= 0 else -ONE
+                s = -ONE if rij >= 0 else ONE
             elif absf(rim) > absf(rij):
                 t = rij / rim
                 u = _np.sqrt(ONE + t * t)
@@ -80,10 +79,6 @@ def qr(A, mode="reduced"):
                 # rotation [[1, 0], [0, -1]]: row i just changes sign
                 W[i] = -W[i]
                 continue
-            G[0, 0] = c
-            G[0, 1] = s
-            G[1, 0] = s
-            G[1, 1] = -c
             r1 = W[i - 1]
             r2 = W[i]
             a = c * r1 + s * r2
@@ -124,16 +119,12 @@ def _invert(data):
                 m1 += 1
             if m1 >= N:
                 return None
-        col = data[:, m].copy()
-        rows = _np.nonzero(_np.abs(col) > EPS)[0]
-        rows = rows[rows != m]
-        if rows.size:
-            ratio = (col[rows] / data[m, m]).astype(_np.float32)
-            data[rows] -= ratio[:, None] * data[m][None, :]
-            unit[rows] -= ratio[:, None] * unit[m][None, :]
-        val = ONE / data[m, m]
-        data[m] *= val
-        unit[m] *= val
+        rows = _np.arange(N) != m
+        ratio = (data[rows, m] / data[m, m]).astype(_np.float32)
+        data[rows] -= ratio[:, None] * data[m][None, :]
+        unit[rows] -= ratio[:, None] * unit[m][None, :]
+    d = _np.diagonal(data).copy()
+    unit /= d[:, None]
     return unit
 
 
@@ -285,13 +276,25 @@ def norm(x, axis=None, **kwargs):
         a = _nested(x).astype(_np.float32)
     else:
         raise TypeError("norm: argument must be an ndarray or an iterable")
+    # ulab's running mean: dot += (v*v - dot) / count; result sqrt(dot * n), all in float32
     if axis is None:
-        sq = (a * a).ravel()
-        return s30(_np.sqrt(_np.cumsum(sq, dtype=_np.float32)[-1]) if sq.size else 0.0)
+        v = a.ravel()
+        dot = _f32(0.0)
+        with _np.errstate(all="ignore"):
+            for k in range(v.size):
+                x = v[k]
+                dot = dot + (x * x - dot) / _f32(k + 1)
+            return s30(_np.sqrt(dot * _f32(v.size)))
     if not isinstance(axis, int) or not -a.ndim <= axis < a.ndim:
         raise ValueError("wrong axis index")
-    r = _np.take(_np.cumsum(a * a, axis=axis, dtype=_np.float32), -1, axis=axis)
-    return _W(_np.ascontiguousarray(_np.sqrt(r)).astype(_np.float32), FLOAT)
+    a = _np.moveaxis(a, axis, 0)
+    dot = _np.zeros(a.shape[1:], dtype=_np.float32)
+    with _np.errstate(all="ignore"):
+        for k in range(a.shape[0]):
+            x = a[k]
+            dot = dot + (x * x - dot) / _f32(k + 1)
+        r = _np.sqrt(dot * _f32(a.shape[0]))
+    return _W(_np.ascontiguousarray(r).astype(_np.float32), FLOAT)
 
 
 # --- scipy.linalg ------------------------------------------------------------------

@@ -1,0 +1,65 @@
+"""Run a flight-style script on the desktop twin, as ``micropython file.py`` would on a board.
+
+    python -m boards.twin.run [--clock real|sim] [--heap-limit BYTES] [--heap-report] script.py [args...]
+    make twin-run FILE=script.py
+
+The strict shim (``boards/twin/shim``: ulab, board, busio, digitalio, microcontroller,
+supervisor, storage, micropython, watchdog, nvm, adafruit_bus_device) and
+``firmware/lib`` are put at the front of ``sys.path``; ``gc.mem_free()``/``gc.mem_alloc()``
+report from the heap accountant; ``time.monotonic_ns/monotonic/sleep/time`` follow the
+twin clock (real time by default, ``--clock sim`` for simulated time where ``sleep``
+returns at once).  ``microcontroller.reset()``, an expired watchdog and
+``supervisor.reload()`` end the script with exit status 3 ("the board would restart").
+"""
+
+import argparse
+import os
+import runpy
+import sys
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m boards.twin.run", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--clock", choices=("real", "sim"), default="real",
+                    help="real elapsed time (default) or simulated time (sleep returns at once)")
+    ap.add_argument("--heap-limit", type=int, default=None, metavar="BYTES",
+                    help="raise MemoryError when live ulab array bytes would exceed BYTES")
+    ap.add_argument("--heap-report", action="store_true",
+                    help="print the peak/live device bytes of ulab arrays to stderr at the end")
+    ap.add_argument("script")
+    ap.add_argument("args", nargs=argparse.REMAINDER)
+    ns = ap.parse_args(argv)
+    if not os.path.isfile(ns.script):
+        ap.error("no such script: %s" % ns.script)
+
+    from boards.twin import shimpath, heap
+    shimpath.activate()
+    script_dir = os.path.dirname(os.path.abspath(ns.script))
+    if script_dir not in sys.path:
+        sys.path.insert(2, script_dir)        # after shim and firmware/lib, like the script's own folder
+    sys.argv = [ns.script] + list(ns.args)
+    if ns.heap_limit is not None:
+        heap.set_limit(ns.heap_limit)
+    clk = shimpath.Clock(simulated=(ns.clock == "sim"))
+    status = 0
+    with heap.measure() as m:
+        with shimpath.patched_time(clk):
+            try:
+                runpy.run_path(ns.script, run_name="__main__")
+            except SystemExit as e:
+                name = type(e).__name__
+                if name in ("TwinReset", "TwinReload"):
+                    print("[twin] %s: %s — the board would restart here" % (name, e), file=sys.stderr)
+                    status = 3
+                else:
+                    status = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+                    if e.code is not None and not isinstance(e.code, int):
+                        print(e.code, file=sys.stderr)
+    if ns.heap_report:
+        print("[twin] ulab arrays: peak %d B, live at exit %d B, largest single %d B (device heap %d B)"
+              % (m.peak_bytes, m.live_bytes, m.largest_bytes, heap.HEAP_BYTES), file=sys.stderr)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

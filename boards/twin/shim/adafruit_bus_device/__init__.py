@@ -1,0 +1,1 @@
+"""adafruit_bus_device (built into the pycubed_v05 CircuitPython build) stand-in."""

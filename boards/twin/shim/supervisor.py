@@ -1,0 +1,65 @@
+"""CircuitPython ``supervisor`` stand-in driven by the twin clock (boards.twin.shimpath.clock)."""
+
+from boards.twin import shimpath as _sp
+
+
+class TwinReload(SystemExit):
+    """supervisor.reload() was called (the board would restart code.py)."""
+
+
+class RunReason:
+    STARTUP = "STARTUP"
+    AUTO_RELOAD = "AUTO_RELOAD"
+    SUPERVISOR_RELOAD = "SUPERVISOR_RELOAD"
+    REPL_RELOAD = "REPL_RELOAD"
+
+
+class SafeModeReason:
+    NONE = "NONE"
+    BROWNOUT = "BROWNOUT"
+    HARD_FAULT = "HARD_FAULT"
+    WATCHDOG = "WATCHDOG"
+    USER = "USER"
+
+
+class Runtime:
+    def __init__(self):
+        self.usb_connected = False
+        self.serial_connected = False
+        self.serial_bytes_available = 0
+        self.run_reason = RunReason.STARTUP
+        self.safe_mode_reason = SafeModeReason.NONE
+        self.autoreload = True
+        self.ble_workflow = False
+        self.rgb_status_brightness = 255
+
+
+runtime = Runtime()
+_next_code = None
+
+
+def ticks_ms():
+    """Milliseconds since power-on plus an offset, wrapping at 2**29 (first wrap ~65 s)."""
+    return _sp.clock.ticks_ms()
+
+
+def reload():
+    raise TwinReload("supervisor.reload()")
+
+
+def set_next_code_file(filename, *, reload_on_success=False, reload_on_error=False, sticky_on_success=False,
+                       sticky_on_error=False, sticky_on_reload=False):
+    global _next_code
+    _next_code = filename
+
+
+def get_previous_traceback():
+    return None
+
+
+def get_setting(key, default=None):
+    return default
+
+
+def disable_ble_workflow():
+    runtime.ble_workflow = False
