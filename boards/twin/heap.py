@@ -5,9 +5,11 @@ PyCubed (CircuitPython, REPR_C, 16-byte GC blocks):
 
 * dense array: header 48 B + data ``itemsize * size`` rounded up to 16 B;
 * view / slice / ``.T``: header 48 B only;
-* transients (the scalar operand of ``a * 0.5`` wrapped as a 1-element array,
-  the 16-B strides vector of a new dense array, ``inv``'s work matrix, ...)
-  are charged and freed at once, so they only move the peak.
+* transients -- allocations that are garbage at once on the device: the scalar
+  operand of ``a * 0.5`` wrapped as a 1-element array (64 B), the 16-B strides
+  vector of every new dense array, the 48-B view ulab builds to read ``a[i]``,
+  ``inv``'s work matrix.  They raise ``peak_bytes`` momentarily and are summed in
+  ``transient_bytes`` (GC pressure), but are not in ``array_peak_bytes``.
 
 Frees are tracked when the Python object dies (CPython reference counting),
 i.e. as if the device's garbage collector ran immediately.  Garbage that
@@ -22,10 +24,14 @@ Usage::
         ...                      # flight code
     m.peak_bytes, m.live_bytes   # bytes of arrays created inside the block
 
-``peak_bytes`` is the largest total of bytes charged inside the block and
-still alive at any instant; ``live_bytes`` is what is still alive (at exit, or
-now if read inside the block).  Arrays that existed before the block are not
-counted.  Blocks nest.
+``peak_bytes``: the largest total, at any instant, of bytes of arrays created
+inside the block and still alive, plus the transient being made at that instant.
+``array_peak_bytes``: the same without transients (ndarray objects only).
+``live_bytes``: bytes of arrays created inside the block still alive (at exit, or
+now if read inside the block).  ``transient_bytes``: total of transients.
+``largest_bytes``: the largest single allocation.  Arrays that existed before the
+block are not counted.  Blocks nest.  ``heap.set_limit(n)`` makes allocations
+raise ``MemoryError`` beyond ``n`` live bytes.
 """
 
 HEAP_BYTES = 157376      # gc.mem_free() of a fresh 192 KB SAMD51 (ulab-on-circuitpython.md §6.2)
@@ -37,6 +43,7 @@ _peak = 0                # high-water mark of _live since reset_peak()
 _seq = 0                 # allocation sequence number
 _active = []             # open Measurement objects, outermost first
 _largest = 0             # largest single allocation since reset_peak()
+_transient = 0           # total bytes of transient (immediately garbage) allocations
 _limit = None            # optional device-heap limit (bytes of live arrays), see set_limit()
 
 
@@ -71,6 +78,8 @@ def charge(nbytes):
         m._live += nbytes
         if m._live > m._peak:
             m._peak = m._live
+        if m._live > m._apeak:
+            m._apeak = m._live
         if nbytes > m._largest:
             m._largest = nbytes
     return _seq
@@ -86,8 +95,20 @@ def free(token, nbytes):
 
 
 def transient(nbytes):
-    """An allocation that becomes garbage at once (counts toward peaks only)."""
-    free(charge(nbytes), nbytes)
+    """An allocation that becomes garbage at once: it raises ``peak_bytes`` (momentarily
+    live on top of everything else) and adds to ``transient_bytes``, but not to
+    ``array_peak_bytes``/``live_bytes``."""
+    global _peak, _transient
+    if _limit is not None and _live + nbytes > _limit:
+        raise MemoryError("memory allocation failed, allocating %d bytes (twin heap limit %d B, %d B live)"
+                          % (nbytes, _limit, _live))
+    _transient += nbytes
+    if _live + nbytes > _peak:
+        _peak = _live + nbytes
+    for m in _active:
+        m._transient += nbytes
+        if m._live + nbytes > m._peak:
+            m._peak = m._live + nbytes
 
 
 def set_limit(nbytes):
@@ -131,6 +152,8 @@ class Measurement:
         self._start_seq = _seq
         self._live = 0
         self._peak = 0
+        self._apeak = 0
+        self._transient = 0
         self._largest = 0
         self._open = True
 
@@ -141,6 +164,16 @@ class Measurement:
     @property
     def peak_bytes(self):
         return self._peak
+
+    @property
+    def array_peak_bytes(self):
+        """Peak of live ndarray objects only (transients excluded)."""
+        return self._apeak
+
+    @property
+    def transient_bytes(self):
+        """Total bytes of transient allocations (garbage on the device until gc.collect())."""
+        return self._transient
 
     @property
     def largest_bytes(self):
@@ -157,8 +190,8 @@ class Measurement:
         return False
 
     def __repr__(self):
-        return "<heap.Measurement peak=%d B live=%d B largest=%d B>" % (
-            self._peak, self._live, self._largest)
+        return "<heap.Measurement peak=%d B (arrays %d B) live=%d B largest=%d B transient=%d B>" % (
+            self._peak, self._apeak, self._live, self._largest, self._transient)
 
 
 def measure():
