@@ -3,6 +3,8 @@
     from adcs.albedo import Albedo
     alb = Albedo(reflectivity=0.356, enabled=True)       # rings x azimuths = 6 x 12 view directions
     alb.diode_albedo(normals, nadir, sun, r_km, out)     # out[0:n] = albedo irradiance / AM0 per diode
+    alb = Albedo(zonal=True)                             # latitude-band reflectivity (TOMS zonal means)
+    alb.diode_albedo(normals, nadir, sun, r_km, out, pole)   # pole = Earth's spin axis in the same frame
 
 ``normals`` (n x 3 unit diode normals), ``nadir`` (unit satellite->Earth-centre
 vector) and ``sun`` (unit Sun direction) must be in ONE common frame (body
@@ -11,8 +13,11 @@ the geocentric radius.  This is the physically consistent form of the thesis's
 albedo term E_a,j (thesis section 2.2, Eq. 2.x; Bhanderi 2005), fixing the
 reference code's frame defects (thesis-reference-code.md section 7.1).
 
-Model: the Earth is a uniform Lambertian sphere (radius 6371 km, reflectivity
-rho; the default 0.356 is the area mean of the TOMS 2005 mean grid).  A
+Model: the Earth is a Lambertian sphere (radius 6371 km) of uniform reflectivity
+rho (default 0.356, the area mean of the TOMS 2005 mean grid), or, with
+``zonal=True`` and the pole direction given, of reflectivity interpolated in
+sin(latitude) from 18 zonal means of that grid (halves the error against the
+full TOMS map; the ECI pole stands in for the ECEF pole, 0.15 deg apart).  A
 Lambertian surface lit at incidence cos(i) has radiance rho E_sun cos(i) / pi in
 every direction, so a diode of normal n receives
     E_a / E_AM0 = (rho / pi) * Integral over the Earth disk of max(0, s.p) max(0, n.g) dOmega
@@ -32,11 +37,15 @@ from ulab import numpy as np
 
 R_EARTH_ALBEDO_KM = 6371.0
 TOMS_MEAN_REFLECTIVITY = 0.356     # area mean of data/albedo/toms_reflectivity_2005_mean.npy
+# Zonal (10-degree band, area-weighted) means of the same TOMS 2005 grid, south to north,
+# band centres -85, -75, ..., 85 deg (checked against the grid in test_onboard_albedo.py).
+TOMS_ZONAL_REFLECTIVITY = (1.002, 0.937, 0.680, 0.487, 0.408, 0.309, 0.233, 0.215, 0.226,
+                           0.256, 0.201, 0.228, 0.310, 0.406, 0.498, 0.585, 0.753, 0.935)
 
 
 class Albedo:
     def __init__(self, reflectivity=TOMS_MEAN_REFLECTIVITY, n_rings=6, n_az=12, enabled=True,
-                 rebuild_km=2.0, n_max=6):
+                 rebuild_km=2.0, n_max=6, zonal=False):
         if not (0.0 <= reflectivity <= 1.5):
             raise ValueError("albedo reflectivity must be in 0..1.5, got %r" % (reflectivity,))
         if not (isinstance(n_rings, int) and isinstance(n_az, int) and n_rings >= 1 and n_az >= 3):
@@ -56,6 +65,11 @@ class Albedo:
         self._ET = np.zeros((3, 3))
         self._s = np.zeros((3, 1))
         self.n_max = n_max
+        self.zonal = zonal
+        nb = len(TOMS_ZONAL_REFLECTIVITY)
+        self._zx = np.array([math.sin(math.radians(-85.0 + 10.0 * i)) for i in range(nb)])
+        self._zf = np.array(TOMS_ZONAL_REFLECTIVITY)
+        self._p = np.zeros((3, 1))
 
     def _build(self, r_km):
         """View-direction quadrature for radius r (only when r moved by > rebuild_km)."""
@@ -84,8 +98,9 @@ class Albedo:
         self._w = 2.0 * math.pi * (1.0 - ce_max) / (nr * na)
         self._r = r_km
 
-    def diode_albedo(self, normals, nadir, sun, r_km, out):
-        """out[0:n] = albedo irradiance on each diode in AM0 units (0 when disabled)."""
+    def diode_albedo(self, normals, nadir, sun, r_km, out, pole=None):
+        """out[0:n] = albedo irradiance on each diode in AM0 units (0 when disabled).
+        pole (unit spin axis, same frame) is required when zonal=True."""
         n = normals.shape[0]
         if n > self.n_max:
             raise ValueError("albedo: %d normals > n_max %d" % (n, self.n_max))
@@ -134,11 +149,22 @@ class Albedo:
             s[i, 0] = sun[0] * E[0, i] + sun[1] * E[1, i] + sun[2] * E[2, i]
         cs = np.dot(self._PT, s)                 # (K, 1) cos of solar incidence
         cs = np.clip(cs, 0.0, 1.0)
+        if self.zonal:
+            if pole is None:
+                raise ValueError("albedo: zonal=True needs the pole direction")
+            p = self._p
+            for i in range(3):
+                p[i, 0] = pole[0] * E[0, i] + pole[1] * E[1, i] + pole[2] * E[2, i]
+            sl = np.dot(self._PT, p).flatten()   # (K,) sin(latitude) of the surface points
+            rho = np.interp(sl, self._zx, self._zf)
+            rho.shape = (self.k, 1)
+            cs *= rho
+        rf = 1.0 if self.zonal else self.reflectivity
         nl = np.dot(normals, E)                  # (n, 3) normals in the local frame
         cd = np.dot(nl, self._G)                 # (n, K) cos between diode normal and view direction
         cd = np.clip(cd, 0.0, 1.0)
         e = np.dot(cd, cs)                       # (n, 1)
-        f = self.reflectivity / math.pi * self._w
+        f = rf / math.pi * self._w
         for i in range(n):
             out[i] = f * e[i, 0]
         return out
