@@ -1,0 +1,197 @@
+"""Lint for flight code (firmware/ and boards/pycubed/): reject CPython-only constructs and
+any ulab name that CircuitPython 9.2/10 (ulab 6.5.3) does not ship.
+
+Rules (each violation is reported as ``file:line: RULE message``):
+
+* MATMUL      ``@`` / ``@=``                      (ulab has no __matmul__, issue #277)
+* FSTR_EQ     f-string self-documenting ``{x=}``
+* IMPORT      ``typing``, ``dataclasses``, ``enum``, ``abc``, ``numpy``, ``scipy`` imports
+* WALRUS      ``:=`` inside a comprehension
+* MATCH       ``match`` statement
+* ULAB        ``np.<name>`` / ``linalg.<name>`` / ``spy.<name>`` (and names imported from the
+              ulab modules) not in the ulab 6.5.3 list (boards/twin/shim/ulab/_names.py)
+* NDARRAY     ``.astype`` / ``.ndim`` (absent on ulab arrays)
+
+Names are resolved through the file's imports (``from ulab import numpy as xp`` makes
+``xp.`` checked; ``from adcs import linalg`` makes ``linalg.`` *not* a ulab module).  The
+bare names ``np`` and ``spy`` are checked even when their import is not visible.
+"""
+
+import ast
+import os
+import re
+import sys
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+sys.path.insert(0, os.path.join(REPO, "boards", "twin", "shim"))
+try:
+    from ulab import _names as N   # the shim's single source of truth (pure data module)
+finally:
+    sys.path.pop(0)
+
+BANNED_IMPORTS = {"typing", "dataclasses", "enum", "abc", "numpy", "scipy"}
+
+# module path -> allowed attribute names
+MODULES = {
+    "ulab": set(N.ULAB),
+    "ulab.numpy": set(N.NUMPY),
+    "ulab.numpy.linalg": set(N.NUMPY_LINALG),
+    "ulab.numpy.fft": set(N.NUMPY_FFT),
+    "ulab.scipy": set(N.SCIPY),
+    "ulab.scipy.linalg": set(N.SCIPY_LINALG),
+    "ulab.scipy.optimize": set(N.SCIPY_OPTIMIZE),
+    "ulab.scipy.signal": set(N.SCIPY_SIGNAL),
+    "ulab.scipy.special": set(N.SCIPY_SPECIAL),
+    "ulab.utils": set(N.UTILS),
+}
+DEFAULT_BINDINGS = {"np": "ulab.numpy", "spy": "ulab.scipy"}
+FALLBACK_LINALG = "ulab.numpy.linalg"     # bare `linalg` when nothing else binds it
+
+_FSTR_EQ = re.compile(r"(?<!\{)\{[^{}]*?[^=!<>{}\s]\s*=\s*(![rsa])?(:[^{}]*)?\}")
+
+
+class _Linter(ast.NodeVisitor):
+    def __init__(self, filename, source):
+        self.filename = filename
+        self.source = source
+        self.errors = []
+        self.bind = {}          # local name -> ulab module path (or None: known non-ulab)
+        self._comp = 0
+
+    def err(self, node, rule, msg):
+        self.errors.append("%s:%d: %s %s" % (self.filename, getattr(node, "lineno", 0), rule, msg))
+
+    # imports -------------------------------------------------------------------------
+    def visit_Import(self, node):
+        for a in node.names:
+            top = a.name.split(".")[0]
+            if top in BANNED_IMPORTS:
+                self.err(node, "IMPORT", "import of %s (not available on CircuitPython)" % a.name)
+            if a.name in MODULES:
+                if a.asname:
+                    self.bind[a.asname] = a.name
+                else:
+                    self.bind[top] = "ulab" if top == "ulab" else None
+            elif a.name.startswith("ulab."):
+                self.err(node, "ULAB", "no module %s in ulab 6.5.3" % a.name)
+            else:
+                self.bind[a.asname or top] = None
+
+    def visit_ImportFrom(self, node):
+        mod = node.module or ""
+        top = mod.split(".")[0]
+        if top in BANNED_IMPORTS and node.level == 0:
+            self.err(node, "IMPORT", "import from %s (not available on CircuitPython)" % mod)
+        for a in node.names:
+            local = a.asname or a.name
+            if node.level == 0 and mod in MODULES:
+                full = mod + "." + a.name
+                if a.name not in MODULES[mod]:
+                    self.err(node, "ULAB", "%s is not in ulab 6.5.3 (%s)" % (full, N.HINTS.get(a.name, "absent")))
+                self.bind[local] = full if full in MODULES else None
+            elif node.level == 0 and mod.startswith("ulab"):
+                self.err(node, "ULAB", "no module %s in ulab 6.5.3" % mod)
+            else:
+                self.bind[local] = None
+        self.generic_visit(node)
+
+    # attribute chains -------------------------------------------------------------
+    def _module_of(self, name):
+        if name in self.bind:
+            return self.bind[name]
+        if name in DEFAULT_BINDINGS:
+            return DEFAULT_BINDINGS[name]
+        if name == "linalg":
+            return FALLBACK_LINALG
+        return None
+
+    def visit_Attribute(self, node):
+        chain = []
+        cur = node
+        while isinstance(cur, ast.Attribute):
+            chain.append(cur.attr)
+            cur = cur.value
+        if isinstance(cur, ast.Name):
+            mod = self._module_of(cur.id)
+            if mod is not None:
+                for attr in reversed(chain):
+                    allowed = MODULES.get(mod)
+                    if allowed is None:
+                        break
+                    if attr not in allowed:
+                        self.err(node, "ULAB", "%s.%s is not in ulab 6.5.3 (%s)"
+                                 % (cur.id if mod == self._module_of(cur.id) else mod, attr,
+                                    N.HINTS.get(attr, "absent on CircuitPython 9.2/10")))
+                        break
+                    mod = mod + "." + attr
+                # do not descend: the chain has been checked
+                return
+        if node.attr in ("astype", "ndim"):
+            self.err(node, "NDARRAY", ".%s does not exist on ulab arrays" % node.attr)
+        self.generic_visit(node)
+
+    # syntax -------------------------------------------------------------------------
+    def visit_BinOp(self, node):
+        if isinstance(node.op, ast.MatMult):
+            self.err(node, "MATMUL", "'@' does not exist in ulab (use np.dot)")
+        self.generic_visit(node)
+
+    def visit_AugAssign(self, node):
+        if isinstance(node.op, ast.MatMult):
+            self.err(node, "MATMUL", "'@=' does not exist in ulab (use np.dot)")
+        self.generic_visit(node)
+
+    def visit_JoinedStr(self, node):
+        seg = ast.get_source_segment(self.source, node) or ""
+        if _FSTR_EQ.search(seg.replace("{{", "").replace("}}", "")):
+            self.err(node, "FSTR_EQ", "self-documenting f-string '{x=}' (CPython 3.8+ only)")
+        self.generic_visit(node)
+
+    def _visit_comp(self, node):
+        self._comp += 1
+        self.generic_visit(node)
+        self._comp -= 1
+
+    visit_ListComp = visit_SetComp = visit_DictComp = visit_GeneratorExp = _visit_comp
+
+    def visit_NamedExpr(self, node):
+        if self._comp:
+            self.err(node, "WALRUS", "':=' inside a comprehension")
+        self.generic_visit(node)
+
+    def visit_Match(self, node):
+        self.err(node, "MATCH", "'match' statement (not in MicroPython/CircuitPython)")
+        self.generic_visit(node)
+
+
+def lint_source(source, filename="<string>"):
+    """Return the list of violations (strings) in ``source``."""
+    try:
+        tree = ast.parse(source, filename)
+    except SyntaxError as e:
+        return ["%s:%s: SYNTAX %s" % (filename, e.lineno, e.msg)]
+    # two passes so that imports anywhere in the file bind names before use-checks
+    lin = _Linter(filename, source)
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            lin.visit(node)
+    lin.errors = []
+    lin.visit(tree)
+    return lin.errors
+
+
+def lint_file(path):
+    with open(path, encoding="utf-8") as f:
+        return lint_source(f.read(), os.path.relpath(path, REPO))
+
+
+def flight_files():
+    """Every .py under firmware/ and boards/pycubed/ (sorted, repo-relative)."""
+    out = []
+    for top in ("firmware", os.path.join("boards", "pycubed")):
+        for dirpath, dirnames, filenames in os.walk(os.path.join(REPO, top)):
+            dirnames[:] = sorted(d for d in dirnames if d != "__pycache__")
+            for fn in sorted(filenames):
+                if fn.endswith(".py"):
+                    out.append(os.path.relpath(os.path.join(dirpath, fn), REPO))
+    return out
