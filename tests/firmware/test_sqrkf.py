@@ -237,6 +237,22 @@ def test_predict_matches_reference():
     assert onp.all(onp.tril(f64(F), -1) == 0.0)
 
 
+def test_predict_with_top_rows_of_A():
+    """A given as its first 6 rows (the rest identity) = the same predict with the full A."""
+    P0, A, sw, _ = mekf_like(12)
+    kf = SqrtKF(N33, 9)
+    Ft = u(onp.linalg.cholesky(P0).T)
+    kf.predict(Ft, u(A[0:6]), u(sw))
+    Pref = A @ P0 @ A.T + onp.diag(sw ** 2)
+    assert rel_err(cov(Ft), Pref) < 5e-6
+    # and the top-row form really means "identity below": a non-identity lower block is not used
+    A2 = A.copy()
+    A2[10, 11] = 0.3
+    Fx = u(onp.linalg.cholesky(P0).T)
+    kf.predict(Fx, u(A2[0:6]), u(sw))
+    assert rel_err(cov(Fx), Pref) < 5e-6
+
+
 def test_predict_full_sqrtW_equals_diagonal():
     P0, A, sw, rng = mekf_like(2)
     Sw = onp.triu(rng.standard_normal((N33, N33)), 1) * 1e-3 + onp.diag(sw)
@@ -406,8 +422,10 @@ def test_bad_input_raises():
     C = u(onp.ones((3, 6)))
     sv = u(onp.full(3, 0.1))
     z = u(onp.zeros(3))
-    with pytest.raises(ValueError, match="A must have shape"):
+    with pytest.raises(ValueError, match="A must be n x n, or its first r rows"):
         kf.predict(F, u(onp.eye(5)), sw)
+    with pytest.raises(ValueError, match="A must be n x n, or its first r rows"):
+        kf.predict(F, u(onp.ones((7, 6))), sw)
     with pytest.raises(ValueError, match="sqrtW must have length"):
         kf.predict(F, A, u(onp.ones(5)))
     with pytest.raises(ValueError, match="A contains non-finite"):

@@ -41,12 +41,14 @@ def check_diag(a, name, allow_zero=False):
             raise ValueError("%s has a %s diagonal entry (%g): not a valid square-root factor"
                              % (name, "negative" if allow_zero else "non-positive", d))
         return
-    for i in range(s[0]):
-        d = a[i, i]
-        bad = (d < 0.0) if allow_zero else not (d > 0.0)
-        if bad:
-            raise ValueError("%s[%d, %d] = %g: a square-root factor needs a %s diagonal"
-                             % (name, i, i, d, "non-negative" if allow_zero else "positive"))
+    d = np.min(np.diag(a))                  # two ulab calls whatever n
+    bad = (d < 0.0) if allow_zero else not (d > 0.0)
+    if bad:
+        for i in range(s[0]):               # error path only: find the entry
+            d = a[i, i]
+            if (d < 0.0) if allow_zero else not (d > 0.0):
+                raise ValueError("%s[%d, %d] = %g: a square-root factor needs a %s diagonal"
+                                 % (name, i, i, d, "non-negative" if allow_zero else "positive"))
 
 
 def check_upper(a, name):

@@ -51,9 +51,14 @@ The gain uses ``G~^-1``, formed with ``m`` back-substitutions
 small ``dot`` products. With ``|g~_ii| >= 1`` the triangular inverse is well
 conditioned whenever the innovation covariance is.
 
-The returned factors are upper triangular with a **positive diagonal** (rows
-of R are sign-flipped), so ``F`` is unique; compare ``F^T F`` in tests anyway.
+The returned factors are upper triangular with a **positive diagonal**
+(Parlett's choice of the Householder vector, no sign flips needed), so ``F`` is
+unique; compare ``F^T F`` in tests anyway. ``qr_r`` needs the squares of the
+entries to stay in float32 range (about 1e-18 < |entry| < 1e18): choose units
+accordingly (ulab's ``norm`` squares too).
 """
+import math
+
 from ulab import numpy as np
 from ulab.scipy import linalg as _spla
 
@@ -62,14 +67,18 @@ from adcs.linalg import check_diag, check_finite, check_shape, check_upper, shap
 _DEFAULT_CHUNK_BYTES = 4096
 
 
-def _householder_r(M, m, n, top, out, v, chunk_floats):
+def _householder_r(M, m, n, top, out, chunk_floats):
     """Overwrite the m x n array (view) ``M`` by Householder reflections; write R (n x n) to ``out``.
 
+    Each reflector ``H = I - (2 / v^T v) v v^T`` is kept in the column it
+    eliminates (LAPACK style, no separate work vector) and is chosen with
+    Parlett's formula so that ``R_jj = +|x|`` without cancellation: R comes out
+    with a positive diagonal and exact zeros below it.
     ``top`` > 0: rows top..m-1 of ``M`` are upper triangular (row top+i is zero
     left of column i), so column j only involves rows j..top+j; ``top`` = 0: dense.
-    ``v`` is an (>= m, 1)
-    work column. Temporaries: one (1, n-j-1) ``dot`` result and one chunk of at
-    most ``chunk_floats`` floats per column.
+    Temporaries: one (1, n-j-1) ``dot`` result and one rank-1 chunk of at most
+    ``chunk_floats`` floats per column. No absolute threshold anywhere: only an
+    exactly zero sub-column is skipped.
     """
     for j in range(n):
         r1 = m
@@ -78,41 +87,44 @@ def _householder_r(M, m, n, top, out, v, chunk_floats):
             if r1 > m:
                 r1 = m
         k = r1 - j
-        if k <= 1:
-            continue                        # nothing below the diagonal
         x0 = M[j, j]
-        a = np.linalg.norm(M[j:r1, j])
-        if not (a > 0.0):
-            continue                        # exactly zero column (or NaN, caught by the callers)
+        nb = 0.0
+        if k > 1:
+            nb = np.linalg.norm(M[j + 1:r1, j])
+        if not (nb > 0.0):                  # nothing to eliminate (or NaN: callers check finiteness)
+            if x0 < 0.0:
+                row = M[j, j:n]
+                row *= -1.0                 # reflect the row alone: R_jj > 0
+            continue
+        a = math.sqrt(x0 * x0 + nb * nb)    # R_jj = |x| > 0
         if x0 > 0.0:
-            a = -a                          # R_jj = -sign(x0)|x|: no cancellation in v_0
-        # reflector v = x - a e_1, H = I - beta v v^T with beta = 2 / v^T v = 1 / (a (a - x0))
-        v[0:k, 0] = M[j:r1, j]
-        v[0, 0] = x0 - a
-        beta = 1.0 / (a * (a - x0))
+            v0 = -(nb * nb) / (x0 + a)      # = x0 - a without cancellation (Parlett)
+        else:
+            v0 = x0 - a
         c0 = j + 1
         if c0 < n:
+            vk = M[j:r1, j:c0]              # (k, 1) view: the reflector v = [v0; x_1..]
+            M[j, j] = v0
             sub = M[j:r1, c0:n]
-            w = np.dot(v[0:k].T, sub)       # (1, n - c0) = v^T M
-            w *= beta
-            step = chunk_floats // (n - c0)
-            if step < 1:
-                step = 1
-            r = 0
-            while r < k:
-                e = r + step
-                if e > k:
-                    e = k
-                M[j + r:j + e, c0:n] -= v[r:e] * w     # rank-1 update, one row chunk
-                r = e
+            w = np.dot(vk.T, sub)           # (1, n - c0) = v^T M
+            w *= 2.0 / (v0 * v0 + nb * nb)
+            if k * (n - c0) <= chunk_floats:
+                sub -= vk * w               # rank-1 update in one piece (in place, through the view)
+            else:
+                step = chunk_floats // (n - c0)
+                if step < 1:
+                    step = 1
+                r = 0
+                while r < k:
+                    e = r + step
+                    if e > k:
+                        e = k
+                    blk = M[j + r:j + e, c0:n]
+                    blk -= vk[r:e] * w      # rank-1 update, one row chunk
+                    r = e
         M[j, j] = a
-    # R = upper triangle of M, rows flipped to a positive diagonal
-    for i in range(n):
-        if i > 0:
-            out[i, 0:i] = 0.0
-        out[i, i:n] = M[i, i:n]
-        if M[i, i] < 0.0:
-            out[i, i:n] *= -1.0
+        M[j + 1:r1, j] = 0.0
+    out[:, :] = M[0:n, 0:n]                 # R: upper triangle of M, zeros below the diagonal
     return out
 
 
@@ -136,8 +148,7 @@ def qr_r(M, out=None, tail_triangular=False, overwrite=False, chunk_bytes=_DEFAU
     else:
         check_shape(out, (n, n), "out")
     W = M if overwrite else M.copy()
-    v = np.zeros((m, 1))
-    return _householder_r(W, m, n, n if tail_triangular else 0, out, v, max(1, chunk_bytes // 4))
+    return _householder_r(W, m, n, n if tail_triangular else 0, out, max(1, chunk_bytes // 4))
 
 
 def sigmas(F, out=None):
@@ -184,7 +195,6 @@ class SqrtKF:
             rows = n_max + m_max
         cols = n_max if n_max >= m_max else m_max
         self._M = np.zeros((rows, cols))          # stacked pre-array, factored in place
-        self._v = np.zeros((rows, 1))             # Householder vector (a column)
         self._Ct = np.zeros((m_max, n_max))       # whitened C~
         self._Kt = np.zeros((m_max, n_max))       # whitened gain, transposed: K~^T
         self._FC = np.zeros((n_max, m_max))       # F C~^T
@@ -197,7 +207,7 @@ class SqrtKF:
     def workspace_bytes(self):
         """Device bytes of the preallocated workspace (headers + 16-B blocks), for budgets."""
         total = 0
-        for a in (self._M, self._v, self._Ct, self._Kt, self._FC, self._zt):
+        for a in (self._M, self._Ct, self._Kt, self._FC, self._zt):
             total += 48 + (a.size * 4 + 15) // 16 * 16
         return total
 
@@ -221,12 +231,20 @@ class SqrtKF:
     def predict(self, F, A, sqrtW, out=None):
         """``F- = qr_r([F A^T; sqrtW])`` (Alg. 1 line 5): the factor of ``A P A^T + W``.
 
-        ``A``: n x n state-transition (error-state) Jacobian. ``sqrtW``: length-n
-        vector (diagonal, entries >= 0) or n x n upper-triangular factor of the
-        process noise ``W``. Writes ``out`` (default: ``F``, in place) and returns it.
+        ``A``: the n x n error-state transition Jacobian, **or** only its first r
+        rows (an r x n array, r < n) when rows r..n-1 of A are identity rows
+        (the MEKF: attitude rows 0..2 carry ``exp(-[w]x dt)`` and ``-dt I``; bias
+        and calibration states are random walks). Then ``F A^T`` costs ``n^2 r``
+        instead of ``n^3`` multiply-adds. ``sqrtW``: length-n vector (diagonal,
+        entries >= 0) or n x n upper-triangular factor of the process noise ``W``.
+        Writes ``out`` (default: ``F``, in place) and returns it.
         """
         n = self._n_of(F)
-        check_shape(A, (n, n), "A")
+        sa = shape_of(A, "A")
+        if len(sa) != 2 or sa[1] != n or sa[0] < 1 or sa[0] > n:
+            raise ValueError("A must be n x n, or its first r rows (r x n, 1 <= r <= n), with n = %d;"
+                             " got shape %s" % (n, tuple(sa)))
+        r = sa[0]
         check_finite(F, "F")
         check_diag(F, "F")
         check_finite(A, "A")
@@ -245,24 +263,30 @@ class SqrtKF:
         else:
             check_shape(out, (n, n), "out")
         M = self._M[0:2 * n, 0:n]
-        M[0:n, :] = np.dot(F, A.T)                # F A^T
-        if len(sw) == 1:
-            M[n:2 * n, :] = 0.0
-            for i in range(n):
-                M[n + i, i] = sqrtW[i]
+        if r == n:
+            M[0:n, :] = np.dot(F, A.T)            # F A^T
         else:
-            M[n:2 * n, :] = sqrtW
-        return _householder_r(M, 2 * n, n, n, out, self._v, self._chunk)
+            top = M[0:n, :]
+            top[:, :] = F                         # identity rows of A: columns of F unchanged
+            top[:, 0:r] = np.dot(F, A.T)          # F A[0:r, :]^T
+        bot = M[n:2 * n, :]
+        if len(sw) == 1:
+            bot[:, :] = 0.0
+            for i in range(n):
+                bot[i, i] = sqrtW[i]
+        else:
+            bot[:, :] = sqrtW
+        return _householder_r(M, 2 * n, n, n, out, self._chunk)
 
     def _whiten(self, C, sqrtV, z, n, m, full):
         Ct = self._Ct[0:m, 0:n]
         zt = self._zt[0:m]
         if not full:
-            for i in range(m):
-                k = 1.0 / sqrtV[i]
-                Ct[i, :] = C[i, :]
-                Ct[i, :] *= k
-                zt[i] = z[i] * k
+            inv = 1.0 / sqrtV                     # m floats
+            zt[:] = z
+            zt *= inv
+            Ct[:, :] = C
+            Ct *= inv.reshape((m, 1))             # row i divided by sqrtV[i]
             return Ct, zt
         # full upper factor S (V = S^T S): C~ = S^-T C, z~ = S^-T z. Solve with the
         # unit-diagonal lower matrix Lu = (S D^-1)^T, D = diag(S): S^-T b = Lu^-1 (b / d).
@@ -329,7 +353,7 @@ class SqrtKF:
         M[n:n + m, :] = 0.0
         for i in range(m):
             M[n + i, i] = 1.0
-        _householder_r(M, n + m, m, n, G, self._v, self._chunk)
+        _householder_r(M, n + m, m, n, G, self._chunk)
 
         # G~^-1 by m back-substitutions (dense G, dense unit vector, lower=False)
         for i in range(m):
@@ -350,7 +374,7 @@ class SqrtKF:
         M[0:n, :] = F
         M[0:n, :] -= np.dot(FC, Kt)
         M[n:n + m, :] = Kt
-        _householder_r(M, n + m, n, 0, out, self._v, self._chunk)
+        _householder_r(M, n + m, n, 0, out, self._chunk)
         return dx, out
 
 
