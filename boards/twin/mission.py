@@ -230,6 +230,12 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     lines = []
     printer = log if log is not None else lines.append
     code = load_code_module()
+    # the flight loop calls gc.collect() every cycle (as on the device); on
+    # CPython a full collection walks numpy/scipy/numba's objects (~20 ms), so
+    # move everything that exists now to the permanent generation
+    import gc
+    gc.collect()
+    gc.freeze()
     wall0 = time.perf_counter()
     heap.reset_peak()
     ended = "duration"
@@ -240,6 +246,7 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         except MissionComplete:
             ended = "duration"
     wall = time.perf_counter() - wall0
+    gc.unfreeze()
     if pbar is not None:
         pbar.close()
     adcs = rec.adcs

@@ -100,8 +100,8 @@ class ADCS:
     ``mag_body`` (3, calibrated uT), ``sun_body`` (3) + ``sun_valid``,
     ``B_eci`` (3, uT), ``s_eci`` (3), ``lit_model``, ``in_sun``, ``dipole``,
     ``magcal`` (MagCal, ``magcal.result``), ``C_est``/``alpha_est``/``eps_est``
-    (6 each), ``sigma_att_deg``, ``sigma_bias_deg_s``, ``sigmas`` (array or
-    None), counters ``cycle``, ``faults``, ``mem_errors``, ``read_errors``,
+    (6 each), ``sigma_att_deg``, ``sigma_bias_deg_s``, ``sig_groups`` (dict
+    from MEKF.sigma_groups or None), ``est`` (the MEKF), counters ``cycle``, ``faults``, ``mem_errors``, ``read_errors``,
     ``slips``, ``events`` (list of (t_ns, id, text)), ``timeline`` (list of
     (t_ns, mode))."""
 
@@ -154,7 +154,6 @@ class ADCS:
         self.rate_deg_s = 0.0
         self.sigma_att_deg = 180.0
         self.sigma_bias_deg_s = 100.0
-        self.sigmas = None
         self._coils_on = False
 
         # --- modules ---------------------------------------------------------
@@ -190,13 +189,32 @@ class ADCS:
         else:
             self.C_est = self.alpha_est = self.eps_est = self.normals = None
         self.diodecal_done = False
-        self.detumbler = None
+        self.detumbler = None            # B-cross with the bias-corrected gyro (FINE_DETUMBLE)
+        self.detumbler_rough = None      # the DETUMBLE law (B-dot by default)
         if m["detumble"]:
             self.detumbler = self._try(lambda: self._make_detumbler(m["detumble"]), "detumble init")
+            if cfg.detumble_law == "bdot":
+                self.detumbler_rough = self._try(lambda: self._make_detumbler(m["detumble"], "bdot"),
+                                                 "detumble init")
+            else:
+                self.detumbler_rough = self.detumbler
         self.est = None                  # MEKF instance (created on entry to DIODE_CAL / MEKF)
         self.est_kind = None
         self.est_ready = False
+        self.sig_groups = None
         self.pointer = None
+        self.pointing_err_deg = 0.0
+        self.pointing_failed = False
+        self._sun_B = np.zeros(3)
+        self._nadir_N = np.zeros(3)
+        self._nadir_B = np.zeros(3)
+        self._alb = np.zeros(6)
+        ax = cfg.pointing_axis
+        an = _norm3(ax) or 1.0
+        self._axis_B = np.array([ax[0] / an, ax[1] / an, ax[2] / an])
+        self.albedo = None
+        if cfg.use_albedo and m["albedo"] is not None:
+            self.albedo = self._try(lambda: m["albedo"].Albedo(), "albedo init")
         self._hold_t0 = None
 
         # --- telemetry -----------------------------------------------------------
@@ -213,6 +231,9 @@ class ADCS:
         if mf is None:
             mf = getattr(gc, "mem_free", None)
         self._mem_free_fn = mf
+        if mf is not None:
+            gc.collect()
+            self.mem_free = mf()
         self._hook = getattr(board, "on_cycle", None)
 
         self.mode = BOOT
@@ -262,14 +283,13 @@ class ADCS:
         self.event(_EV_INIT, "orbit state loaded from %s" % path)
         return o
 
-    def _make_detumbler(self, mod):
-        cls = getattr(mod, "Detumbler", None)
-        if cls is None:
-            return None
-        try:
-            return cls(gain=float(self.cfg.bcross_gain), m_max=float(self.cfg.dipole_max_Am2))
-        except TypeError:
-            return cls()
+    def _make_detumbler(self, mod, law="bcross"):
+        """B-cross (thesis Eq. 5.1) or B-dot, with the configured gain, or the
+        Avanzini-Giulietti gain when bcross_gain is 0."""
+        cfg = self.cfg
+        k = float(cfg.bcross_gain)
+        return mod.Detumbler(cfg.inertia_kg_m2, float(cfg.dipole_max_Am2), mode=law,
+                             gain=k if k > 0.0 else None, altitude_km=float(cfg.orbit_alt_km))
 
     def set_mode(self, new, why):
         old = self.mode
@@ -490,7 +510,8 @@ class ADCS:
         bn = _norm3(B)
         if not (bn > 1e-3):
             return
-        k = float(self.cfg.bcross_gain) / (bn * bn)
+        k = float(self.cfg.bcross_gain) or 5.0e-6      # N m s (anchors.md D1, 1U)
+        k = k / (bn * bn * 1e-6)                        # m = k (w x B) / |B|^2, B in uT -> T
         wx, wy, wz = omega[0], omega[1], omega[2]
         bx, by, bz = B[0], B[1], B[2]
         mx = k * (wy * bz - wz * by)
@@ -515,8 +536,7 @@ class ADCS:
         elif mode == DIODE_CAL:
             self._est_new("diode-cal")
         elif mode in (FINE_DETUMBLE, MEKF):
-            if self.est is None or self.est_kind != "mekf":
-                self._est_new("mekf")
+            self._est_new("mekf")
         elif mode == POINTING:
             pm = self.mods["pointing"]
             if pm is not None and self.pointer is None:
@@ -534,8 +554,12 @@ class ADCS:
         ms = self._mode_s()
         if mode == DETUMBLE:
             raw = _norm3(self.gyro) * R2D
-            if self.ok_gyro and self.ok_mag:
-                self._bcross(self.gyro, self.mag_body)
+            if self.ok_mag:
+                dr = self.detumbler_rough
+                if dr is not None and dr.mode == "bdot":
+                    dr.command(self.gyro, self.mag_body, self.dipole, dt_s)
+                elif self.ok_gyro:
+                    self._bcross(self.gyro, self.mag_body)
             if self._held(self.ok_gyro and raw < float(cfg.detumble_exit_deg_s), cfg.detumble_hold_s):
                 self.set_mode(self._next_after_detumble(), "|w~| = %.2f deg/s < tau_1" % raw)
             elif ms >= int(cfg.detumble_max_s):
@@ -557,7 +581,8 @@ class ADCS:
                 self.set_mode(MEKF, "time cap")
         elif mode == MEKF:
             self._estimate(dt_s, False)
-            if (cfg.pointing_enable and self.mods["pointing"] is not None and ms >= int(cfg.mekf_min_s)
+            if (cfg.pointing_enable and self.mods["pointing"] is not None and not self.pointing_failed
+                    and ms >= int(cfg.mekf_min_s)
                     and self.est_ready and self.sigma_att_deg < float(cfg.mekf_sigma_att_deg)
                     and self.sigma_bias_deg_s < float(cfg.mekf_sigma_bias_deg_s)):
                 self.set_mode(POINTING, "sigma att %.2f deg, bias %.4f deg/s"
@@ -566,6 +591,9 @@ class ADCS:
             self._estimate(dt_s, False)
             if self.pointer is not None and self.est_ready:
                 self._point()
+            elif self.pointer is None:
+                self.pointing_failed = True
+                self.set_mode(MEKF, "no pointing controller")
         elif mode == SAFE:
             if ms >= int(cfg.safe_hold_s):
                 self.set_mode(DETUMBLE, "SAFE hold over")
@@ -612,45 +640,74 @@ class ADCS:
 
     # -- estimator adapter (adcs.mekf) ---------------------------------------------------------
     def _est_new(self, kind):
-        """Create the MEKF for kind 'diode-cal' or 'mekf' (estimates carried over)."""
+        """Enter estimator kind 'diode-cal' or 'mekf'.  One MEKF instance is
+        kept across DIODE_CAL -> FINE_DETUMBLE -> MEKF (set_mode keeps the
+        attitude/bias covariance); after SAFE it is rebuilt."""
         mm = self.mods["mekf"]
-        self.est = None
-        self.est_ready = False
-        gc.collect()
         if mm is None:
             return
-        self.est = self._try(lambda: mm.MEKF(mode=kind), "mekf init")
-        self.est_kind = kind if self.est is not None else None
-
-    def _est_init(self):
-        """TRIAD initialisation (diode Sun primary, magnetometer secondary)."""
         est = self.est
-        if not (self.sun_valid and self._lit() and self.ok_mag and self.pos_valid):
-            return False
-        tr = self.mods["triad"]
-        q = tr.triad(self.sun_body, self.mag_body, self.s_eci, self.B_eci, out=self.q_est) if tr else None
-        if q is None:
-            return False
-        est.initialize(self.q_est, self.bias_est, self.C_est, self.alpha_est, self.eps_est)
-        self.est_ready = True
-        self.event(_EV_INIT, "%s initialised by TRIAD" % self.est_kind)
-        return True
+        if est is not None:
+            if est.mode != kind:
+                est.set_mode(kind, reset="none")
+            self.est_kind = kind
+            return
+        self.est_ready = False
+        gc.collect()
+        est = self._try(lambda: mm.MEKF({"mode": kind}), "mekf init")
+        if est is None:
+            self.est_kind = None
+            return
+        self.est = est
+        self.est_kind = kind
+        self._est_load_calibration()
+
+    def _est_load_calibration(self):
+        """Hand the magnetometer calibration and the current diode parameters
+        to the MEKF (it corrects the raw magnetometer itself)."""
+        est = self.est
+        mc = self.magcal
+        if mc is not None and mc.calibrated and mc.result is not None and mc.result.converged:
+            p = mc.result.params
+            est.set_mag_params((p[0], p[1], p[2]), (p[3], p[4], p[5]), (p[6], p[7], p[8]))
+        if self.C_est is not None:
+            est.set_diode_params(self.C_est, self.alpha_est, self.eps_est)
 
     def _estimate(self, dt_s, calibrating):
         est = self.est
         if est is None:
             return
-        if not self._models():
-            return
-        if not self.est_ready:
-            self._est_init()
-            return
-        if self.ok_gyro:
+        models = self._models()
+        if est.initialized and self.ok_gyro and dt_s > 0.0:
             est.predict(self.gyro, dt_s)
-        lit = self._lit()
-        est.update(self.mag_body if self.ok_mag else None, self.B_eci,
-                   self.sun_raw if (lit and self.ok_sun) else None, self.s_eci)
-        self._est_export(calibrating)
+        if not models:
+            if est.initialized:
+                self._est_export(calibrating)
+            return
+        lit = 1.0 if self._lit() else 0.0
+        alb = None
+        if lit > 0.0 and est.initialized and self.albedo is not None:
+            alb = self._albedo_now()
+        r = est.update(self.mag_raw if self.ok_mag else None, self.sun_raw if self.ok_sun else None,
+                       self.B_eci, self.s_eci, lit, alb)
+        if r == 2:
+            self.event(_EV_INIT, "%s initialised by TRIAD" % est.mode)
+        if est.initialized:
+            self.est_ready = True
+            self._est_export(calibrating)
+
+    def _albedo_now(self):
+        """Per-diode albedo (AM0 units) at the current attitude estimate."""
+        qm = self.mods["quat"]
+        q = self.est.q
+        n = self._nadir_N
+        rn = _norm3(self.pos)
+        for i in range(3):
+            n[i] = -self.pos[i] / rn
+        qm.rotate_inv(q, n, self._nadir_B)
+        qm.rotate_inv(q, self.s_earth, self._sun_B)
+        self.albedo.diode_albedo(self.est.normals, self._nadir_B, self._sun_B, rn, self._alb)
+        return self._alb
 
     def _est_export(self, calibrating):
         est = self.est
@@ -658,12 +715,12 @@ class ADCS:
         for i in range(4):
             self.q_est[i] = q[i]
         for i in range(3):
-            self.bias_est[i] = est.bias[i]
-        sig = est.sigmas()
-        self.sigmas = sig
-        self.sigma_att_deg = max(sig[0], sig[1], sig[2]) * R2D
-        self.sigma_bias_deg_s = max(sig[3], sig[4], sig[5]) * R2D
-        if calibrating:
+            self.bias_est[i] = est.bias_rad_s[i]
+        g = est.sigma_groups()
+        self.sigma_att_deg = g["att_deg"]
+        self.sigma_bias_deg_s = g["bias_deg_s"]
+        self.sig_groups = g
+        if calibrating and self.C_est is not None:
             for j in range(6):
                 self.C_est[j] = est.C[j]
                 self.alpha_est[j] = est.alpha[j]
@@ -676,36 +733,44 @@ class ADCS:
                 self.set_mode(FINE_DETUMBLE, "no calibrating MEKF")
             return
         done = False
-        sig = self.sigmas
-        if self.est_ready and sig is not None and len(sig) >= 24 and ms >= int(cfg.diodecal_min_s):
-            sC = max(sig[6:12])
-            sA = max(sig[12:24]) * R2D
-            done = (sC < float(cfg.diodecal_sigma_C) and sA < float(cfg.diodecal_sigma_ang_deg)
-                    and self.sigma_att_deg < float(cfg.diodecal_sigma_att_deg))
-        if done or ms >= int(cfg.diodecal_max_s):
-            self._finish_diodecal("converged" if done else "time cap")
+        g = self.sig_groups
+        if self.est_ready and g is not None and "C" in g and ms >= int(cfg.diodecal_min_s):
+            done = (g["C"] < float(cfg.diodecal_sigma_C)
+                    and g["alpha_deg"] < float(cfg.diodecal_sigma_ang_deg)
+                    and g["eps_deg"] < float(cfg.diodecal_sigma_ang_deg)
+                    and g["att_deg"] < float(cfg.diodecal_sigma_att_deg))
+        if done:
+            self._finish_diodecal("converged: sigma C %.4f, alpha %.2f deg, eps %.2f deg"
+                                  % (g["C"], g["alpha_deg"], g["eps_deg"]))
+        elif ms >= int(cfg.diodecal_max_s):
+            self.event(_EV_TIMEOUT, "DIODE_CAL time cap %d s" % ms)
+            self._finish_diodecal("time cap")
 
     def _finish_diodecal(self, why):
         ss = self.mods["sunsensor"]
-        if ss is not None:
-            ss.normals(self.alpha_est, self.eps_est, out=self.normals)
-        self.diodecal_done = True
-        cm = sum(self.C_est[j] for j in range(6)) / 6.0
+        if ss is not None and self.C_est is not None:
+            ss.normals(self.alpha_est, self.eps_est, self.normals)
+        self.diodecal_done = self.est_ready
+        cm = sum(self.C_est[j] for j in range(6)) / 6.0 if self.C_est is not None else 0.0
         self.event(_EV_DIODE, "diodes calibrated (%s): mean C %.3f, sigma att %.2f deg"
                    % (why, cm, self.sigma_att_deg))
-        if why != "converged":
-            self.event(_EV_TIMEOUT, "DIODE_CAL time cap")
-        self.set_mode(FINE_DETUMBLE, "diode calibration %s" % why)
+        self.set_mode(FINE_DETUMBLE, "diode calibration %s" % why.split(":")[0])
 
     # -- POINTING ----------------------------------------------------------------
     def _make_pointer(self, pm):
-        cls = getattr(pm, "Pointing", None) or getattr(pm, "Pointer", None)
+        cls = getattr(pm, "MagPointing", None)
         if cls is None:
             return None
-        return cls()
+        cfg = self.cfg
+        return cls(cfg.inertia_kg_m2, float(cfg.dipole_max_Am2), omega_n_rad_s=float(cfg.pointing_wn_rad_s))
 
     def _point(self):
-        self.pointer.command(self.q_est, self.omega_est, self.mag_body, self.s_eci, self.B_eci, self.dipole)
+        """Point the configured body axis at the Sun (estimated attitude and the
+        on-board Sun model, so it also works in eclipse)."""
+        qm = self.mods["quat"]
+        qm.rotate_inv(self.q_est, self.s_eci, self._sun_B)
+        self.pointer.command_direction(self.omega_est, self.mag_body, self._axis_B, self._sun_B, self.dipole)
+        self.pointing_err_deg = self.pointer.error_rad * R2D
 
     # ------------------------------------------------------------------ telemetry
     def flags(self):

@@ -33,7 +33,10 @@ SPEC = {
     "detumble_exit_deg_s": (15.0, float, 0.01, 360.0, "tau_1: leave DETUMBLE when |raw gyro| is below this"),
     "detumble_hold_s": (30, int, 0, 86400, "the rate must stay below the threshold this long"),
     "detumble_max_s": (21600, int, 10, 10000000, "time cap of DETUMBLE (then MAG_CAL anyway, logged)"),
-    "bcross_gain": (4.0e-5, float, 0.0, 1.0, "B-cross gain k in N m s (Avanzini-Giulietti); m = k/|B| (w x b)"),
+    "detumble_law": ("bdot", str, None, None, "rough DETUMBLE law: 'bdot' (magnetometer only, immune to the gyro bias) or 'bcross' (raw gyro, thesis)"),
+    "bcross_gain": (4.0e-5, float, 0.0, 1.0, "B-cross/B-dot gain k in N m s; 0 = Avanzini-Giulietti from inertia and orbit (too weak for the DRV8830 dead band below VSET 6)"),
+    "inertia_kg_m2": ([2.48e-3, 2.45e-3, 2.17e-3], list, 1e-6, 100.0, "principal inertias (kg m^2) for the controllers"),
+    "orbit_alt_km": (420.0, float, 150.0, 2000.0, "nominal altitude for the detumble gain (mean motion)"),
     "dipole_max_Am2": (0.07, float, 0.0, 10.0, "per-axis dipole saturation used by the controllers"),
     # --- magnetometer calibration -------------------------------------------
     "magcal_sample_s": (60, int, 1, 3600, "one magnetometer sample every this many seconds (coils off)"),
@@ -50,7 +53,7 @@ SPEC = {
     "sun_off": (0.7, float, 0.0, 10.0, "... and dark again when it falls below this"),
     "use_eclipse_model": (True, bool, None, None, "also require the geometric eclipse model to say lit"),
     # --- fine detumble (thesis tau_2) ---------------------------------------
-    "fine_exit_deg_s": (0.5, float, 0.001, 360.0, "tau_2: leave FINE_DETUMBLE when |gyro - bias| is below this"),
+    "fine_exit_deg_s": (1.0, float, 0.001, 360.0, "tau_2: leave FINE_DETUMBLE when |gyro - bias| is below this"),
     "fine_hold_s": (60, int, 0, 86400, "the rate must stay below tau_2 this long"),
     "fine_max_s": (10800, int, 10, 10000000, "time cap of FINE_DETUMBLE"),
     # --- MEKF (attitude + bias) ---------------------------------------------
@@ -58,7 +61,9 @@ SPEC = {
     "mekf_sigma_bias_deg_s": (0.05, float, 0.0, 100.0, "... and the gyro-bias sigma is below this"),
     "mekf_min_s": (300, int, 0, 10000000, "minimum time in MEKF before POINTING"),
     "pointing_enable": (True, bool, None, None, "enter POINTING when pointing.py exists and MEKF converged"),
-    "pointing_target": ("sun", str, None, None, "pointing target name handed to pointing.py"),
+    "pointing_target": ("sun", str, None, None, "pointing target: 'sun' (point pointing_axis at the Sun)"),
+    "pointing_axis": ([0.0, 0.0, 1.0], list, -1.0, 1.0, "body axis to point (unit vector, body frame)"),
+    "pointing_wn_rad_s": (0.004, float, 1e-5, 1.0, "pointing PD natural frequency (rad/s)"),
     # --- models -------------------------------------------------------------
     "igrf_degree": (10, int, 1, 13, "IGRF degree evaluated on board"),
     "use_albedo": (False, bool, None, None, "add the on-board albedo model to the diode prediction"),
@@ -83,7 +88,8 @@ class Config:
 
     def __init__(self, values=None):
         for k in SPEC:
-            setattr(self, k, SPEC[k][0])
+            d = SPEC[k][0]
+            setattr(self, k, list(d) if isinstance(d, list) else d)
         self.errors = []
         self.source = None
         if values:
@@ -129,6 +135,24 @@ def validate(key, value):
         else:
             raise ConfigError("config: key '%s' must be true/false, got %r" % (key, value))
         return v
+    if typ is list:
+        if isinstance(value, str):
+            parts = value.replace("[", " ").replace("]", " ").replace(",", " ").split()
+            try:
+                value = [float(x) for x in parts]
+            except ValueError:
+                raise ConfigError("config: key '%s' must be 3 numbers, got %r" % (key, value))
+        if not isinstance(value, (list, tuple)) or len(value) != 3:
+            raise ConfigError("config: key '%s' must be a list of 3 numbers, got %r" % (key, value))
+        out = []
+        for x in value:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or x != x:
+                raise ConfigError("config: key '%s' must be a list of 3 numbers, got %r" % (key, value))
+            x = float(x)
+            if (lo is not None and x < lo) or (hi is not None and x > hi):
+                raise ConfigError("config: key '%s' element %r outside [%r, %r]" % (key, x, lo, hi))
+            out.append(x)
+        return out
     if typ is str:
         if not isinstance(value, str):
             raise ConfigError("config: key '%s' must be a string, got %r" % (key, value))
@@ -256,6 +280,12 @@ def _cross_check(cfg):
         cfg.errors.append("config: key 'settle_ms' (%d) must be below cycle_ms (%d); default used"
                           % (cfg.settle_ms, cfg.cycle_ms))
         cfg.settle_ms = min(SPEC["settle_ms"][0], cfg.cycle_ms // 2)
+    if cfg.detumble_law not in ("bdot", "bcross"):
+        cfg.errors.append("config: key 'detumble_law' must be 'bdot' or 'bcross', got %r; default used" % cfg.detumble_law)
+        cfg.detumble_law = "bdot"
+    if cfg.pointing_target not in ("sun",):
+        cfg.errors.append("config: key 'pointing_target' must be 'sun', got %r; default used" % cfg.pointing_target)
+        cfg.pointing_target = "sun"
     if cfg.sun_off > cfg.sun_on:
         cfg.errors.append("config: key 'sun_off' must not exceed sun_on; defaults used")
         cfg.sun_on = SPEC["sun_on"][0]
