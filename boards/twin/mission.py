@@ -103,6 +103,10 @@ FIELDS = {
     "mag_raw": (3,), "mag_body": (3,), "B_body_true": (3,), "sun_raw": (6,), "sun_body_est": (3,),
     "sun_body_true": (3,), "dipole_cmd": (3,), "dipole_true": (3,), "C_est": (6,), "alpha_est": (6,),
     "eps_est": (6,),
+    # MEKF 1-sigma per state in physical units (NaN-padded to the 33-state order: att 3, bias 3,
+    # C 6, alpha 6, eps 6, s 3, zeta 3, beta_B 3), and the simultaneous filter's magnetometer
+    # estimates (NaN when not estimated); read desktop-side from est.F/est.D (no device heap)
+    "sigma": (33,), "mag_s_est": (3,), "mag_zeta_est": (3,), "mag_bias_est": (3,),
 }
 
 
@@ -162,11 +166,33 @@ class Recorder:
         d["sun_body_true"][i] = tr.sun_body
         d["dipole_cmd"][i] = _arr(adcs.dipole)
         d["dipole_true"][i] = tr.dipole_Am2
+        d["albedo_true"][i] = tr.albedo
+        d["pointing_err_deg"][i] = adcs.pointing_err_deg if adcs.mode == 6 else np.nan
         if adcs.C_est is not None:
             d["C_est"][i] = _arr(adcs.C_est)
             d["alpha_est"][i] = _arr(adcs.alpha_est)
             d["eps_est"][i] = _arr(adcs.eps_est)
+        self._record_est(adcs, i)
         self.n += 1
+
+    def _record_est(self, adcs, i):
+        d = self.data
+        d["sigma"][i] = np.nan
+        d["mag_s_est"][i] = d["mag_zeta_est"][i] = d["mag_bias_est"][i] = np.nan
+        est = getattr(adcs, "est", None)
+        if est is None or not getattr(adcs, "est_ready", False):
+            return
+        try:
+            F = np.asarray(est.F, float)
+            D = np.asarray(est.D, float)[: F.shape[0]]
+            sg = np.linalg.norm(np.triu(F), axis=0) * D      # P = diag(D) F^T F diag(D)
+            d["sigma"][i, : min(33, len(sg))] = sg[:33]
+            if getattr(est, "mode", None) == "simultaneous":
+                d["mag_s_est"][i] = _arr(est.mag_s)
+                d["mag_zeta_est"][i] = _arr(est.mag_zeta)
+                d["mag_bias_est"][i] = _arr(est.mag_bias_uT)
+        except (AttributeError, TypeError, ValueError):
+            pass
 
     def arrays(self):
         return {k: v[: self.n].copy() for k, v in self.data.items()}
@@ -370,6 +396,13 @@ def summarize(a, adcs, sim, cfg):
         if len(a["C_est"]) and np.any(a["C_est"][-1] != 0):
             s_fin = ls_sun_vectors(I, a["C_est"][-1], diode_normals(a["alpha_est"][-1], a["eps_est"][-1]))
             s["sun_err_deg_final"] = _mean(vec_angle_deg(s_fin, st))
+            # the same with the true albedo removed (what the diode calibration itself achieved)
+            Ce = a["C_est"][-1]
+            alb = a["albedo_true"][lit]
+            s_na = ls_sun_vectors(I - Ce[None, :] * alb, Ce, diode_normals(a["alpha_est"][-1], a["eps_est"][-1]))
+            s_na0 = ls_sun_vectors(I - alb, np.ones(6), diode_normals(NOMINAL_ALPHA, NOMINAL_EPS))
+            s["sun_err_deg_initial_no_albedo"] = _mean(vec_angle_deg(s_na0, st))
+            s["sun_err_deg_final_no_albedo"] = _mean(vec_angle_deg(s_na, st))
         sv = a["sun_valid"][lit] > 0.5
         if sv.any():
             s["sun_err_deg_flight"] = _mean(vec_angle_deg(a["sun_body_est"][lit][sv], st[sv]))
@@ -384,4 +417,14 @@ def summarize(a, adcs, sim, cfg):
                 [NOMINAL_ALPHA - tr.diode_alpha, NOMINAL_EPS - tr.diode_eps]))))),
         }
     s["mem_free_min"] = float(np.min(a["mem_free"])) if len(t) else None
+    pm = mode == 6
+    if pm.any():
+        pe = a["pointing_err_deg"][pm]
+        s["pointing_err_deg"] = {"mean": _mean(pe), "median": float(np.nanmedian(pe)),
+                                 "last_10pct_mean": _mean(pe[int(0.9 * len(pe)):])}
+        # true pointing error: configured axis vs true Sun direction
+        ax = np.asarray(cfg.pointing_axis, float)
+        ax = ax / np.linalg.norm(ax)
+        s["pointing_err_deg_true"] = _mean(vec_angle_deg(np.broadcast_to(ax, a["sun_body_true"][pm].shape),
+                                                         a["sun_body_true"][pm]))
     return s
