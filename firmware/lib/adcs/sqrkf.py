@@ -67,7 +67,7 @@ from adcs.linalg import check_diag, check_finite, check_shape, check_upper, shap
 _DEFAULT_CHUNK_BYTES = 4096
 
 
-def _householder_r(M, m, n, top, out, chunk_floats):
+def _householder_r(M, m, n, top, out, chunk_floats, mask=None):
     """Overwrite the m x n array (view) ``M`` by Householder reflections; write R (n x n) to ``out``.
 
     Each reflector ``H = I - (2 / v^T v) v v^T`` is kept in the column it
@@ -78,7 +78,9 @@ def _householder_r(M, m, n, top, out, chunk_floats):
     left of column i), so column j only involves rows j..top+j; ``top`` = 0: dense.
     Temporaries: one (1, n-j-1) ``dot`` result and one rank-1 chunk of at most
     ``chunk_floats`` floats per column. No absolute threshold anywhere: only an
-    exactly zero sub-column is skipped.
+    exactly zero sub-column is skipped. ``mask``: optional uint8 upper-triangular
+    ones (>= n x n); with it the sub-diagonal is cleared by one multiply at the
+    end instead of one store per column.
     """
     for j in range(n):
         r1 = m
@@ -123,8 +125,11 @@ def _householder_r(M, m, n, top, out, chunk_floats):
                     blk -= vk[r:e] * w      # rank-1 update, one row chunk
                     r = e
         M[j, j] = a
-        M[j + 1:r1, j] = 0.0
-    out[:, :] = M[0:n, 0:n]                 # R: upper triangle of M, zeros below the diagonal
+        if mask is None:
+            M[j + 1:r1, j] = 0.0
+    out[:, :] = M[0:n, 0:n]                 # R: upper triangle of M
+    if mask is not None:
+        out *= mask[0:n, 0:n]               # zeros below the diagonal
     return out
 
 
@@ -174,7 +179,7 @@ class SqrtKF:
 
     Workspace allocated here (float32): ``max(2 n_max, n_max + m_max) x
     max(n_max, m_max)`` stack, plus ``m_max x n_max`` twice, ``n_max x m_max``; per distinct ``m``
-    three small dense arrays (2 m^2 + m floats) on first use.
+    three small dense arrays (2 m^2 + m floats) on first use; a uint8 triangular mask.
 
     After :meth:`update`, ``self.nis`` holds the normalised innovation squared
     ``z^T S^-1 z`` (chi-square with m degrees of freedom when consistent) and
@@ -199,6 +204,9 @@ class SqrtKF:
         self._Kt = np.zeros((m_max, n_max))       # whitened gain, transposed: K~^T
         self._FC = np.zeros((n_max, m_max))       # F C~^T
         self._zt = np.zeros(m_max)                # whitened innovation z~
+        self._mask = np.zeros((cols, cols), dtype=np.uint8)   # upper-triangular ones
+        for i in range(cols):
+            self._mask[i, i:cols] = 1
         self._dense = {}                          # m -> (G~, G~^-1, e_i) dense m x m, m x m, m
         self._chunk = max(1, int(chunk_bytes) // 4)
         self.nis = 0.0
@@ -207,8 +215,8 @@ class SqrtKF:
     def workspace_bytes(self):
         """Device bytes of the preallocated workspace (headers + 16-B blocks), for budgets."""
         total = 0
-        for a in (self._M, self._Ct, self._Kt, self._FC, self._zt):
-            total += 48 + (a.size * 4 + 15) // 16 * 16
+        for a in (self._M, self._Ct, self._Kt, self._FC, self._zt, self._mask):
+            total += 48 + (a.size * a.itemsize + 15) // 16 * 16
         return total
 
     def _n_of(self, F):
@@ -276,7 +284,7 @@ class SqrtKF:
                 bot[i, i] = sqrtW[i]
         else:
             bot[:, :] = sqrtW
-        return _householder_r(M, 2 * n, n, n, out, self._chunk)
+        return _householder_r(M, 2 * n, n, n, out, self._chunk, self._mask)
 
     def _whiten(self, C, sqrtV, z, n, m, full):
         Ct = self._Ct[0:m, 0:n]
@@ -353,7 +361,7 @@ class SqrtKF:
         M[n:n + m, :] = 0.0
         for i in range(m):
             M[n + i, i] = 1.0
-        _householder_r(M, n + m, m, n, G, self._chunk)
+        _householder_r(M, n + m, m, n, G, self._chunk, self._mask)
 
         # G~^-1 by m back-substitutions (dense G, dense unit vector, lower=False)
         for i in range(m):
@@ -374,7 +382,7 @@ class SqrtKF:
         M[0:n, :] = F
         M[0:n, :] -= np.dot(FC, Kt)
         M[n:n + m, :] = Kt
-        _householder_r(M, n + m, n, 0, out, self._chunk)
+        _householder_r(M, n + m, n, 0, out, self._chunk, self._mask)
         return dx, out
 
 
