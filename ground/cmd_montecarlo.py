@@ -1,0 +1,388 @@
+"""`adcs montecarlo`: fly N seeded runs of the unchanged flight code on the twin in
+the thesis's setup and print Table 5.4 (as the thesis code computed it, and an
+honest version), with per-run results as JSON and CSV and PNG plots of run 0.
+
+    adcs montecarlo --runs 10 --orbits 3 --profile thesis-effective --filter diode-cal --seed 1 --out out/mc
+
+Setup per run (thesis section 5.1, thesis-reference-code.md sections 3.2, 5, 6):
+scenario pycubed_1u (a real 1U; see below) with the orbit priors of the
+reference code (sampled, e >= 0), epoch 2021-01-01 (the reference code's), a
+"detumbled" start, true calibration errors drawn as Tables 5.1-5.2 (sim/), and
+the noise profile chosen. Flight config: start in MAG_CAL like the thesis-time
+code (186 samples at 60 s = 2 orbits, batch calibration), then DIODE_CAL with
+the calibrating MEKF, then the rest of the state machine until ``--orbits``
+orbits have passed. ``--filter simultaneous``: no batch calibration; the run
+starts in DIODE_CAL with the 33-state filter ('simultaneous').
+
+Run i uses the simulator seed SeedSequence([S, i]).generate_state(1)[0]. Each
+run is a fresh process (concurrent.futures, max_tasks_per_child=1), so a run's
+result depends only on its seed. A failed run is recorded with its exception
+and the rest go on.
+"""
+import csv
+import json
+import math
+import os
+import sys
+import time
+import traceback
+
+NAME = "montecarlo"
+HELP = "Monte Carlo of the flight code on the twin: thesis Table 5.4 (as computed there, and honest)"
+
+THESIS_EPOCH = "2021-01-01T00:00:00"
+FILTERS = ("diode-cal", "simultaneous")
+PROFILES = ("thesis-effective", "thesis-stated")
+# flight-config keys that may select the calibrating filter (the app's name for it)
+FILTER_KEYS = ("diodecal_filter", "cal_filter", "filter_mode", "mekf_mode")
+
+PER_RUN_KEYS = (
+    "field_initial_deg", "field_final_deg", "field_n", "sun_initial_deg", "sun_final_deg", "sun_n",
+    "att_initial_deg", "att_initial_exact_deg", "att_final_deg", "att_final_exact_deg", "att_final_cayley",
+    "att_final_t_s", "field_rms_sun_deg", "field_rms_ecl_deg", "sun_rms_sun_deg", "sun_valid_frac_sun",
+    "att_rms_sun_deg", "att_rms_ecl_deg", "att_rms_all_deg", "att_ready_frac", "n_sun", "n_ecl",
+    "final_orbit_s")
+RUN_INFO_KEYS = ("run", "seed", "ok", "error", "wall_s", "sim_s", "cycles", "ms_per_cycle", "final_mode",
+                 "magcal_converged", "t_diodecal_start_s", "t_diodecal_end_s", "faults", "orbit_period_s",
+                 "field_phase")
+
+
+def add_arguments(p):
+    p.add_argument("--runs", type=int, default=10, help="number of runs (default 10)")
+    p.add_argument("--orbits", type=float, default=3.0, help="orbits per run (default 3)")
+    p.add_argument("--profile", choices=PROFILES, default="thesis-effective", help="sensor-noise profile")
+    p.add_argument("--filter", choices=FILTERS, default="diode-cal",
+                   help="diode-cal: batch magcal then calibrating MEKF; simultaneous: 33-state filter, no batch magcal")
+    p.add_argument("--seed", type=int, default=1, help="master seed S (run i: SeedSequence([S, i]))")
+    p.add_argument("--out", required=True, help="output directory (table, per-run JSON/CSV, plots)")
+    p.add_argument("--workers", type=int, default=None, help="parallel processes (default os.cpu_count())")
+    p.add_argument("--scenario", default="pycubed_1u", help="sim scenario (default pycubed_1u)")
+    p.add_argument("--epoch", default=THESIS_EPOCH, help="epoch UTC (default the reference code's %s)" % THESIS_EPOCH)
+    p.add_argument("--duration-s", type=float, default=None, help="run length in s (overrides --orbits; for tests)")
+    p.add_argument("--cycle-ms", type=int, default=1000, help="flight cycle period (default 1000; thesis 200)")
+    p.add_argument("--magcal-samples", type=int, default=None, help="override magcal_samples (default 186 = 2 orbits)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra flight-config override (repeatable), e.g. --set diodecal_max_s=3600")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
+
+
+# ------------------------------------------------------------------------------ one run
+def run_seed(master, i):
+    import numpy as np
+
+    return int(np.random.SeedSequence([int(master), int(i)]).generate_state(1)[0])
+
+
+def flight_config(filt, cycle_ms=1000, magcal_samples=None, extra=None):
+    """The flight-config overrides of the thesis setup for filter `filt`."""
+    from boards.twin import shimpath
+
+    shimpath.activate()
+    from adcs import config as fconfig
+
+    cfg = {"cycle_ms": int(cycle_ms)}
+    if filt == "diode-cal":
+        cfg["start_mode"] = "MAG_CAL"
+        if magcal_samples:
+            cfg["magcal_samples"] = int(magcal_samples)
+    elif filt == "simultaneous":
+        key = next((k for k in FILTER_KEYS if k in fconfig.SPEC), None)
+        if key is None:
+            raise RuntimeError("the flight config (firmware/lib/adcs/config.py SPEC) has no key selecting the "
+                               "'simultaneous' calibrating filter (looked for %s)" % ", ".join(FILTER_KEYS))
+        cfg[key] = "simultaneous"
+        cfg["start_mode"] = "DIODE_CAL"
+    else:
+        raise ValueError("unknown filter %r (expected %s)" % (filt, ", ".join(FILTERS)))
+    for k, v in (extra or {}).items():
+        cfg[k] = v
+    errs = fconfig.Config(cfg).errors
+    if errs:
+        raise ValueError("flight config rejected: %s" % "; ".join(errs))
+    return cfg
+
+
+def _f(a):
+    import numpy as np
+
+    try:
+        return np.array([float(a[i]) for i in range(len(a))])
+    except TypeError:
+        return np.asarray(a, float)
+
+
+def build_record(res):
+    """run_mission result -> (metrics record, truth dict) (see ground/metrics.py)."""
+    import numpy as np
+
+    from ground import metrics as M
+    from boards.twin.mission import MODE_NAMES
+
+    a = res["arrays"]
+    adcs = res["adcs"]
+    n = len(a["t_s"])
+    rec = {"t_s": a["t_s"], "mode": a["mode"].astype(int), "mode_names": MODE_NAMES,
+           "mag_raw_uT": a["mag_raw"], "B_body_true_uT": a["B_body_true"], "mag_body_uT": a["mag_body"],
+           "sun_meas": a["sun_raw"], "sun_body_true": a["sun_body_true"], "lit_fraction": a["lit_true"],
+           "sun_body_est": a["sun_body_est"], "sun_valid": a["sun_valid"] > 0.5,
+           "q_est": a["q_est"], "q_true": a["q_true"], "est_ready": a["est_ready"] > 0.5,
+           "bias_est_rad_s": a["bias_est"], "bias_true_rad_s": a["bias_true"],
+           "diode_C0": np.ones(6), "diode_alpha0": M.NOMINAL_ALPHA.copy(), "diode_eps0": M.NOMINAL_EPS.copy(),
+           "orbit_period_s": float(res["summary"]["orbit_period_s"])}
+    C = a["C_est"]
+    have_diodes = n and np.any(C[-1] != 0)
+    rec["C_est"], rec["alpha_est"], rec["eps_est"] = C, a["alpha_est"], a["eps_est"]
+    rec["diode_C_final"] = C[-1] if have_diodes else np.ones(6)
+    rec["diode_alpha_final"] = a["alpha_est"][-1] if have_diodes else M.NOMINAL_ALPHA.copy()
+    rec["diode_eps_final"] = a["eps_est"][-1] if have_diodes else M.NOMINAL_EPS.copy()
+    for k_src, k_dst in (("sigma", "sigma"), ("mag_s_est", "mag_s_est"), ("mag_zeta_est", "mag_zeta_est"),
+                         ("mag_bias_est", "mag_bias_est_uT")):
+        if k_src in a:
+            rec[k_dst] = a[k_src]
+    # final magnetometer calibration: the batch result, else the simultaneous filter's, else none
+    T, b = np.eye(3), np.zeros(3)
+    est = getattr(adcs, "est", None)
+    mc = getattr(adcs, "magcal", None)
+    if mc is not None and getattr(mc, "calibrated", False):
+        T = np.linalg.inv(np.array([[float(mc.T_inv[i, j]) for j in range(3)] for i in range(3)]))
+        b = _f(mc.bias)
+    elif est is not None and getattr(est, "mode", None) == "simultaneous":
+        T = M.mag_T(_f(est.mag_s), _f(est.mag_zeta))
+        b = _f(est.mag_bias_uT)
+    elif "mag_s_est" in a and n and np.any(a["mag_s_est"][-1] != 0):
+        T = M.mag_T(a["mag_s_est"][-1], a["mag_zeta_est"][-1])
+        b = a["mag_bias_est"][-1]
+    rec["mag_T_final"], rec["mag_bias_final_uT"] = T, b
+    truth = None
+    sim = getattr(getattr(adcs, "board", None), "sim", None)
+    if sim is not None:
+        tr = sim.truth()
+        truth = {"diode_C": np.asarray(tr.diode_C), "diode_alpha": np.asarray(tr.diode_alpha),
+                 "diode_eps": np.asarray(tr.diode_eps), "mag_params": np.asarray(tr.mag_params),
+                 "mag_bias_uT": np.asarray(tr.mag_bias_uT), "mag_T": np.asarray(tr.mag_T)}
+    return rec, truth
+
+
+def _phase_times(rec):
+    import numpy as np
+
+    from ground import metrics as M
+
+    mode = M._modes(rec)
+    t = np.asarray(rec["t_s"], float)
+    idx = np.nonzero(mode == "DIODE_CAL")[0]
+    if not len(idx):
+        return None, None
+    return float(t[idx[0]]), float(t[idx[-1]])
+
+
+def one_run(job):
+    """Worker: fly run job['run'] and return its per-run result dict (never raises)."""
+    out = {"run": job["run"], "seed": job["seed"], "ok": False, "error": ""}
+    t0 = time.perf_counter()
+    try:
+        import numpy as np
+
+        from boards.twin.mission import run_mission
+        from ground import metrics as M
+
+        cfg = flight_config(job["filter"], job["cycle_ms"], job.get("magcal_samples"), job.get("extra"))
+        res = run_mission(job["scenario"], seed=job["seed"], duration_s=job.get("duration_s"),
+                          orbits=job["orbits"], config=cfg,
+                          sim_overrides={"sensors.profile": job["profile"], "epoch.utc": job["epoch"]})
+        s = res["summary"]
+        if s.get("config_errors"):
+            raise RuntimeError("flight config rejected: %s" % "; ".join(s["config_errors"]))
+        rec, truth = build_record(res)
+        d = M.run_metrics(rec)
+        out.update({k: d.get(k) for k in PER_RUN_KEYS})
+        out["field_phase"] = d.get("field_phase")
+        t_dc0, t_dc1 = _phase_times(rec)
+        out.update(ok=True, sim_s=float(s["duration_s"]), cycles=int(s["cycles"]), final_mode=s.get("final_mode"),
+                   magcal_converged=(s.get("magcal") or {}).get("converged"), t_diodecal_start_s=t_dc0,
+                   t_diodecal_end_s=t_dc1, faults=s.get("faults"), orbit_period_s=float(s["orbit_period_s"]),
+                   ms_per_cycle=1e3 * float(s["wall_s"]) / max(1, int(s["cycles"])))
+        if job.get("plot_dir"):
+            from ground import plots
+
+            title = "(run %d, seed %d, %s, %s)" % (job["run"], job["seed"], job["profile"], job["filter"])
+            out["plots"] = plots.all_plots(rec, truth, job["plot_dir"], title)
+            np.savez_compressed(os.path.join(job["plot_dir"], "run%d_record.npz" % job["run"]),
+                                **{k: np.asarray(v) for k, v in rec.items() if k != "mode_names"})
+    except BaseException as e:  # noqa: BLE001 - a failed run is recorded, the Monte Carlo goes on
+        out["error"] = "%s: %s" % (type(e).__name__, e)
+        out["traceback"] = traceback.format_exc()
+    out["wall_s"] = time.perf_counter() - t0
+    return out
+
+
+# ------------------------------------------------------------------------------ tables
+def _fmt(ms):
+    m, s, n = ms
+    if n == 0 or not math.isfinite(m):
+        return "n/a"
+    return "%.2f (%.2f)" % (m, s)
+
+
+def tables(per_run, args):
+    from ground import metrics as M
+
+    ok = [r for r in per_run if r["ok"]]
+    S = M.summarize(ok)
+    z = (float("nan"), float("nan"), 0)
+    g = lambda k: S.get(k, z)  # noqa: E731
+    th = M.THESIS_TABLE
+    rows = [
+        ("Magnetic field vector", "field", g("field_initial_deg"), g("field_final_deg")),
+        ("Sun vector", "sun", g("sun_initial_deg"), g("sun_final_deg")),
+        ("Attitude rad2deg(2|g|)", "attitude", g("att_initial_deg"), g("att_final_deg")),
+        ("Attitude 2 atan|g| (exact)", "attitude", g("att_initial_exact_deg"), g("att_final_exact_deg")),
+    ]
+    thesis_rows = []
+    for name, key, ini, fin in rows:
+        (ti, tis), (tf, tfs) = th[key]
+        thesis_rows.append({"row": name, "initial": {"mean": ini[0], "std": ini[1], "n": ini[2]},
+                            "final": {"mean": fin[0], "std": fin[1], "n": fin[2]},
+                            "thesis_initial": [ti, tis], "thesis_final": [tf, tfs],
+                            "target_final_mean": M.ISSUE_TARGET[key],
+                            "meets_target": bool(fin[2] and fin[0] <= M.ISSUE_TARGET[key])})
+    honest_rows = []
+    for name, ksun, kecl in (("Magnetic field vector", "field_rms_sun_deg", "field_rms_ecl_deg"),
+                             ("Sun vector (flight)", "sun_rms_sun_deg", None),
+                             ("Attitude (exact angle)", "att_rms_sun_deg", "att_rms_ecl_deg")):
+        a, b = g(ksun), (g(kecl) if kecl else z)
+        honest_rows.append({"row": name, "sunlit": {"mean": a[0], "std": a[1], "n": a[2]},
+                            "eclipse": {"mean": b[0], "std": b[1], "n": b[2]}})
+    hdr = ("Table 5.4 as the thesis computed it: profile %s, filter %s, %d ok of %d runs, %.3g orbits, seed %d"
+           % (args.profile, args.filter, len(ok), len(per_run), args.orbits, args.seed))
+    lines = [hdr, "%-28s %-16s %-16s %-28s %s" % ("", "initial mu (sd)", "final mu (sd)", "thesis init -> final",
+                                                  "target")]
+    for r, (name, key, ini, fin) in zip(thesis_rows, rows):
+        (ti, tis), (tf, tfs) = th[key]
+        lines.append("%-28s %-16s %-16s %-28s <= %.2f %s" % (
+            name, _fmt(ini), _fmt(fin), "%.2f (%.2f) -> %.2f (%.2f)" % (ti, tis, tf, tfs), M.ISSUE_TARGET[key],
+            "MET" if r["meets_target"] else "missed"))
+    lines.append("(degrees; field over MAG_CAL with raw vs final calibration; sun over the whole run with "
+                 "|I|>0.1, nominal vs final diodes, no albedo removal; attitude: TRIAD init -> mean of the last "
+                 "10 DIODE_CAL cycles)")
+    lines.append("")
+    lines.append("Honest version: RMS over the final orbit (deg), mean (sd) over runs")
+    lines.append("%-28s %-16s %-16s" % ("", "sunlit", "eclipse"))
+    for r, (name, ksun, kecl) in zip(honest_rows, (("", "field_rms_sun_deg", "field_rms_ecl_deg"),
+                                                   ("", "sun_rms_sun_deg", None),
+                                                   ("", "att_rms_sun_deg", "att_rms_ecl_deg"))):
+        lines.append("%-28s %-16s %-16s" % (r["row"], _fmt(g(ksun)), _fmt(g(kecl)) if kecl else "n/a (no Sun)"))
+    walls = [r["wall_s"] for r in per_run]
+    lines.append("")
+    lines.append("wall time per run: mean %.1f s (min %.1f, max %.1f); failed runs: %d"
+                 % (sum(walls) / len(walls), min(walls), max(walls), len(per_run) - len(ok)))
+    for r in per_run:
+        if not r["ok"]:
+            lines.append("  run %d (seed %d) failed: %s" % (r["run"], r["seed"], r["error"]))
+    return {"thesis": thesis_rows, "honest": honest_rows, "summary": {k: list(v) for k, v in S.items()}}, lines
+
+
+def _jsonable(o):
+    import numpy as np
+
+    if isinstance(o, dict):
+        return {k: _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return v if math.isfinite(v) else None
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    return o
+
+
+def _parse_set(items):
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise ValueError("--set %r: expected KEY=VALUE" % it)
+        k, v = it.split("=", 1)
+        k, v = k.strip(), v.strip()
+        for conv in (int, float):
+            try:
+                v = conv(v)
+                break
+            except ValueError:
+                pass
+        if v in ("true", "True"):
+            v = True
+        elif v in ("false", "False"):
+            v = False
+        out[k] = v
+    return out
+
+
+def run(args):
+    if args.runs < 1:
+        print("montecarlo: --runs must be >= 1", file=sys.stderr)
+        return 2
+    if args.orbits <= 0 and args.duration_s is None:
+        print("montecarlo: --orbits must be > 0", file=sys.stderr)
+        return 2
+    try:
+        extra = _parse_set(args.set)
+    except ValueError as e:
+        print("montecarlo: %s" % e, file=sys.stderr)
+        return 2
+    workers = args.workers or os.cpu_count() or 1
+    workers = max(1, min(workers, args.runs))
+    os.makedirs(args.out, exist_ok=True)
+    plot_dir = None if args.no_plots else os.path.join(args.out, "plots")
+    if plot_dir:
+        os.makedirs(plot_dir, exist_ok=True)
+    jobs = [{"run": i, "seed": run_seed(args.seed, i), "filter": args.filter, "profile": args.profile,
+             "scenario": args.scenario, "epoch": args.epoch, "orbits": args.orbits, "duration_s": args.duration_s,
+             "cycle_ms": args.cycle_ms, "magcal_samples": args.magcal_samples, "extra": extra,
+             "plot_dir": plot_dir if i == 0 else None} for i in range(args.runs)]
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    results = []
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, max_tasks_per_child=1) as ex:
+        futs = [ex.submit(one_run, j) for j in jobs]
+        with tqdm(total=len(futs), unit="run", desc="montecarlo", file=sys.stderr) as bar:
+            for fu in cf.as_completed(futs):
+                try:
+                    r = fu.result()
+                except BaseException as e:  # noqa: BLE001 - a worker that died
+                    r = {"run": -1, "seed": -1, "ok": False, "error": "worker died: %s %s" % (type(e).__name__, e),
+                         "wall_s": 0.0}
+                results.append(r)
+                bar.set_postfix(failed=sum(1 for x in results if not x["ok"]))
+                bar.update(1)
+    results.sort(key=lambda r: r["run"])
+    tab, lines = tables(results, args)
+    text = "\n".join(lines)
+    print(text)
+    meta = {"command": "adcs " + " ".join(sys.argv[1:]) if sys.argv and "adcs" in sys.argv[0] else None,
+            "runs": args.runs, "orbits": args.orbits, "profile": args.profile, "filter": args.filter,
+            "seed": args.seed, "scenario": args.scenario, "epoch": args.epoch, "duration_s": args.duration_s,
+            "cycle_ms": args.cycle_ms, "workers": workers, "extra_config": extra,
+            "wall_total_s": time.perf_counter() - t0, "n_ok": sum(1 for r in results if r["ok"]),
+            "n_failed": sum(1 for r in results if not r["ok"])}
+    with open(os.path.join(args.out, "table.json"), "w") as f:
+        json.dump(_jsonable({"meta": meta, "table": tab}), f, indent=2)
+    with open(os.path.join(args.out, "table.txt"), "w") as f:
+        f.write(text + "\n")
+    with open(os.path.join(args.out, "runs.json"), "w") as f:
+        json.dump(_jsonable(results), f, indent=2)
+    cols = list(RUN_INFO_KEYS) + list(PER_RUN_KEYS)
+    with open(os.path.join(args.out, "runs.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for r in results:
+            w.writerow(["" if r.get(c) is None else r.get(c) for c in cols])
+    print("wrote %s/{table.txt,table.json,runs.json,runs.csv}%s" % (args.out, " and plots/" if plot_dir else ""))
+    return 0 if meta["n_ok"] > 0 else 1

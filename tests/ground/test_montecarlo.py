@@ -1,0 +1,85 @@
+"""`adcs montecarlo` end to end through the CLI on a tiny Monte Carlo (short runs, 1 worker)."""
+import csv
+import json
+import os
+
+import pytest
+
+from ground import cli
+from ground import cmd_montecarlo as MC
+
+# a few hundred seconds starting in DIODE_CAL: enough for TRIAD, filter steps and every output
+TINY = ["--duration-s", "60", "--workers", "1", "--set", "start_mode=DIODE_CAL"]
+
+
+def _read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mc")
+    rc = cli.main(["montecarlo", "--runs", "2", "--seed", "7", "--out", str(out)] + TINY)
+    return rc, out
+
+
+def test_seeds_derived_and_distinct():
+    s = [MC.run_seed(7, i) for i in range(5)]
+    assert len(set(s)) == 5 and s == [MC.run_seed(7, i) for i in range(5)]
+    assert MC.run_seed(8, 0) != MC.run_seed(7, 0)
+
+
+def test_end_to_end_outputs(tiny_run):
+    rc, out = tiny_run
+    assert rc == 0
+    for f in ("table.txt", "table.json", "runs.json", "runs.csv"):
+        assert os.path.getsize(os.path.join(out, f)) > 0, f
+    rows = _read_csv(os.path.join(out, "runs.csv"))
+    assert [r["run"] for r in rows] == ["0", "1"]
+    assert set(MC.RUN_INFO_KEYS) | set(MC.PER_RUN_KEYS) <= set(rows[0])
+    assert all(r["ok"] == "True" for r in rows), [r["error"] for r in rows]
+    runs = json.load(open(os.path.join(out, "runs.json")))
+    assert runs[0]["seed"] == MC.run_seed(7, 0)
+    for r in runs:
+        # the estimator started in DIODE_CAL: a TRIAD error and a final error exist and are angles
+        assert 0.0 <= r["att_initial_exact_deg"] <= 180.0
+        assert 0.0 <= r["att_final_exact_deg"] <= 180.0
+        assert r["field_phase"] == "all" and r["cycles"] >= 59
+    tab = json.load(open(os.path.join(out, "table.json")))
+    names = [r["row"] for r in tab["table"]["thesis"]]
+    assert names[0] == "Magnetic field vector" and tab["table"]["thesis"][0]["thesis_final"] == [0.26, 0.09]
+    assert tab["meta"]["n_ok"] == 2 and tab["meta"]["n_failed"] == 0
+    assert tab["table"]["thesis"][2]["initial"]["n"] == 2
+    txt = open(os.path.join(out, "table.txt")).read()
+    assert "8.04 (3.24) -> 0.26 (0.09)" in txt and "Honest version" in txt
+    pngs = sorted(os.listdir(os.path.join(out, "plots")))
+    for f in ("fig5_3_field_error_hist.png", "fig5_4_diode_params.png", "fig5_5_attitude_bias.png"):
+        assert f in pngs
+        with open(os.path.join(out, "plots", f), "rb") as fh:
+            assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_same_seed_same_results(tiny_run, tmp_path):
+    _, out = tiny_run
+    rc = cli.main(["montecarlo", "--runs", "1", "--seed", "7", "--out", str(tmp_path), "--no-plots"] + TINY)
+    assert rc == 0
+    a = json.load(open(os.path.join(out, "runs.json")))[0]
+    b = json.load(open(os.path.join(tmp_path, "runs.json")))[0]
+    for k in MC.PER_RUN_KEYS:
+        assert a[k] == b[k], k
+
+
+def test_failed_run_is_recorded(tmp_path):
+    rc = cli.main(["montecarlo", "--runs", "1", "--seed", "1", "--out", str(tmp_path), "--no-plots",
+                   "--duration-s", "5", "--workers", "1", "--set", "no_such_key=1"])
+    assert rc == 1                                   # no run succeeded
+    rows = _read_csv(os.path.join(tmp_path, "runs.csv"))
+    assert rows[0]["ok"] == "False" and "no_such_key" in rows[0]["error"]
+    assert "failed runs: 1" in open(os.path.join(tmp_path, "table.txt")).read()
+
+
+def test_bad_arguments():
+    with pytest.raises(SystemExit):
+        cli.main(["montecarlo", "--runs", "1", "--out", "x", "--filter", "bogus"])
+    assert cli.main(["montecarlo", "--runs", "0", "--out", "/tmp/unused_mc"]) == 2
