@@ -110,6 +110,36 @@ def test_qr_r_gram_and_triangle(n, extra, seed, log_scale):
     assert onp.all(onp.diag(R) > 0.0)
 
 
+@settings(max_examples=20, deadline=None)
+@given(st.integers(1, 10), st.integers(0, 10_000), st.sampled_from([16, 64, 4096]))
+def test_qr_r_tail_triangular_and_chunking(n, seed, chunk):
+    """Rows below n upper triangular (a noise factor): the skipped zeros change nothing;
+    nor does the size of the rank-1 row chunks (16 B = one row at a time)."""
+    rng = onp.random.default_rng(seed)
+    M = onp.vstack([rng.standard_normal((n, n)), onp.triu(rng.standard_normal((n, n)))])
+    Mf = f64(u(M))
+    for tail in (False, True):
+        R = f64(qr_r(u(M), tail_triangular=tail, chunk_bytes=chunk))
+        assert rel_err(R.T @ R, Mf.T @ Mf) < 5e-6
+        assert onp.all(onp.tril(R, -1) == 0.0) and onp.all(onp.diag(R) > 0.0)
+
+
+def test_sqrtkf_chunk_size_does_not_change_results():
+    P0, A, sw, rng = mekf_like(13)
+    C, sv = diode_rows(rng)
+    z = rng.standard_normal(6) * 0.02
+    res = []
+    for chunk in (64, 4096, 1 << 20):
+        kf = SqrtKF(N33, 9, chunk_bytes=chunk)
+        F = u(onp.linalg.cholesky(P0).T)
+        kf.predict(F, u(A), u(sw))
+        dx, _ = kf.update(F, u(C), u(sv), u(z))
+        res.append((cov(F), f64(dx)))
+    for P, dx in res[1:]:
+        assert rel_err(P, res[0][0]) < 2e-6
+        assert onp.allclose(dx, res[0][1], rtol=1e-4, atol=1e-9)
+
+
 def test_qr_r_matches_lapack_r_up_to_nothing():
     """With a positive diagonal R is unique: compare with LAPACK's R (rows sign-fixed)."""
     rng = onp.random.default_rng(3)

@@ -55,7 +55,16 @@ The returned factors are upper triangular with a **positive diagonal**
 (Parlett's choice of the Householder vector, no sign flips needed), so ``F`` is
 unique; compare ``F^T F`` in tests anyway. ``qr_r`` needs the squares of the
 entries to stay in float32 range (about 1e-18 < |entry| < 1e18): choose units
-accordingly (ulab's ``norm`` squares too).
+accordingly (ulab's ``norm`` squares too). The reflector scalars (``x0``,
+``|x|``, ``v0``) are Python floats, 30-bit on the SAMD51; the twin truncates
+them the same way, and the figures below include that.
+
+Figures (twin, ``adcs bench --only sqrkf``; 33 states, predict + 3 + 6 rows):
+persistent workspace ~13 KiB, step transient peak ~5 KiB (largest single
+allocation 4.3 KiB, the ``F A^T``/``F - (F C^T) K^T`` products), covariance
+within ~1e-5 of a float64 reference after 10 steps with 1e-5 rad/s bias
+sigmas (the naive ulab-``qr`` step: ~47 KiB live, 1.5e-3). Pass ``A`` as its
+non-identity top rows to cut ``F A^T`` from n^3 to n^2 r multiply-adds.
 """
 import math
 
