@@ -280,6 +280,7 @@ def run(args):
         naive_step(np, S2, Au, GQ, measu[i % 10])
     t_naive = (time.perf_counter() - t0) / nrep
     calls_naive = count_ulab_calls(lambda: naive_step(np, S2, Au, GQ, measu[0]), shimpath.SHIM)
+    calls_q = count_ulab_calls(lambda: naive_step(np, S2, Au, GQ, measu[0][1:]), shimpath.SHIM)
 
     cs = ours_counts(N, (3, 6), r=3)
     cb = ours_counts(N, (9,), r=3)
@@ -314,7 +315,7 @@ def run(args):
             instr_estimate(cb[0], cb[1], bat["calls"], pc) / 1e6,
             instr_estimate(cn[0], cn[2], calls_naive, pc, cn[1]) / 1e6, lambda x: "%.2f M" % x)
     print("   model check: naive with one 6-row update -> %.2f M instructions at 1000/call (measured ~6.97 M)"
-          % (instr_estimate(cq[0], cq[2], 78, 1000, cq[1]) / 1e6))
+          % (instr_estimate(cq[0], cq[2], calls_q, 1000, cq[1]) / 1e6))
     print("   cost model: %d instr/dot MAC (measured), %.1f/Givens multiply (calibrated on qr 66x33 = 2.48 M),"
           " %d/element (assumed), 1000-3000/ulab call (assumed; ~40 us per small call reported on SAMD51)"
           % (INSTR_PER_DOT_MAC, INSTR_PER_GIVENS_MULT, INSTR_PER_ELEMENT))
