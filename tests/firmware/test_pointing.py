@@ -1,0 +1,192 @@
+"""Magnetorquer-only pointing (firmware/lib/adcs/pointing.py) on the float64 numpy rigid body and
+tilted-dipole field of test_detumble.py, with gravity-gradient torque; perfect state knowledge (the
+estimator is not in the loop).  Results, stated honestly:
+* 3-axis PD with B-projection (MagPointing) at bandwidth ~ the orbit rate converges from a random
+  attitude to < 1 deg within ~5 orbits when nothing but gravity gradient disturbs it, but it is very
+  fragile: an uncompensated residual dipole of 3e-5 A m^2 leaves 15-20 deg, 1e-4 A m^2 prevents
+  convergence (exploratory runs, not asserted here);
+* spin-stabilised Sun pointing (SpinPointing) holds a 2e-3 A m^2 residual dipole to ~3 deg."""
+import math
+
+import numpy as np
+import pytest
+
+from ulab import numpy as unp
+
+from adcs.pointing import MagPointing, SpinPointing, nadir_target
+from test_detumble import dcm, dipole_field_N_T, rk4_rigid
+
+MU = 398600.4418
+J1U = np.array([2.2e-3, 2.0e-3, 1.8e-3])
+ORBIT_S = 5553.6
+
+
+def orbit_rv(t, alt=400.0, inc=51.6, raan=0.3, u0=0.0):
+    """Same circular orbit as dipole_field_N_T."""
+    a = 6378.137 + alt
+    n = math.sqrt(MU / a ** 3)
+    u = u0 + n * t
+    ci, si = math.cos(math.radians(inc)), math.sin(math.radians(inc))
+    cO, sO = math.cos(raan), math.sin(raan)
+    P = np.array([cO, sO, 0.0])
+    Q = np.array([-sO * ci, cO * ci, si])
+    return a * (math.cos(u) * P + math.sin(u) * Q), a * n * (-math.sin(u) * P + math.cos(u) * Q)
+
+
+def _u(v):
+    return unp.array([float(x) for x in v])
+
+
+def _gg(R, r, Jm):
+    rB = R.T @ (r / np.linalg.norm(r))
+    return 3.0 * MU / np.linalg.norm(r) ** 3 * np.cross(rB, Jm @ rB)
+
+
+def test_nadir_target_frame():
+    r, v = orbit_rv(1234.0)
+    q, w = unp.zeros(4), unp.zeros(3)
+    assert nadir_target(_u(r), _u(v), q, w)
+    R = dcm(np.array(q.tolist(), dtype=float))
+    h = np.cross(r, v)
+    np.testing.assert_allclose(R @ [0, 0, 1], -r / np.linalg.norm(r), atol=2e-6)
+    np.testing.assert_allclose(R @ [0, -1, 0], h / np.linalg.norm(h), atol=2e-6)
+    n = np.linalg.norm(h) / np.linalg.norm(r) ** 2
+    np.testing.assert_allclose(w.tolist(), [0.0, -n, 0.0], rtol=1e-6, atol=1e-12)
+    # the frame's actual rotation rate (finite difference of two targets) equals omega_t
+    dt = 1.0
+    r2, v2 = orbit_rv(1234.0 + dt)
+    q2 = unp.zeros(4)
+    nadir_target(_u(r2), _u(v2), q2, unp.zeros(3))
+    R2 = dcm(np.array(q2.tolist(), dtype=float))
+    dR = R.T @ R2                       # body(t) -> body(t+dt)
+    rate = np.array([dR[2, 1] - dR[1, 2], dR[0, 2] - dR[2, 0], dR[1, 0] - dR[0, 1]]) / (2 * dt)
+    np.testing.assert_allclose(rate, [0.0, -n, 0.0], atol=3e-6)
+    assert not nadir_target(_u([0, 0, 0]), _u(v), q, w)
+
+
+def test_dipole_realises_projected_pd_torque():
+    ctl = MagPointing(J1U.tolist(), 1e3, omega_n_rad_s=0.004, zeta=1.0)
+    rng = np.random.default_rng(0)
+    out = unp.zeros(3)
+    for _ in range(20):
+        q = rng.standard_normal(4)
+        q /= np.linalg.norm(q)
+        qt = rng.standard_normal(4)
+        qt /= np.linalg.norm(qt)
+        w = 0.01 * rng.standard_normal(3)
+        wt = 0.001 * rng.standard_normal(3)
+        B = 40.0 * rng.standard_normal(3)
+        assert ctl.command(_u(q), _u(w), _u(B), _u(qt), _u(wt), out)
+        # independent float64 PD: dq = conj(qt) q, e = 2 sign(dq_s) dq_v, tau = -J (kp e + kd (w - Q(dq)^T wt))
+        Rq, Rt = dcm(q), dcm(qt)
+        Rd = Rt.T @ Rq
+        ang = math.degrees(math.acos(np.clip((np.trace(Rd) - 1) / 2, -1, 1)))
+        assert math.degrees(ctl.error_rad) == pytest.approx(ang, abs=1e-3)
+        s0, x0, y0, z0 = qt
+        cq = np.array([s0, -x0, -y0, -z0])
+        dq = np.array([cq[0] * q[0] - cq[1:] @ q[1:], *(cq[0] * q[1:] + q[0] * cq[1:] + np.cross(cq[1:], q[1:]))])
+        e = 2 * np.sign(dq[0]) * dq[1:]
+        tau_des = -J1U * (ctl.kp * e + ctl.kd * (w - Rd.T @ wt))
+        b = B / np.linalg.norm(B)
+        tau = np.cross(np.array(out.tolist(), dtype=float), B * 1e-6)
+        expect = tau_des - b * (b @ tau_des)
+        np.testing.assert_allclose(tau, expect, atol=2e-6 * np.linalg.norm(tau_des))
+    # on target, at target rate: no dipole
+    qt = np.array([0.5, 0.5, -0.5, 0.5])
+    assert ctl.command(_u(qt), _u([0.0, 0.0, 0.001]), _u([20, 5, 30]), _u(qt), _u([0.0, 0.0, 0.001]), out)
+    assert np.max(np.abs(out.tolist())) < 1e-9 and ctl.error_rad < 1e-3
+
+
+def test_saturation_and_bad_input():
+    ctl = MagPointing(J1U.tolist(), [0.05, 0.02, 0.05], omega_n_rad_s=0.05)
+    out = unp.zeros(3)
+    qt = [1.0, 0.0, 0.0, 0.0]
+    q = [0.0, 1.0, 0.0, 0.0]
+    assert ctl.command(_u(q), _u([0.3, -0.2, 0.1]), _u([1.0, 2.0, 3.0]), _u(qt), _u([0, 0, 0]), out)
+    m = np.abs(np.array(out.tolist()))
+    assert ctl.saturated and np.all(m <= np.array([0.05, 0.02, 0.05]) * (1 + 1e-6))
+    assert not ctl.command(_u(q), _u([float("nan"), 0, 0]), _u([20, 0, 0]), _u(qt), _u([0, 0, 0]), out)
+    assert out.tolist() == [0.0, 0.0, 0.0]
+    assert not ctl.command(_u(q), _u([0, 0, 0]), _u([0, 0, 0]), _u(qt), _u([0, 0, 0]), out)
+    sp = SpinPointing(J1U.tolist(), 0.1)
+    assert sp.axis == [1.0, 0.0, 0.0]          # major axis by default
+    assert not sp.command(_u([0, 0, 0]), _u([20, 0, 0]), _u([0, 0, 0]), out)
+    with pytest.raises(ValueError, match="inertia"):
+        MagPointing([1e-3, 0.0, 1e-3], 0.1)
+    with pytest.raises(ValueError, match="m_max"):
+        SpinPointing(J1U.tolist(), -0.1)
+
+
+def _fly(ctl_step, q, w, orbits, dt, rdip_B=None):
+    Jm = np.diag(J1U)
+    Ji = np.linalg.inv(Jm)
+    steps = int(orbits * ORBIT_S / dt)
+    err = np.empty(steps)
+    for k in range(steps):
+        t = k * dt
+        r, v = orbit_rv(t)
+        R = dcm(q)
+        B_T = R.T @ dipole_field_N_T(t)
+        m, e = ctl_step(t, q, w, B_T, r, v, R)
+        err[k] = e
+        if rdip_B is not None:
+            m = m + rdip_B
+        tau = np.cross(m, B_T) + _gg(R, r, Jm)
+        q, w = rk4_rigid(q, w, Jm, Ji, tau, dt)
+    per = int(ORBIT_S / dt)
+    return err.reshape(-1, per) if steps % per == 0 else err[: steps // per * per].reshape(-1, per), w
+
+
+def test_nadir_pd_converges_in_ideal_conditions():
+    """Random attitude, 0.5 deg/s; only gravity gradient; perfect knowledge; control and RK4 at 4 s."""
+    rng = np.random.default_rng(2)
+    ctl = MagPointing(J1U.tolist(), 0.1)            # defaults: omega_n = 1e-3 rad/s, zeta = 2
+    bufs = [unp.zeros(k) for k in (4, 3, 3, 4, 3, 3, 3, 3)]
+    qb, wb, Bb, qt, wt, rb, vb, m = bufs
+
+    def step(t, q, w, B_T, r, v, R):
+        for i in range(4):
+            qb[i] = q[i]
+        for i in range(3):
+            wb[i], Bb[i], rb[i], vb[i] = w[i], B_T[i] * 1e6, r[i], v[i]
+        nadir_target(rb, vb, qt, wt)
+        ctl.command(qb, wb, Bb, qt, wt, m)
+        return np.array(m.tolist(), dtype=float), math.degrees(ctl.error_rad)
+
+    q0 = rng.standard_normal(4)
+    q0 /= np.linalg.norm(q0)
+    err, _w = _fly(step, q0, np.radians(0.5) * rng.standard_normal(3), 5, 4.0)
+    med = np.median(err, axis=1)
+    p90 = np.percentile(err, 90, axis=1)
+    assert med[0] > 20.0                      # it really started far off
+    assert med[-1] < 3.0 and p90[-1] < 6.0, (med, p90)
+
+
+def test_spin_sun_pointing_with_residual_dipole():
+    """Sun pointing by a 5.7 deg/s major-axis spin; a 2e-3 A m^2 body-fixed residual dipole
+    (uncompensated); random attitude and 1 deg/s to start; dt = 2 s; two orbits."""
+    rng = np.random.default_rng(1)
+    ctl = SpinPointing(J1U.tolist(), 0.1, spin_rate_rad_s=0.1)
+    sN = np.array([0.3, 0.9, 0.3])
+    sN /= np.linalg.norm(sN)
+    wb, Bb, sb, m = (unp.zeros(3) for _ in range(4))
+    over = {"m": 0.0}
+
+    def step(t, q, w, B_T, r, v, R):
+        s_B = R.T @ sN
+        for i in range(3):
+            wb[i], Bb[i], sb[i] = w[i], B_T[i] * 1e6, s_B[i]
+        ctl.command(wb, Bb, sb, m)
+        mv = np.array(m.tolist(), dtype=float)
+        over["m"] = max(over["m"], np.max(np.abs(mv)) / 0.1)
+        return mv, math.degrees(ctl.error_rad)
+
+    q0 = rng.standard_normal(4)
+    q0 /= np.linalg.norm(q0)
+    err, w = _fly(step, q0, np.radians(1.0) * rng.standard_normal(3), 2, 2.0,
+                  rdip_B=2e-3 * np.array([0.6, -0.8, 0.0]))
+    med = np.median(err, axis=1)
+    p90 = np.percentile(err, 90, axis=1)
+    assert med[-1] < 4.0 and p90[-1] < 5.0, (med, p90)
+    assert np.degrees(np.linalg.norm(w)) == pytest.approx(5.73, rel=0.05)
+    assert over["m"] <= 1.0 + 1e-6
