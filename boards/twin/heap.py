@@ -62,36 +62,44 @@ def array_cost(itemsize, size, view=False):
     return HEADER_BYTES + block_round(itemsize * size)
 
 
-def charge(nbytes):
-    """Charge ``nbytes`` (already rounded); returns a token for :func:`free`."""
-    global _live, _peak, _seq, _largest
+def charge(nbytes, transient=False):
+    """Charge ``nbytes`` (already rounded); returns a token for :func:`free`.
+    ``transient=True``: short-lived garbage (counted in ``transient_bytes`` too)."""
+    global _live, _peak, _seq, _largest, _transient
     if _limit is not None and _live + nbytes > _limit:
         raise MemoryError("memory allocation failed, allocating %d bytes (twin heap limit %d B, %d B live)"
                           % (nbytes, _limit, _live))
     _seq += 1
     _live += nbytes
+    if transient:
+        _transient += nbytes
     if _live > _peak:
         _peak = _live
     if nbytes > _largest:
         _largest = nbytes
     for m in _active:
         m._live += nbytes
+        if transient:
+            m._transient += nbytes
+            m._tlive += nbytes
         if m._live > m._peak:
             m._peak = m._live
-        if m._live > m._apeak:
-            m._apeak = m._live
+        if m._live - m._tlive > m._apeak:
+            m._apeak = m._live - m._tlive
         if nbytes > m._largest:
             m._largest = nbytes
     return _seq
 
 
-def free(token, nbytes):
+def free(token, nbytes, transient=False):
     """Release a charge made by :func:`charge` (token = its sequence number)."""
     global _live
     _live -= nbytes
     for m in _active:
         if token > m._start_seq:
             m._live -= nbytes
+            if transient:
+                m._tlive -= nbytes
 
 
 def transient(nbytes):
@@ -153,6 +161,7 @@ class Measurement:
         self._live = 0
         self._peak = 0
         self._apeak = 0
+        self._tlive = 0
         self._transient = 0
         self._largest = 0
         self._open = True

@@ -340,14 +340,18 @@ class ndarray:
         y, cy = _operand(other, self._code)
         rc = _result_code(self._code, cy) if op != "div" else FLOAT
         if rc != self._code:
+            _release()
             raise TypeError("in-place %s would change the dtype from %s to %s (ulab cannot cast the output)"
                             % (op, _NAME_OF[self._code], _NAME_OF[rc]))
-        res = _apply(op, self._a, self._code, y, cy, wrap=False)
         try:
-            _np.broadcast_to(res, self._a.shape)
-        except ValueError:
-            raise ValueError("operands could not be broadcast together (in-place %s)" % op) from None
-        self._a[...] = res
+            res = _apply(op, self._a, self._code, y, cy, wrap=False)
+            try:
+                _np.broadcast_to(res, self._a.shape)
+            except ValueError:
+                raise ValueError("operands could not be broadcast together (in-place %s)" % op) from None
+            self._a[...] = res
+        finally:
+            _release()
         return self
 
     def __iadd__(self, o): return self._inplace(o, "add")
@@ -485,18 +489,33 @@ def _int_scalar_code(v, other):
     return FLOAT
 
 
+_PENDING = []   # charges of scalar operands wrapped as 1-element arrays, alive until the op ends
+
+
+def _release():
+    """Free the wrapped scalar operands of the operation that just finished."""
+    while _PENDING:
+        tok, n = _PENDING.pop()
+        _heap.free(tok, n, transient=True)
+
+
+def _hold(nbytes):
+    _PENDING.append((_heap.charge(nbytes, transient=True), nbytes))
+
+
 def _operand(other, other_code):
-    """Turn the second operand into (numpy array, code) as ulab does (scalars become 1-element arrays)."""
+    """Turn the second operand into (numpy array, code) as ulab does (scalars become 1-element
+    arrays, charged until the operation ends: call _release())."""
     if isinstance(other, ndarray):
         return other._a, other._code
     if isinstance(other, bool):
         other = int(other)
     if isinstance(other, int):
         code = _int_scalar_code(other, other_code)
-        _heap.transient(_heap.array_cost(_NP_OF[code].itemsize, 1))
+        _hold(_heap.array_cost(_NP_OF[code].itemsize, 1))
         return _np.array([other], dtype=_NP_OF[code]), code
     if isinstance(other, float):
-        _heap.transient(_heap.array_cost(4, 1))
+        _hold(_heap.array_cost(4, 1))
         return _np.array([other], dtype=_np.float32), FLOAT
     if isinstance(other, (_np.floating, _np.integer)):
         raise TypeError("numpy scalar %r in a ulab expression: the device has no numpy; use a Python float/int"
@@ -510,6 +529,14 @@ _CMP = {"lt": _np.less, "le": _np.less_equal, "gt": _np.greater, "ge": _np.great
 
 
 def _apply(op, x, cx, y, cy, wrap=True):
+    try:
+        return _apply1(op, x, cx, y, cy, wrap)
+    finally:
+        if wrap:
+            _release()
+
+
+def _apply1(op, x, cx, y, cy, wrap):
     try:
         _np.broadcast_shapes(x.shape, y.shape)
     except ValueError:

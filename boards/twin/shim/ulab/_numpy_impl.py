@@ -7,7 +7,7 @@ import builtins as _b
 
 import numpy as _np
 
-from ._core import (ndarray, BOOL, UINT8, INT8, UINT16, INT16, FLOAT, _NP_OF, _CODE_OF, _NAME_OF, _INTS,
+from ._core import (_release, ndarray, BOOL, UINT8, INT8, UINT16, INT16, FLOAT, _NP_OF, _CODE_OF, _NAME_OF, _INTS,
                     check_dtype, s30, _scalar_out, _operand, _apply, _PRINT, _check_shape, absent, MAX_DIMS)
 from boards.twin import heap as _heap
 
@@ -470,7 +470,10 @@ def _minmax2(npf, name):
         from ._core import _result_code
         code = _result_code(cx, cy)
         dt = _NP_OF[code]
-        return _W(_np.ascontiguousarray(npf(xa.astype(dt), ya.astype(dt))), code)
+        try:
+            return _W(_np.ascontiguousarray(npf(xa.astype(dt), ya.astype(dt))), code)
+        finally:
+            _release()
     f.__name__ = name
     return f
 
@@ -546,7 +549,11 @@ def where(condition, x, y):
     ya, cy = (y._a, y._code) if isinstance(y, ndarray) else _operand(y, cx)
     from ._core import _result_code
     code = _result_code(cx, cy)
-    return _W(_np.ascontiguousarray(_np.where(c._a != 0, xa.astype(_NP_OF[code]), ya.astype(_NP_OF[code]))), code)
+    try:
+        return _W(_np.ascontiguousarray(_np.where(c._a != 0, xa.astype(_NP_OF[code]), ya.astype(_NP_OF[code]))),
+                  code)
+    finally:
+        _release()
 
 
 def compress(condition, a, axis=None):
