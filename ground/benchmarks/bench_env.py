@@ -29,6 +29,31 @@ TITLE = "on-board environment models (IGRF, frames, Sun, orbit, albedo)"
 DEGREES = (13, 10, 8, 5)
 
 
+def _ulab_calls(fn):
+    """ulab entry points called from flight code during fn() (shim functions whose caller is not
+    the shim itself): a proxy for the device cost, ~40 us per small ulab call on a SAMD51
+    (ulab-on-circuitpython.md section 6.4) besides the interpreter's own work."""
+    import sys
+
+    from boards.twin import shimpath
+
+    shim = shimpath.SHIM
+    n = [0]
+
+    def prof(frame, event, arg):
+        if event == "call" and frame.f_code.co_filename.startswith(shim):
+            back = frame.f_back
+            if back is not None and not back.f_code.co_filename.startswith(shim):
+                n[0] += 1
+
+    sys.setprofile(prof)
+    try:
+        fn()
+    finally:
+        sys.setprofile(None)
+    return n[0]
+
+
 def _time_us(fn, repeat):
     fn()
     t0 = time.perf_counter()
@@ -42,7 +67,7 @@ def _igrf(np, heap, F, repeat, rng):
     from adcs.igrf import IGRF
 
     print("\nIGRF-14 (field_eci at 500 km; error in nT vs ppigrf, %s)" % "random LEO 2020-2030")
-    print("  deg | build live B | call peak B | call left B | us/call | max|d| same deg | rms | max|d| vs deg 13")
+    print("  deg | build live B | call peak B | call left B | us/call | ulab calls | max|d| same deg | rms | max|d| vs deg 13")
     pts = []
     for _ in range(8):
         when = datetime.datetime(2020, 1, 1) + datetime.timedelta(seconds=float(rng.uniform(0, 10 * 365.25 * 86400)))
@@ -66,6 +91,7 @@ def _igrf(np, heap, F, repeat, rng):
         with heap.measure() as mc:
             m.field_eci(r_eci, t0 + 10 ** 9, out)
         us = _time_us(lambda: m.field_eci(r_eci, t0, out), repeat)
+        nc = _ulab_calls(lambda: m.field_eci(r_eci, t0 + 2 * 10 ** 9, out))
         e_same = []
         e_full = []
         for k, (when, t, r, th, ph) in enumerate(pts):
@@ -77,8 +103,8 @@ def _igrf(np, heap, F, repeat, rng):
                 e_full.append(got - full[k][i])
         e_same = onp.abs(onp.array(e_same))
         e_full = onp.abs(onp.array(e_full))
-        print("  %3d | %12d | %11d | %11d | %7.0f | %15.4f | %.4f | %.1f"
-              % (deg, mb.live_bytes, mc.peak_bytes, mc.live_bytes, us, e_same.max(),
+        print("  %3d | %12d | %11d | %11d | %7.0f | %10d | %15.4f | %.4f | %.1f"
+              % (deg, mb.live_bytes, mc.peak_bytes, mc.live_bytes, us, nc, e_same.max(),
                  math.sqrt((e_same ** 2).mean()), e_full.max()))
 
 
@@ -210,8 +236,9 @@ def _orbit(np, heap, F, repeat, rng):
     o.set_state(np.array(r0.tolist()), np.array(v0.tolist()), 0)
     with heap.measure() as mc:
         o.step(10.0)
-    print("  state+work live %d B; one step: peak %d B, left %d B; %.0f us/step (desktop)"
-          % (mb.live_bytes, mc.peak_bytes, mc.live_bytes, _time_us(lambda: o.step(10.0), repeat)))
+    print("  state+work live %d B; one step: peak %d B, left %d B; %.0f us/step (desktop); %d ulab calls/step"
+          % (mb.live_bytes, mc.peak_bytes, mc.live_bytes, _time_us(lambda: o.step(10.0), repeat),
+             _ulab_calls(lambda: o.step(10.0))))
 
 
 def _albedo(np, heap, F, repeat, rng):
@@ -284,7 +311,7 @@ def _albedo(np, heap, F, repeat, rng):
         print("  simulator TOMS values: mean %.4f, max %.4f" % (v.mean(), v.max()))
     else:
         print("  sim.albedo with the TOMS grid not available: simulator comparison skipped")
-    print("  model        | vs fine same model: mean|d| max|d| | vs sim TOMS: mean|d|  rms    max|d| | us/call | peak B")
+    print("  model        | vs fine same model: mean|d| max|d| | vs sim TOMS: mean|d|  rms    max|d| | us/call | peak B | ulab calls")
     N = np.array(nb.tolist())
     nad = np.array([0.0, 0.0, -1.0])
     sv = np.array([0.6, 0.0, 0.8])
@@ -300,7 +327,8 @@ def _albedo(np, heap, F, repeat, rng):
             ss = "%8.4f %7.4f %7.4f" % (onp.abs(es).mean(), math.sqrt((es ** 2).mean()), onp.abs(es).max())
         else:
             ss = "     n/a"
-        print("  %-12s | %24.5f %8.5f | %28s | %7.0f | %6d" % (name, ef.mean(), ef.max(), ss, us, mc.peak_bytes))
+        nc = _ulab_calls(lambda: alb.diode_albedo(N, nad, sv, 6871.0, out, pole))
+        print("  %-12s | %24.5f %8.5f | %28s | %7.0f | %6d | %d" % (name, ef.mean(), ef.max(), ss, us, mc.peak_bytes, nc))
 
 
 def run(args):

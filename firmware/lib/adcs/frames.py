@@ -190,15 +190,11 @@ class Frames:
         return self.m
 
     def eci_to_ecef(self, v_eci, t_ns, out):
-        """out = M v (out must not alias v)."""
-        m = self.matrix(t_ns)
-        for i in range(3):
-            out[i] = m[i, 0] * v_eci[0] + m[i, 1] * v_eci[1] + m[i, 2] * v_eci[2]
+        """out = M v (v a float ndarray of 3; out may alias v)."""
+        out[:] = np.dot(self.matrix(t_ns), v_eci)
         return out
 
     def ecef_to_eci(self, v_ecef, t_ns, out):
-        """out = M^T v (out must not alias v)."""
-        m = self.matrix(t_ns)
-        for i in range(3):
-            out[i] = m[0, i] * v_ecef[0] + m[1, i] * v_ecef[1] + m[2, i] * v_ecef[2]
+        """out = M^T v (v a float ndarray of 3; out may alias v)."""
+        out[:] = np.dot(v_ecef, self.matrix(t_ns))
         return out
