@@ -1,0 +1,92 @@
+"""`python -m boards.twin.run` (make twin-run) and running pure-Python flight modules
+under the real MicroPython 1.29 interpreter."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from tests.twin.mpy import FIRMWARE_LIB, REPO, run_micropython
+
+
+def twin_run(tmp_path, code, *args):
+    script = tmp_path / "script.py"
+    script.write_text(textwrap.dedent(code))
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    return subprocess.run([sys.executable, "-m", "boards.twin.run", *args, str(script)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120, env=env)
+
+
+def test_twin_run_puts_shim_and_firmware_lib_on_the_path(tmp_path):
+    p = twin_run(tmp_path, """
+        import gc, time, sys
+        from ulab import numpy as np
+        import board, busio, microcontroller, supervisor
+        import adcs
+        a = np.linspace(0, 1, 5)
+        t0 = time.monotonic_ns()
+        time.sleep(10)
+        print(np.sum(a), (time.monotonic_ns() - t0) // 10**9, gc.mem_free() > 0, board.board_id)
+        print(adcs.__file__.replace("\\\\", "/").endswith("firmware/lib/adcs/__init__.py"))
+    """, "--clock", "sim")
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["2.5", "10", "True", "pycubed_v05", "True"]
+
+
+def test_twin_run_reset_and_heap_limit(tmp_path):
+    p = twin_run(tmp_path, """
+        import microcontroller
+        print("before")
+        microcontroller.reset()
+        print("after")
+    """)
+    assert p.returncode == 3 and p.stdout.split() == ["before"]
+    assert "would restart" in p.stderr
+    p = twin_run(tmp_path, """
+        from ulab import numpy as np
+        a = np.zeros((66, 66))
+    """, "--heap-limit", "10000", "--heap-report")
+    assert p.returncode != 0 and "MemoryError" in p.stderr
+    p = twin_run(tmp_path, """
+        from ulab import numpy as np
+        q, r = np.linalg.qr(np.ones((66, 33)))
+    """, "--heap-report")
+    assert p.returncode == 0, p.stderr
+    assert "largest single 17472 B" in p.stderr
+
+
+def test_twin_run_rejects_missing_script():
+    p = subprocess.run([sys.executable, "-m", "boards.twin.run", "no/such/file.py"], cwd=REPO,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "no such script" in p.stderr
+
+
+def test_micropython_helper_runs_code_and_reports_failures():
+    assert run_micropython("print(1 << 40, 7 // 2)").split() == ["1099511627776", "3"]
+    with pytest.raises(AssertionError, match="ZeroDivisionError"):
+        run_micropython("1 // 0")
+    with pytest.raises(AssertionError, match="ImportError"):
+        run_micropython("from ulab import numpy")   # this interpreter has no ulab
+
+
+TELEMETRY_PROBE = """
+import adcs.telemetry as t
+print(t.dictionary_hash())
+print(t.beacon_format())
+print(len(t.beacon_names()))
+"""
+
+
+def test_telemetry_module_runs_identically_under_micropython():
+    """A pure-Python flight module (struct, ints, strings) gives the same results on
+    MicroPython 1.29 as on CPython."""
+    if not os.path.exists(os.path.join(FIRMWARE_LIB, "adcs", "telemetry.py")):
+        pytest.skip("firmware/lib/adcs/telemetry.py not present")
+    mp = run_micropython(TELEMETRY_PROBE, path=[FIRMWARE_LIB]).split()
+    cp = subprocess.run([sys.executable, "-c", TELEMETRY_PROBE], capture_output=True, text=True, timeout=60,
+                        env=dict(os.environ, PYTHONPATH=FIRMWARE_LIB))
+    assert cp.returncode == 0, cp.stderr
+    assert mp == cp.stdout.split()
