@@ -149,7 +149,7 @@ def build_record(res):
     elif est is not None and getattr(est, "mode", None) == "simultaneous":
         T = M.mag_T(_f(est.mag_s), _f(est.mag_zeta))
         b = _f(est.mag_bias_uT)
-    elif "mag_s_est" in a and n and np.any(a["mag_s_est"][-1] != 0):
+    elif "mag_s_est" in a and n and np.all(np.isfinite(a["mag_s_est"][-1])):
         T = M.mag_T(a["mag_s_est"][-1], a["mag_zeta_est"][-1])
         b = a["mag_bias_est"][-1]
     rec["mag_T_final"], rec["mag_bias_final_uT"] = T, b
@@ -253,8 +253,9 @@ def tables(per_run, args):
         a, b = g(ksun), (g(kecl) if kecl else z)
         honest_rows.append({"row": name, "sunlit": {"mean": a[0], "std": a[1], "n": a[2]},
                             "eclipse": {"mean": b[0], "std": b[1], "n": b[2]}})
-    hdr = ("Table 5.4 as the thesis computed it: profile %s, filter %s, %d ok of %d runs, %.3g orbits, seed %d"
-           % (args.profile, args.filter, len(ok), len(per_run), args.orbits, args.seed))
+    length = ("%.3g orbits" % args.orbits) if args.duration_s is None else ("%g s" % args.duration_s)
+    hdr = ("Table 5.4 as the thesis computed it: profile %s, filter %s, %d ok of %d runs, %s, seed %d"
+           % (args.profile, args.filter, len(ok), len(per_run), length, args.seed))
     lines = [hdr, "%-28s %-16s %-16s %-28s %s" % ("", "initial mu (sd)", "final mu (sd)", "thesis init -> final",
                                                   "target")]
     for r, (name, key, ini, fin) in zip(thesis_rows, rows):
