@@ -39,7 +39,7 @@ def test_recovers_parameters_at_thesis_noise(case_noisy):
     assert cal.n == 186
     res = cal.solve()
     assert res.converged and res.reason == magcal.REASON_OK
-    assert res.first_guess == "ellipsoid"
+    assert res.first_guess == "ellipsoid" and res.n_outliers == 0
     est, truth = _params(res), case_noisy["params"]
     err = est - truth
     sig = np.array(res.params_sigma.tolist(), dtype=float)
@@ -97,6 +97,22 @@ def test_large_hard_iron_and_scale():
     assert res.converged, res
     err = _params(res) - p
     assert np.all(np.abs(err[:3]) < 0.02) and np.all(np.abs(err[6:]) < 0.5), err
+
+
+def test_outliers_are_rejected(case_noisy):
+    """Five readings taken with a coil still on (+40 uT on one axis) are found and ignored."""
+    meas = case_noisy["meas"].copy()
+    bad = [3, 50, 51, 120, 170]
+    meas[bad, 1] += 40.0
+    case = dict(case_noisy, meas=meas)
+    res = run_flight(case).solve()
+    assert res.converged and res.n_outliers == 5
+    err = _params(res) - case_noisy["params"]
+    assert np.all(np.abs(err[:3]) < 0.015) and np.all(np.abs(err[6:]) < 0.3), err
+    assert res.residual_rms_uT < 0.36
+    # without rejection the same data give a visibly worse fit
+    r0 = run_flight(case, outlier_k=0.0).solve()
+    assert r0.n_outliers == 0 and r0.residual_rms_uT > 1.0
 
 
 def test_squared_cost_eq_2_13_also_converges(case_noisy):

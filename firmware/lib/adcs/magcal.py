@@ -28,7 +28,9 @@
 #      unit diagonal (against ulab's absolute 1.2e-7 epsilon) and solved by cholesky + two
 #      solve_triangular on dense copies.  All fields are handled in units of the mean predicted
 #      magnitude s, so every quantity is of order 1.
-#   4. quality gate: convergence, finite, plausible parameters, residual RMS; otherwise converged=False
+#   4. outliers: samples whose residual exceeds max(5 robust sigma (MAD), 1 uT) get weight 0, then
+#      refine (at most 3 rounds);
+#   5. quality gate: convergence, finite, plausible parameters, residual RMS; otherwise converged=False
 #      with a reason string and the previous calibration stays active.
 #
 # Flight code: CircuitPython + ulab 6.5.3 only.
@@ -48,6 +50,7 @@ REASON_RESIDUAL = "residual too large"
 REASON_EMPTY = "not solved"
 
 _NP = 9
+_INF = float("inf")
 # plausibility bounds of the result (hard-iron bias bound is a constructor argument)
 _SCALE_MIN = 0.25
 _SCALE_MAX = 4.0
@@ -141,6 +144,7 @@ class MagCalResult:
         self.initial_rms_uT = 0.0
         self.reason = REASON_EMPTY
         self.n_samples = 0
+        self.n_outliers = 0
         self.first_guess = ""
 
     def _set(self, p, s):
@@ -180,10 +184,13 @@ class MagCal:
     Parameters: n_max (storage), min_samples, min_spread (smallest std of B~ along any axis, as a
     fraction of the mean predicted |B|), first_guess ("ellipsoid" | "body" | "identity"),
     squared_cost (Eq. 2.13 literally), max_iter, max_residual_uT, max_bias_uT, chunk (samples per
-    normal-equation block; bounds the transient heap)."""
+    normal-equation block; bounds the transient heap), outlier_k / outlier_floor_uT (after
+    convergence, samples with |residual| > max(outlier_k * 1.4826 * median|residual|, floor) get
+    weight 0 and the fit is refined; at most three rounds; outlier_k = 0 disables)."""
 
     def __init__(self, n_max=200, min_samples=20, min_spread=0.1, first_guess="ellipsoid",
-                 squared_cost=False, max_iter=50, max_residual_uT=3.0, max_bias_uT=200.0, chunk=32):
+                 squared_cost=False, max_iter=50, max_residual_uT=3.0, max_bias_uT=200.0, chunk=32,
+                 outlier_k=5.0, outlier_floor_uT=1.0):
         if n_max < 10 or chunk < 1:
             raise ValueError("MagCal: n_max must be >= 10 and chunk >= 1")
         if first_guess not in ("ellipsoid", "body", "identity"):
@@ -197,6 +204,8 @@ class MagCal:
         self.max_residual_uT = max_residual_uT
         self.max_bias_uT = max_bias_uT
         self.chunk = chunk
+        self.outlier_k = outlier_k
+        self.outlier_floor_uT = outlier_floor_uT
         # sample storage: measured B~ (uT), predicted B (uT) and |predicted B| (uT), one array per axis
         self._mx = np.zeros(n_max)
         self._my = np.zeros(n_max)
@@ -205,6 +214,7 @@ class MagCal:
         self._py = np.zeros(n_max)
         self._pz = np.zeros(n_max)
         self._pm = np.zeros(n_max)
+        self._wt = np.ones(n_max)  # 1 = used, 0 = rejected as an outlier
         self._n = 0
         self.n_rejected = 0
         # work arrays for the blocked normal equations
@@ -262,6 +272,7 @@ class MagCal:
         self._py[i] = py
         self._pz[i] = pz
         self._pm[i] = pm
+        self._wt[i] = 1.0
         self._n = i + 1
         return True
 
@@ -305,7 +316,7 @@ class MagCal:
         block by block (Eq. 2.13 and its analytic Jacobian)."""
         t00, t10, t11, t20, t21, t22 = _t_from_params(p)
         if not (t00 > 1e-6 and t11 > 1e-6 and t22 > 1e-6):
-            return math.inf
+            return _INF
         i00, i10, i11, i20, i21, i22 = _lower_inv(t00, t10, t11, t20, t21, t22)
         b, c = p[1], p[2]
         sr, cr = math.sin(p[3]), math.cos(p[3])
@@ -333,10 +344,11 @@ class MagCal:
             u2 = i20 * dx + i21 * dy + i22 * dz
             nu = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
             e = self._pm[i0:i1] * inv_s
+            wt = self._wt[i0:i1]
             if squared:
-                r = e * e - nu * nu
+                r = (e * e - nu * nu) * wt
             else:
-                r = e - nu
+                r = (e - nu) * wt
             cost += 0.5 * np.dot(r, r)
             if not want_jac:
                 continue
@@ -345,14 +357,12 @@ class MagCal:
             w1 = i11 * u1 + i21 * u2
             w2 = i22 * u2
             if squared:
-                w0 = 2.0 * w0
-                w1 = 2.0 * w1
-                w2 = 2.0 * w2
+                gf = 2.0 * wt
             else:
-                gf = 1.0 / nu
-                w0 = w0 * gf
-                w1 = w1 * gf
-                w2 = w2 * gf
+                gf = wt / nu
+            w0 = w0 * gf
+            w1 = w1 * gf
+            w2 = w2 * gf
             if m < ch:
                 J[:, :] = 0.0
                 rb[:] = 0.0
@@ -370,7 +380,7 @@ class MagCal:
             self._N2 += np.dot(Jv, Jv.T)
             self._g2 += np.dot(Jv, rb)
         if not _finite(cost):
-            return math.inf
+            return _INF
         return cost
 
     def _scatter_ok(self, s):
@@ -510,6 +520,83 @@ class MagCal:
             return None
         return p + [x0, y0, z0]
 
+    def _gauss_newton(self, p, s, squared, cost):
+        """Gauss-Newton with backtracking (Armijo) line search from p (updated in place); self._N2,
+        self._g2 must hold J^T J, J^T r at p.  Returns (converged, reason, iterations)."""
+        N = self._N[:_NP, :_NP]
+        g = self._g[:_NP]
+        N[:, :] = self._N2
+        g[:] = self._g2
+        it = 0
+        pn = [0.0] * _NP
+        while it < self.max_iter:
+            it += 1
+            sol, aux = _spd_solve(N, -1.0 * g, _NP, 0.0, 1e-6)
+            if sol is None:
+                sol, aux = _spd_solve(N, -1.0 * g, _NP, 1e-3, 1e-6)  # Levenberg-damped retry
+                if sol is None:
+                    return False, aux, it
+            slope = float(np.dot(g, sol))  # directional derivative of the cost, < 0
+            if not _finite(slope):
+                return False, REASON_NONFINITE, it
+            step_max = float(np.max(abs(sol)))
+            t = 1.0
+            accepted = False
+            cn = cost
+            for _k in range(20):
+                for i in range(_NP):
+                    pn[i] = p[i] + t * sol[i]
+                cn = self._pass(pn, s, True, squared)
+                if _finite(cn) and cn <= cost + 1e-4 * t * slope:
+                    accepted = True
+                    break
+                t *= 0.5
+            if not accepted:
+                # no decrease possible: at the float32 floor (converged) or a failure
+                if -slope <= 1e-6 * cost + 1e-12 or step_max < 1e-5:
+                    self._pass(p, s, True, squared)  # restore J^T J at p
+                    return True, REASON_OK, it
+                return False, REASON_DIVERGED, it
+            dec = cost - cn
+            for i in range(_NP):
+                p[i] = pn[i]
+            cost = cn
+            N[:, :] = self._N2
+            g[:] = self._g2
+            if t * step_max < 1e-5 or (t == 1.0 and dec <= 1e-7 * cost):
+                return True, REASON_OK, it
+        return False, REASON_MAXITER, it
+
+    def _n_eff(self):
+        return float(np.sum(self._wt[:self._n]))
+
+    def _mark_outliers(self, p, s):
+        """Robust outlier rejection: residuals |r_i| (scaled units) of the used samples, robust
+        sigma = 1.4826 * median |r|, and weight 0 for |r_i| > max(outlier_k * sigma, floor).
+        Allocates one transient n-vector.  -> number newly rejected."""
+        t00, t10, t11, t20, t21, t22 = _t_from_params(p)
+        i00, i10, i11, i20, i21, i22 = _lower_inv(t00, t10, t11, t20, t21, t22)
+        x0, y0, z0 = p[6], p[7], p[8]
+        inv_s = 1.0 / s
+        n = self._n
+        ch = self.chunk
+        absr = np.zeros(n)
+        for i0 in range(0, n, ch):
+            i1 = min(i0 + ch, n)
+            dx = self._mx[i0:i1] * inv_s - x0
+            dy = self._my[i0:i1] * inv_s - y0
+            dz = self._mz[i0:i1] * inv_s - z0
+            u0 = i00 * dx
+            u1 = i10 * dx + i11 * dy
+            u2 = i20 * dx + i21 * dy + i22 * dz
+            absr[i0:i1] = abs(self._pm[i0:i1] * inv_s - np.sqrt(u0 * u0 + u1 * u1 + u2 * u2))
+        used = self._wt[:n] > 0.5
+        sigma = 1.4826 * float(np.median(absr[used]))
+        thr = max(self.outlier_k * sigma, self.outlier_floor_uT * inv_s)
+        before = self._n_eff()
+        self._wt[:n] = np.where(absr > thr, 0.0, self._wt[:n])
+        return int(before - self._n_eff() + 0.5)
+
     def solve(self, apply=True):
         """Run the calibration on the stored samples.  Returns a MagCalResult (never raises on bad
         data, never returns non-finite numbers).  If it converged and apply is True, the result
@@ -554,57 +641,22 @@ class MagCal:
                 return res
         res.initial_rms_uT = self._rms_uT(p, s, squared, cost)
 
-        # ---- Gauss-Newton with backtracking line search (Eq. 2.13)
-        N = self._N[:_NP, :_NP]
-        g = self._g[:_NP]
-        N[:, :] = self._N2
-        g[:] = self._g2
-        converged = False
-        reason = REASON_MAXITER
-        it = 0
-        pn = [0.0] * _NP
-        while it < self.max_iter:
-            it += 1
-            sol, aux = _spd_solve(N, -1.0 * g, _NP, 0.0, 1e-6)
-            if sol is None:
-                sol, aux = _spd_solve(N, -1.0 * g, _NP, 1e-3, 1e-6)  # Levenberg-damped retry
-                if sol is None:
-                    reason = aux
-                    break
-            slope = float(np.dot(g, sol))  # directional derivative of the cost, < 0
-            if not _finite(slope):
-                reason = REASON_NONFINITE
-                break
-            step_max = float(np.max(abs(sol)))
-            t = 1.0
-            accepted = False
-            for _k in range(20):
-                for i in range(_NP):
-                    pn[i] = p[i] + t * sol[i]
-                cn = self._pass(pn, s, True, squared)
-                if _finite(cn) and cn <= cost + 1e-4 * t * slope:
-                    accepted = True
-                    break
-                t *= 0.5
-            if not accepted:
-                # no decrease possible: at the float32 floor (converged) or a failure
-                if -slope <= 1e-6 * cost + 1e-12 or step_max < 1e-5:
-                    converged = True
-                    reason = REASON_OK
-                else:
-                    reason = REASON_DIVERGED
-                break
-            dec = cost - cn
-            for i in range(_NP):
-                p[i] = pn[i]
-            cost = cn
-            N[:, :] = self._N2
-            g[:] = self._g2
-            if t * step_max < 1e-5 or (t == 1.0 and dec <= 1e-7 * cost):
-                converged = True
-                reason = REASON_OK
-                break
+        # ---- Gauss-Newton (Eq. 2.13); then down-weight outliers (e.g. a reading taken with a coil
+        # still energised) and refine, at most twice
+        converged, reason, it = self._gauss_newton(p, s, squared, cost)
         res.iterations = it
+        rounds = 0
+        while converged and self.outlier_k > 0.0 and rounds < 3:
+            rounds += 1
+            if self._mark_outliers(p, s) == 0:
+                break
+            if self._n_eff() < self.min_samples:
+                converged, reason = False, REASON_FEW
+                break
+            cost = self._pass(p, s, True, squared)
+            converged, reason, it = self._gauss_newton(p, s, squared, cost)
+            res.iterations += it
+        res.n_outliers = self._n - int(self._n_eff() + 0.5)
         if not converged:
             res.reason = reason
             return res
@@ -618,7 +670,7 @@ class MagCal:
             if not _finite(v):
                 res.reason = REASON_NONFINITE
                 return res
-        rms = math.sqrt(2.0 * cost_abs / n) * s
+        rms = math.sqrt(2.0 * cost_abs / self._n_eff()) * s
         ok_params = True
         for i in range(3):
             if not (_SCALE_MIN <= p[i] <= _SCALE_MAX):
@@ -645,7 +697,7 @@ class MagCal:
     def _rms_uT(self, p, s, squared, cost):
         if squared:
             cost = self._pass(p, s, False, False)
-        return math.sqrt(2.0 * cost / self._n) * s
+        return math.sqrt(2.0 * cost / self._n_eff()) * s
 
     def _sigma(self, res, s, rms_scaled):
         """1-sigma parameter uncertainty: rms * sqrt(diag((J^T J)^-1)) (self._N2 from the last pass)."""
