@@ -63,11 +63,11 @@ def test_compensated_sum_beats_plain_float32():
     # plain float32 RK4 (same steps) for comparison
     r = r0.astype(numpy.float32)
     v = v0.astype(numpy.float32)
-    acc = numpy.zeros(3, numpy.float32)
+    acc = np.zeros(3)
 
     def a(x):
-        Orbit.accel(x, acc)
-        return acc.copy()
+        o.accel(np.array(x.tolist()), acc)
+        return numpy.array(acc.tolist(), numpy.float32)
 
     h = numpy.float32(5.0)
     for _ in range(hours * 720):

@@ -12,7 +12,8 @@ and [... (3 - 5 z^2/|r|^2)] on z.  No drag, no third bodies, no higher
 harmonics: the error growth that costs is stated in ground/benchmarks/bench_env.py
 (against a float64 reference with J2..J4 + drag).
 
-Precision: float32 arrays cannot hold r (7000 km, ulp 0.5 m) and v (ulp 0.5 mm/s)
+Precision: the acceleration is computed in float32 arrays (see ``accel``), and
+float32 arrays cannot hold r (7000 km, ulp 0.5 m) and v (ulp 0.5 mm/s)
 over thousands of steps without a random walk that becomes km along-track in a
 day, so the state update is compensated (Kahan summation, the low parts kept in
 ``_rc``/``_vc``): effectively ~48-bit state with float32 arithmetic.  The epoch
@@ -26,6 +27,7 @@ MU_KM3_S2 = 398600.4418        # EGM96 / WGS-84 GM (km^3/s^2)
 R_EARTH_KM = 6378.137
 J2 = 1.08262668e-3
 NS_PER_S = 1000000000
+_K_J2 = 1.5 * J2 * R_EARTH_KM * R_EARTH_KM
 
 
 class Orbit:
@@ -44,6 +46,9 @@ class Orbit:
         self._vt = np.zeros(3)
         self._y = np.zeros(3)
         self._s = np.zeros(3)
+        self._w = np.zeros((1, 3))
+        self._negmu = np.array([-398600.0])
+        self._negmu -= 0.4418             # float32 -mu, exact to rounding
         self.t_ns = None
         self.steps = 0
 
@@ -65,21 +70,34 @@ class Orbit:
         self.t_ns = t_ns
         self.steps = 0
 
-    @staticmethod
-    def accel(r, out):
-        """out = two-body + J2 acceleration (km/s^2) at r (km)."""
-        x = r[0]
-        y = r[1]
-        z = r[2]
-        r2 = x * x + y * y + z * z
-        rn = math.sqrt(r2)
-        f = -MU_KM3_S2 / (r2 * rn)
-        k = 1.5 * J2 * R_EARTH_KM * R_EARTH_KM / r2
-        q = 5.0 * z * z / r2
-        c = f * (1.0 + k * (1.0 - q))
-        out[0] = c * x
-        out[1] = c * y
-        out[2] = f * (1.0 + k * (3.0 - q)) * z
+    def accel(self, r, out):
+        """out = two-body + J2 acceleration (km/s^2) at r (km, float ndarray of 3).
+
+        Evaluated in float32 arrays, not in Python scalars: on the device a scalar has a
+        22-bit significand and is truncated toward zero after every operation, and on a
+        near-circular orbit that error is almost constant, i.e. a bias in GM that turns
+        into km of along-track drift per day.  mu is built as 398600 + 0.4418 in float32
+        for the same reason (a 30-bit literal would be off by 3e-7)."""
+        w = self._w
+        w[0, :] = r
+        rr = w * w
+        s = np.sum(rr, axis=1)           # |r|^2 as a (1,) float32 array
+        inv = 1.0 / s
+        q = rr[:, 2] * inv
+        q *= 5.0                         # 5 z^2 / r^2
+        k = inv * _K_J2                  # 1.5 J2 R^2 / r^2
+        f = np.sqrt(inv)
+        f *= inv
+        f *= self._negmu                 # -mu / r^3
+        c = 1.0 - q
+        c *= k
+        c += 1.0
+        c *= f                           # x, y factor
+        cz = k * 2.0
+        cz *= f
+        cz += c                          # z factor: f (1 + k (3 - q))
+        out[:] = r * c
+        out[2:3] = r[2:3] * cz
         return out
 
     def _add(self, x, c, inc):
