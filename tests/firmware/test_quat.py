@@ -16,7 +16,7 @@ from ulab import numpy as np
 from adcs import quat
 
 TOL = 2e-6
-SETTINGS = settings(max_examples=60, deadline=None)
+SETTINGS = settings(max_examples=60, deadline=None, derandomize=True)   # seeded
 
 
 def u(x):

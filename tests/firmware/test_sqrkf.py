@@ -95,7 +95,7 @@ def diode_rows(rng):
 
 # ---------------------------------------------------------------- qr_r
 
-@settings(max_examples=30, deadline=None)
+@settings(max_examples=30, deadline=None, derandomize=True)
 @given(st.integers(1, 12), st.integers(0, 14), st.integers(0, 10_000), st.floats(-6.0, 2.0))
 def test_qr_r_gram_and_triangle(n, extra, seed, log_scale):
     rng = onp.random.default_rng(seed)
@@ -110,7 +110,7 @@ def test_qr_r_gram_and_triangle(n, extra, seed, log_scale):
     assert onp.all(onp.diag(R) > 0.0)
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=20, deadline=None, derandomize=True)
 @given(st.integers(1, 10), st.integers(0, 10_000), st.sampled_from([16, 64, 4096]))
 def test_qr_r_tail_triangular_and_chunking(n, seed, chunk):
     """Rows below n upper triangular (a noise factor): the skipped zeros change nothing;
@@ -363,7 +363,7 @@ def test_fewer_states_than_capacity():
         assert onp.max(abs(f64(dx) - dxref) / onp.sqrt(onp.diag(Pm))) < 1e-5
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True)
 @given(st.integers(1, 10), st.integers(1, 5), st.integers(0, 10_000))
 def test_random_small_filters(n, m, seed):
     rng = onp.random.default_rng(seed)
