@@ -113,6 +113,10 @@ def test_outliers_are_rejected(case_noisy):
     # without rejection the same data give a visibly worse fit
     r0 = run_flight(case, outlier_k=0.0).solve()
     assert r0.n_outliers == 0 and r0.residual_rms_uT > 1.0
+    # a second solve on the same samples starts again from all of them and repeats the result
+    cal = run_flight(case)
+    a, b = cal.solve(), cal.solve()
+    assert a.params.tolist() == b.params.tolist() and a.n_outliers == b.n_outliers == 5
 
 
 def test_squared_cost_eq_2_13_also_converges(case_noisy):

@@ -616,6 +616,7 @@ class MagCal:
             res.reason = REASON_VARIATION
             return res
         squared = self.squared_cost
+        self._wt[:n] = 1.0  # every solve starts from all samples
 
         # ---- first guess
         p = None
@@ -642,7 +643,7 @@ class MagCal:
         res.initial_rms_uT = self._rms_uT(p, s, squared, cost)
 
         # ---- Gauss-Newton (Eq. 2.13); then down-weight outliers (e.g. a reading taken with a coil
-        # still energised) and refine, at most twice
+        # still energised) and refine, at most three rounds
         converged, reason, it = self._gauss_newton(p, s, squared, cost)
         res.iterations = it
         rounds = 0
