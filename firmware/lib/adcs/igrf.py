@@ -24,10 +24,19 @@ After 2030.0 the last secular variation is extrapolated up to EXTRAP_YEARS
 (``self.extrapolated`` is then True); earlier than the first epoch raises.
 
 Memory: everything is preallocated in __init__ (flat float32 arrays of
-K = (N+1)(N+2)/2 entries, 105 for N = 13): 3 epochs x (g, h) + 14 work arrays,
-about 8.5 KB at degree 13.  A call allocates only short-lived temporaries (the
-largest 105 floats = 0.5 KB).  Accuracy against ppigrf (float64) in LEO: see
-ground/benchmarks/bench_env.py (measured: well below 1 nT at degree 13).
+K = (N+1)(N+2)/2 entries, 105 for N = 13): 3 epochs x (g, h) + work arrays,
+8.7 KB at degree 13 (5.8 / 4.4 / 2.6 KB at 10 / 8 / 5).  A call leaves nothing
+behind; its short-lived temporaries peak at 2.4 KB (degree 13).
+
+Measured (ground/benchmarks/bench_env.py, strict twin, float32):
+* vs the official IGRF-14 check values (rows 1-12): <= 0.018 nT per component;
+* vs ppigrf 2.1.0 at the same degree, 80 random LEO points 2020-2030:
+  max 0.05 nT, rms 0.008 nT at every degree (13, 10, 8, 5) = the float32 cost;
+* truncation vs the full degree-13 field in LEO: max 24 nT (degree 10),
+  111 nT (8), 791 nT (5);
+* ~570 ulab entry points per field_eci at degree 13 (260 at degree 5),
+  element reads/writes included: roughly 10-25 ms on a SAMD51 (estimate, not
+  a hardware timing).
 """
 import math
 

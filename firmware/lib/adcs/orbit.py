@@ -9,8 +9,13 @@
 Force model (Montenbruck & Gill Eq. 3.33 truncated to J2; thesis-reference
 code "RK4-J2"): a = -mu r / |r|^3 [1 + 1.5 J2 (R/|r|)^2 (1 - 5 z^2/|r|^2)] on x, y,
 and [... (3 - 5 z^2/|r|^2)] on z.  No drag, no third bodies, no higher
-harmonics: the error growth that costs is stated in ground/benchmarks/bench_env.py
-(against a float64 reference with J2..J4 + drag).
+harmonics.  Error growth (ground/benchmarks/bench_env.py, dt 10 s, strict twin):
+    vs float64 J2 (numerical only):      0.03 / 0.14 / 0.57 km at 1 / 6 / 24 h (500 km, 51.6 deg)
+    vs float64 J2-J4 + drag (model):     0.1 / 0.06 / 5.3 km  (500 km, Cd A/m = 0.022 m^2/kg)
+                                         0.16 / 2.3 / 31 km   (400 km, 97 deg)
+so refresh the state (GPS fix or uplink) every few hours when < 1-2 km matters;
+the thesis assumed 20 km position noise.  A step is ~190 ulab calls (~5 ms on
+the SAMD51, estimate), one step per 1 Hz filter cycle.
 
 Precision: the acceleration is computed in float32 arrays (see ``accel``), and
 float32 arrays cannot hold r (7000 km, ulp 0.5 m) and v (ulp 0.5 mm/s)
