@@ -72,7 +72,6 @@ The simultaneous-mode attitude Jacobian includes T (the reference branch used
 import math
 
 from ulab import numpy as np
-from ulab import scipy as spy
 
 from adcs import quat
 from adcs import sqrkf
@@ -331,15 +330,20 @@ class MEKF:
         else:
             raise ValueError("reset_covariance: part must be 'attitude', 'attitude+bias' or 'all'")
         F = self.F
-        Fn = np.zeros((n, n))
+        Fn = self._Fb
+        Fn[:, :] = 0.0
         if n > k:
-            # marginal factor of states k.. : qr_r(F[:, k:])  (F[:, k:]^T F[:, k:] = P_n[k:, k:])
-            Fn[k:, k:] = sqrkf.qr_r(F[:, k:].copy())
+            # marginal factor of states k.. : qr_r(F[:, k:])  (F[:, k:]^T F[:, k:] = P_n[k:, k:]),
+            # factored in place in one dense copy, written into the spare factor
+            M = F[:, k:].copy()
+            sqrkf.qr_r(M, out=Fn[k:, k:], overwrite=True)
+            M = None
         for i in range(3):
             Fn[i, i] = sa
         if k == 6:
             for i in range(3, 6):
                 Fn[i, i] = sb
+        self._Fb = F
         self.F = Fn
 
     # --------------------------------------------------------- calibration I/O
