@@ -97,6 +97,17 @@ def test_dipole_realises_projected_pd_torque():
     assert np.max(np.abs(out.tolist())) < 1e-9 and ctl.error_rad < 1e-3
 
 
+def test_residual_dipole_feed_forward():
+    args = (_u([0.9, 0.1, -0.3, 0.3]), _u([0.001, 0.0, 0.002]), _u([20.0, -5.0, 30.0]),
+            _u([1.0, 0.0, 0.0, 0.0]), _u([0.0, 0.0, 0.0]))
+    a, b = unp.zeros(3), unp.zeros(3)
+    MagPointing(J1U.tolist(), 1.0).command(*args, a)
+    MagPointing(J1U.tolist(), 1.0, residual_dipole_Am2=[2e-3, -1e-3, 5e-4]).command(*args, b)
+    np.testing.assert_allclose(np.array(a.tolist()) - np.array(b.tolist()), [2e-3, -1e-3, 5e-4], rtol=1e-5)
+    with pytest.raises(ValueError, match="residual"):
+        MagPointing(J1U.tolist(), 1.0, residual_dipole_Am2=[float("nan"), 0, 0])
+
+
 def test_saturation_and_bad_input():
     ctl = MagPointing(J1U.tolist(), [0.05, 0.02, 0.05], omega_n_rad_s=0.05)
     out = unp.zeros(3)

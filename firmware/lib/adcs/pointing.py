@@ -7,8 +7,12 @@
 #
 # Magnetic control is underactuated at every instant (no torque along B); the attitude becomes
 # controllable only through the rotation of B over the orbit, so the bandwidth must stay of the order
-# of the orbital rate and the pointing error is tens of degrees at best in transients; see the tests
-# for what it achieves on a 1U in a dipole field.
+# of the orbital rate.  Measured on a 1U (J ~ 2e-3 kg m^2, 0.1 A m^2, tilted-dipole field, gravity
+# gradient, perfect knowledge; tests/firmware/test_pointing.py): from a random attitude, median
+# error per orbit 123, 57, 8.7, 2.4, 0.2 deg; but an uncompensated residual dipole of 3e-5 A m^2
+# leaves 15-20 deg and 1e-4 A m^2 prevents convergence (the PD torque is only ~2e-9 N m per rad).
+# Hence SpinPointing below: a major-axis spin (5.7 deg/s) whose momentum is steered to the target
+# direction (e.g. the Sun) holds ~3 deg (median) against a 2e-3 A m^2 residual dipole.
 #
 # Conventions (boards/README.md): q scalar first, body -> inertial (v_N = Q(q) v_B); omega body rad/s;
 # B body uT; m body A m^2.  e = 2 sign(dq_s) dq_v with dq = conj(q_t) (x) q (body relative to target,
@@ -94,7 +98,8 @@ class MagPointing:
     Defaults (omega_n ~ 0.9 n at 400 km, zeta 2) come from a sweep on a 1U: higher bandwidths
     (omega_n >= 2e-3 or zeta >= 5) did not converge; the law tolerates very little disturbance."""
 
-    def __init__(self, inertia_diag, m_max_Am2, omega_n_rad_s=1.0e-3, zeta=2.0, min_field_uT=1.0):
+    def __init__(self, inertia_diag, m_max_Am2, omega_n_rad_s=1.0e-3, zeta=2.0, min_field_uT=1.0,
+                 residual_dipole_Am2=None):
         J = [float(inertia_diag[i]) for i in range(3)]
         for v in J:
             if not (v > 0.0) or not math.isfinite(v):
@@ -113,9 +118,21 @@ class MagPointing:
         self.kp = omega_n_rad_s * omega_n_rad_s
         self.kd = 2.0 * zeta * omega_n_rad_s
         self.min_field_uT = min_field_uT
+        self.m_res = (0.0, 0.0, 0.0)
+        if residual_dipole_Am2 is not None:
+            self.set_residual_dipole(residual_dipole_Am2)
         self.error_rad = 0.0
         self.saturated = False
         self.n_invalid = 0
+
+    def set_residual_dipole(self, m_res_Am2):
+        """Feed-forward compensation of a known (estimated) body-fixed residual dipole: the coils
+        are commanded m_PD - m_res.  This law tolerates very little uncompensated dipole."""
+        v = (float(m_res_Am2[0]), float(m_res_Am2[1]), float(m_res_Am2[2]))
+        for x in v:
+            if not math.isfinite(x):
+                raise ValueError("MagPointing: residual dipole must be finite (A m^2)")
+        self.m_res = v
 
     def _zero(self, out):
         out[0] = 0.0
@@ -132,9 +149,10 @@ class MagPointing:
         if not math.isfinite(b2) or b2 < self.min_field_uT * self.min_field_uT:
             return self._zero(out)
         f = 1.0 / (b2 * _UT_TO_T)
-        mx = f * (by * tz - bz * ty)
-        my = f * (bz * tx - bx * tz)
-        mz = f * (bx * ty - by * tx)
+        mr = self.m_res
+        mx = f * (by * tz - bz * ty) - mr[0]
+        my = f * (bz * tx - bx * tz) - mr[1]
+        mz = f * (bx * ty - by * tx) - mr[2]
         if not (math.isfinite(mx) and math.isfinite(my) and math.isfinite(mz)):
             return self._zero(out)
         s = 1.0
@@ -214,7 +232,7 @@ class SpinPointing:
     such as a residual dipole.  command(omega, B_uT, dir_B, out) -> bool; error_rad = angle(a, d)."""
 
     def __init__(self, inertia_diag, m_max_Am2, spin_axis=None, spin_rate_rad_s=0.1, k_h=0.01,
-                 k_nut=0.01, min_field_uT=1.0):
+                 k_nut=0.01, min_field_uT=1.0, residual_dipole_Am2=None):
         J = [float(inertia_diag[i]) for i in range(3)]
         for v in J:
             if not (v > 0.0) or not math.isfinite(v):
@@ -239,7 +257,8 @@ class SpinPointing:
         self.h0 = (J[0] * a[0] * a[0] + J[1] * a[1] * a[1] + J[2] * a[2] * a[2]) * spin_rate_rad_s
         self.k_h = k_h
         self.k_nut = k_nut
-        self._pd = MagPointing(J, m_max_Am2, min_field_uT=min_field_uT)
+        self._pd = MagPointing(J, m_max_Am2, min_field_uT=min_field_uT,
+                               residual_dipole_Am2=residual_dipole_Am2)
         self.error_rad = 0.0
         self.saturated = False
         self.n_invalid = 0
