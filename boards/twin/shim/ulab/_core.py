@@ -21,6 +21,7 @@ it.  Behaviour choices (documented in boards/twin/README.md):
 """
 
 import os as _os
+import struct as _struct
 import sys as _sys
 
 import numpy as _np
@@ -84,15 +85,24 @@ def check_dtype(dtype):
 
 
 # --- 30-bit scalar floats ---------------------------------------------------
+_pack_f = _struct.Struct("<f").pack
+_unpack_f = _struct.Struct("<f").unpack
+_pack_I = _struct.Struct("<I").pack
+_unpack_I = _struct.Struct("<I").unpack
+
+
 def s30(x):
     """A float32 value as the device's Python float (REPR_C: 2 low bits dropped)."""
-    f = _np.float32(x)
+    try:
+        b = _pack_f(x)
+    except OverflowError:          # beyond float32 range: the device holds inf
+        return float("inf") if x > 0 else float("-inf")
     if not SCALAR30:
-        return float(f)
-    u = _np.array(f).view(_np.uint32)
-    if (int(u) & 0x7F800000) == 0x7F800000:   # inf/nan keep their meaning
-        return float(f)
-    return float((u & _np.uint32(0xFFFFFFFC)).view(_np.float32))
+        return _unpack_f(b)[0]
+    (u,) = _unpack_I(b)
+    if (u & 0x7F800000) == 0x7F800000:   # inf/nan keep their meaning
+        return _unpack_f(b)[0]
+    return _unpack_f(_pack_I(u & 0xFFFFFFFC))[0]
 
 
 def _scalar_out(v, code):
@@ -338,6 +348,16 @@ class ndarray:
 
     def _inplace(self, other, op):
         y, cy = _operand(other, self._code)
+        if self._code == FLOAT and cy == FLOAT and op in _FAST:
+            try:
+                with _np.errstate(all="ignore"):
+                    _FAST[op](self._a, y, out=self._a)
+            except ValueError:
+                raise ValueError("operands could not be broadcast together (in-place %s of %r by %r)"
+                                 % (op, self._a.shape, y.shape)) from None
+            finally:
+                _release()
+            return self
         rc = _result_code(self._code, cy) if op != "div" else FLOAT
         if rc != self._code:
             _release()
@@ -432,6 +452,11 @@ _SILENT = ("on the device (ulab 6.5.3) a %s index silently returns None (and ass
 
 def _index(arr, key):
     """Validate an index the way ulab understands it; returns (kind, numpy_key)."""
+    if type(key) is int:
+        n = arr._a.shape[0]
+        if not -n <= key < n:
+            raise IndexError("index %d is out of bounds for axis 0 with size %d" % (key, n))
+        return "basic", key
     if isinstance(key, ndarray):
         if key._code != BOOL:
             raise NotImplementedError("operation is implemented for 1D Boolean arrays only "
@@ -536,7 +561,16 @@ def _apply(op, x, cx, y, cy, wrap=True):
             _release()
 
 
+_FAST = {"add": _np.add, "sub": _np.subtract, "mul": _np.multiply, "div": _np.divide}
+
+
 def _apply1(op, x, cx, y, cy, wrap):
+    if cx == FLOAT and cy == FLOAT and op in _FAST and (x.shape == y.shape or y.size == 1 or x.size == 1):
+        with _np.errstate(all="ignore"):
+            res = _FAST[op](x, y, order="C")
+        if not wrap:
+            return res
+        return ndarray._wrap(res, FLOAT)
     try:
         _np.broadcast_shapes(x.shape, y.shape)
     except ValueError:
