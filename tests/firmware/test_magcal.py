@@ -213,6 +213,21 @@ def test_nonfinite_data_in_storage_reports_reason(case_noisy):
     assert _all_finite(res)
 
 
+def test_inconsistent_predictions_are_refused(case_noisy):
+    """Predictions that do not belong to the measurements (shuffled in time), or in the wrong unit
+    (nT instead of uT): the solver must refuse, with a reason, never return a 'calibration'."""
+    rng = np.random.default_rng(0)
+    pred = case_noisy["pred_N"][rng.permutation(186)]
+    res = _filled(case_noisy["meas"], pred).solve()
+    assert not res.converged and _all_finite(res)
+    assert res.reason in (magcal.REASON_RESIDUAL, magcal.REASON_IMPLAUSIBLE, magcal.REASON_DIVERGED,
+                          magcal.REASON_MAXITER, magcal.REASON_FEW), res.reason
+    res = _filled(case_noisy["meas"], case_noisy["pred_N"] * 50.0).solve()   # 50x too large
+    assert not res.converged and res.reason == magcal.REASON_IMPLAUSIBLE and _all_finite(res)
+    cal = _filled(case_noisy["meas"], case_noisy["pred_N"] * 1000.0)          # nT given as uT
+    assert cal.n == 0 and cal.n_rejected == 186 and cal.solve().reason == magcal.REASON_FEW
+
+
 def test_bad_shape_raises():
     with pytest.raises(ValueError, match="3 components"):
         MagCal().add_sample(unp.zeros(2), unp.zeros(3))

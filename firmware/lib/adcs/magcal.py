@@ -181,8 +181,8 @@ class MagCal:
     res = cal.solve()                      # -> MagCalResult; applied if res.converged
     cal.correct(B_meas_uT, out)            # out = T^-1 (B~ - beta) with the active calibration
 
-    Parameters: n_max (storage), min_samples, min_spread (smallest std of B~ along any axis, as a
-    fraction of the mean predicted |B|), first_guess ("ellipsoid" | "body" | "identity"),
+    Parameters: n_max (storage), min_samples, min_spread (smallest std of B~ along any direction, as
+    a fraction of the RMS measured |B~|), first_guess ("ellipsoid" | "body" | "identity"),
     squared_cost (Eq. 2.13 literally), max_iter, max_residual_uT, max_bias_uT, chunk (samples per
     normal-equation block; bounds the transient heap), outlier_k / outlier_floor_uT (after
     convergence, samples with |residual| > max(outlier_k * 1.4826 * median|residual|, floor) get
@@ -384,24 +384,29 @@ class MagCal:
         return cost
 
     def _scatter_ok(self, s):
-        """Too-little-variation check: smallest std of B~ along any direction >= min_spread * s."""
+        """Too-little-variation check: the smallest std of B~ along any direction (eigenvalues of
+        the 3x3 scatter matrix) must be >= min_spread * (RMS of |B~|).  Scaled by s for float32."""
         n = self._n
         inv_s = 1.0 / s
         cols = (self._mx[:n] * inv_s, self._my[:n] * inv_s, self._mz[:n] * inv_s)
         means = [np.mean(c_) for c_ in cols]
+        ms2 = 0.0
         S = np.zeros((3, 3))
         for i in range(3):
+            ms2 += np.dot(cols[i], cols[i]) / n
             di = cols[i] - means[i]
             for j in range(i + 1):
                 v = np.dot(di, cols[j] - means[j]) / n
                 S[i, j] = v
                 S[j, i] = v
+        if not (_finite(ms2) and ms2 > 0.0):
+            return False
         try:
             vals, _vecs = np.linalg.eig(S)
         except ValueError:
             return False
         lmin = np.min(vals)
-        return _finite(lmin) and lmin >= self.min_spread * self.min_spread
+        return _finite(lmin) and lmin >= self.min_spread * self.min_spread * ms2
 
     def _guess_ellipsoid(self, s):
         """Linear magnitude fit B~^T M B~ - 2 v^T B~ + k = |B_pred|^2 (10 unknowns, blocked normal
