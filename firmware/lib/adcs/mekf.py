@@ -30,27 +30,31 @@ magnetometer model of thesis Eqs. 2.10-2.12 / 3.11::
 NUMERICAL UNITS (why this is safe against ulab's absolute 1.2e-7 epsilon):
 the filter works internally on a *normalised* error state ``x_n = x / D``
 where ``D`` is the vector of the configured initial 1-sigma values
-(``sigma0_*``: 8 deg, 5.5 deg/s, 0.2, 4 deg, ...). The stored factor ``F`` is
-the upper square-root factor of the normalised covariance (``P_n = F^T F``,
-identity at a full reset), so ``P = diag(D) F^T F diag(D)`` in physical
-units. Magnetometer residuals and Jacobian rows are divided by ``|B_N|`` (the
-field magnitude, ~20-60 uT), diode residuals are already order 1. Every
-entry that reaches ``qr`` / ``solve_triangular`` is therefore order 1e-5..1
-(the smallest are the per-step calibration process-noise terms, > 1e-5 at
-dt = 1 s), never near 1.2e-7. ``F`` is kept exactly upper triangular (the
-sub-diagonal junk below ulab's Givens skip threshold is zeroed).
+(``sigma0_*``: 8 deg, 5.5 deg/s, 0.2, 4 deg, 0.2, 4 deg, 1 uT). The stored
+factor ``F`` is the upper square-root factor of the normalised covariance
+(``P_n = F^T F``, identity at a full reset, positive diagonal), so
+``P = diag(D) F^T F diag(D)`` in physical units. Magnetometer residuals,
+Jacobian rows and sigma are divided by ``|B_N|`` (the field magnitude, ~20-60
+uT); diode residuals are already order 1. Every state and residual is
+therefore order 1e-4..1 (the smallest: calibration process noise per step,
+~1e-4 at dt = 1 s), so nothing in F sits near 1.2e-7 even for a converged
+gyro bias (~1e-5 rad/s = 1e-4 normalised). On top of that the QR is
+adcs.sqrkf's Householder ``qr_r``, which has no absolute threshold, and its
+update whitens the rows so the only triangular solve is on a factor with
+diagonal >= 1.
 
-Memory (goal: 33-state step <= 32 KiB of transient heap): the prediction never
-forms the 66x33 stack of Algorithm 1 line 5. It uses the structure of the
-dynamics Jacobian (Eq. 5.33: only the attitude rows mix, the rest is the
-identity): the leading 6 rows are re-triangularised with the attitude/bias
-process noise in a 12 x n QR, and the calibration block's diagonal process
-noise is folded into the trailing (n-6) x (n-6) factor in chunks of
-``qr_chunk`` rows (noise on state k only changes rows >= k of the factor).
-The update processes the magnetometer (3 rows) and the diode block (<= N rows)
-one after the other with the square-root array form of the Joseph update
-(one QR of the (m+n) x (m+n) pre-array ``[[sqrt V, 0], [F H^T, F]]``),
-re-linearising the diode rows at the magnetometer-updated state.
+Square-root steps (adcs.sqrkf.SqrtKF): predict ``F- = qr_r([F A^T; sqrt W])``
+(Algorithm 1 line 5) with ``A`` of Eqs. 5.12/5.33 in normalised units and the
+diagonal ``sqrt W = density * sqrt(dt) / D``; update = square-root Joseph form
+(Eq. 5.28) per block: first the magnetometer (3 rows), then the lit diodes
+(<= N rows) re-linearised at the magnetometer-updated state; each block is
+chi-square gated on its normalised innovation before it is committed.
+
+Memory: SqrtKF never forms Q (ulab's ``qr`` would allocate a 66x66 Q); its
+workspace and the filter's factor, spare factor and Jacobian rows are
+allocated once per ``set_mode``. Measured on the twin (ground/benchmarks/
+bench_mekf.py): 33 states = 24.6 KB persistent + 5.0 KB step peak = 28.9 KiB
+(goal 32 KiB); 24 states 14.8 + 3.7 KB; 6 states 3.8 + 1.2 KB.
 
 ROBUSTNESS: ``predict`` and ``update`` never raise on bad data and never store
 NaN: non-finite inputs, a non-physical dt, a ValueError/ZeroDivisionError from
@@ -426,7 +430,9 @@ class MEKF:
         secondary = corrected magnetometer; references = on-board Sun and IGRF.
 
         First initialisation: covariance reset ``'all'``; a re-initialisation
-        resets only the attitude block (calibration and bias kept).
+        resets only the attitude block (calibration and bias kept). ``albedo``
+        (per-diode, AM0 units) is subtracted from the currents before the Sun
+        fit; pass None unless it was evaluated with a usable prior attitude.
         Returns True on success (False: no usable Sun vector or degenerate).
         """
         try:
@@ -748,7 +754,8 @@ class MEKF:
             self.rejected["nonfinite_input"] += 1
             return UPD_NONE
         if not self.initialized or self.needs_init:
-            if mag_ok and sun_ok and self.init_triad(mag_uT, sun, B_eci_uT, s_eci_unit, albedo):
+            # (albedo is attitude-dependent: not used for the TRIAD of an unknown attitude)
+            if mag_ok and sun_ok and self.init_triad(mag_uT, sun, B_eci_uT, s_eci_unit, None):
                 return UPD_INIT
             if not self.initialized:
                 return UPD_NONE
