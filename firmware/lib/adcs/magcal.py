@@ -665,6 +665,9 @@ class MagCal:
         res.n_outliers = self._n - int(self._n_eff() + 0.5)
         if not converged:
             res.reason = reason
+            c_abs = self._pass(p, s, False, False)   # report where it stopped (telemetry)
+            if _finite(c_abs):
+                res.residual_rms_uT = math.sqrt(2.0 * c_abs / max(self._n_eff(), 1.0)) * s
             return res
 
         # ---- quality gate and uncertainty (residual in uT, so always evaluate the |.| residual)
