@@ -102,7 +102,7 @@ FIELDS = {
     "q_est": (4,), "q_true": (4,), "bias_est": (3,), "bias_true": (3,), "omega_true": (3,), "gyro": (3,),
     "mag_raw": (3,), "mag_body": (3,), "B_body_true": (3,), "sun_raw": (6,), "sun_body_est": (3,),
     "sun_body_true": (3,), "dipole_cmd": (3,), "dipole_true": (3,), "C_est": (6,), "alpha_est": (6,),
-    "eps_est": (6,),
+    "eps_est": (6,), "albedo_true": (6,), "pointing_err_deg": (),
     # MEKF 1-sigma per state in physical units (NaN-padded to the 33-state order: att 3, bias 3,
     # C 6, alpha 6, eps 6, s 3, zeta 3, beta_B 3), and the simultaneous filter's magnetometer
     # estimates (NaN when not estimated); read desktop-side from est.F/est.D (no device heap)

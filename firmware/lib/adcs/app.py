@@ -361,6 +361,7 @@ class ADCS:
             faulted = self._on_fault("read", e)
         # 3-4. models and mode logic
         self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
+        mode_before = self.mode
         try:
             self._mode_step(dt_s)
         except MemoryError:
@@ -369,8 +370,8 @@ class ADCS:
         except Exception as e:  # noqa: BLE001
             faulted = self._on_fault("mode %s" % self.mode_name, e)
             self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
-        # 5. actuate
-        if not _finite3(self.dipole):
+        # 5. actuate (not on a transition cycle: the new mode decides from the next one)
+        if self.mode != mode_before or not _finite3(self.dipole):
             self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
         if self.dipole[0] != 0.0 or self.dipole[1] != 0.0 or self.dipole[2] != 0.0:
             b.set_dipole(self.dipole)

@@ -1,0 +1,223 @@
+"""adcs.app state machine: unit behaviour on a scripted board (fault
+isolation, SAFE, MemoryError, coil duty cycle, integer-ns ticks, mag-cal
+retries) and phase transitions on the twin against the truth simulator."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from adcs import app as A
+from adcs import config, telemetry
+
+NS = 10 ** 9
+T0 = 820497600 * NS          # 2026-01-01T00:00:00 UTC
+
+
+class Stop(BaseException):
+    pass
+
+
+class ScriptedBoard:
+    """Deterministic board: field rotating slowly in the body frame, fixed
+    position, dark diodes; records every call in order."""
+    name = "scripted"
+
+    def __init__(self, rate_deg_s=2.0, mag_const=False, stop_after_s=None):
+        self.t = T0
+        self.calls = []
+        self.rate = math.radians(rate_deg_s)
+        self.mag_const = mag_const
+        self.dipoles = []
+        self.fail = {}
+        self.stop_at = None if stop_after_s is None else T0 + stop_after_s * NS
+
+    def time_ns(self):
+        return self.t
+
+    def _fail(self, what):
+        f = self.fail.get(what)
+        if f is not None:
+            raise f
+
+    def read_gyro(self, out):
+        self.calls.append("gyro")
+        self._fail("gyro")
+        out[0], out[1], out[2] = self.rate, 0.0, 0.0
+        return True
+
+    def read_mag(self, out):
+        self.calls.append("mag")
+        self._fail("mag")
+        a = 0.0 if self.mag_const else (self.t - T0) / NS * 0.01
+        out[0], out[1], out[2] = 30.0 * math.cos(a), 30.0 * math.sin(a), 10.0
+        return True
+
+    def read_sun(self, out):
+        self.calls.append("sun")
+        for j in range(6):
+            out[j] = 0.0
+        return True
+
+    def read_position(self, out):
+        self.calls.append("pos")
+        out[0], out[1], out[2] = 6798.0, 0.0, 0.0
+        return True
+
+    def set_dipole(self, m):
+        self.calls.append("set_dipole")
+        self.dipoles.append((float(m[0]), float(m[1]), float(m[2])))
+        return True
+
+    def coils_off(self):
+        self.calls.append("coils_off")
+        return True
+
+    def wait_until(self, t_ns):
+        assert isinstance(t_ns, int), "wait_until must get integer ns"
+        self.calls.append(("wait", t_ns))
+        if t_ns > self.t:
+            self.t = t_ns
+        if self.stop_at is not None and self.t >= self.stop_at:
+            raise Stop()
+        return True
+
+
+def make(board, **cfg):
+    c = config.Config(dict({"status_every": 0}, **cfg))
+    assert c.errors == []
+    return A.ADCS(board, c, log=None)
+
+
+def test_duty_cycle_and_integer_ticks():
+    b = ScriptedBoard(rate_deg_s=30.0)
+    adcs = make(b, cycle_ms=500, settle_ms=100, detumble_law="bcross")
+    adcs.run(max_cycles=4)
+    assert adcs.mode == A.DETUMBLE and len(b.dipoles) >= 3
+    # every cycle after an actuation: coils_off, settle wait, then the magnetometer
+    seq = b.calls
+    i = seq.index("set_dipole")
+    j = seq.index("coils_off", i)
+    assert seq[j + 1] == ("wait", T0 + 500 * 10 ** 6 + 100 * 10 ** 6)
+    assert seq.index("mag", j) > j + 1
+    waits = [c[1] for c in seq if isinstance(c, tuple)]
+    ticks = [w for w in waits if (w - T0) % (500 * 10 ** 6) == 0]
+    assert ticks == [T0 + k * 500 * 10 ** 6 for k in range(1, 5)]
+
+
+def test_module_fault_is_isolated_then_safe_then_recovers():
+    b = ScriptedBoard()
+    adcs = make(b, fault_limit=3, safe_hold_s=5)
+    b.fail["gyro"] = RuntimeError("bus stuck")
+    adcs.run(max_cycles=2)
+    assert adcs.faults == 2 and adcs.mode == A.DETUMBLE
+    adcs.run(max_cycles=2)
+    assert adcs.mode == A.SAFE
+    assert any("entering SAFE" in e[2] for e in adcs.events)
+    assert any("bus stuck" in e[2] for e in adcs.events)
+    del b.fail["gyro"]
+    adcs.run(max_cycles=8)
+    assert adcs.mode == A.DETUMBLE and adcs._bad_cycles == 0
+    modes = [m for _, m in adcs.timeline]
+    assert modes[-2:] == [A.SAFE, A.DETUMBLE]
+
+
+def test_memory_error_drops_estimator_to_safe():
+    b = ScriptedBoard()
+    adcs = make(b)
+    adcs.est = object()
+    adcs.est_ready = True
+    b.fail["mag"] = MemoryError()
+    adcs.step(b.time_ns())
+    assert adcs.mem_errors == 1 and adcs.mode == A.SAFE and adcs.est is None
+    assert any("MemoryError" in e[2] for e in adcs.events)
+
+
+def test_magcal_failure_is_retried_with_reason_then_given_up():
+    b = ScriptedBoard(rate_deg_s=1.0, mag_const=True)          # no field variation at all
+    adcs = make(b, start_mode="MAG_CAL", magcal_sample_s=1, magcal_samples=20, magcal_extend_samples=10,
+                magcal_max_tries=2)
+    adcs.run(max_cycles=40)
+    fails = [e[2] for e in adcs.events if e[1] == telemetry.event_id("MAGCAL_FAILED")]
+    assert len(fails) == 2 and "variation" in fails[0]
+    assert adcs.magcal_failed and not adcs.magcal_done and adcs.magcal_tries == 2
+    assert adcs.mode != A.MAG_CAL                                # moved on with the raw magnetometer
+    assert any("gave up" in e[2] for e in adcs.events)
+
+
+def test_detumble_exit_needs_hold_time_and_goes_to_magcal():
+    b = ScriptedBoard(rate_deg_s=5.0)
+    adcs = make(b, detumble_exit_deg_s=10.0, detumble_hold_s=5)
+    adcs.run(max_cycles=4)
+    assert adcs.mode == A.DETUMBLE
+    adcs.run(max_cycles=4)
+    assert adcs.mode == A.MAG_CAL
+
+
+def test_config_errors_become_events_and_beacon_decodes():
+    b = ScriptedBoard()
+    c = config.Config({"cycle_ms": "fast", "status_every": 0, "beacon_every": 1})
+    adcs = A.ADCS(b, c, log=None)
+    assert any("cycle_ms" in e[2] for e in adcs.events)
+    adcs.run(max_cycles=2)
+    d = telemetry.decode_beacon(adcs.last_beacon)
+    assert d["mode_name"] == "DETUMBLE" and d["cycle"] == 1
+    assert d["t_s"] == (b.time_ns() - NS) // NS
+    assert abs(d["rate_deg_s"] - 2.0) < 1e-3
+
+
+def test_status_line_printed_every_n_cycles():
+    lines = []
+    b = ScriptedBoard()
+    adcs = A.ADCS(b, config.Config({"status_every": 2}), log=lines.append)
+    adcs.run(max_cycles=5)
+    status = [l for l in lines if "DETUMBLE t=" in l]
+    assert len(status) == 3
+
+
+# ---------------------------------------------------------------- on the twin (truth simulator)
+
+SHORT = {"magcal_sample_s": 5, "magcal_samples": 80, "diodecal_min_s": 120, "diodecal_max_s": 400,
+         "fine_max_s": 150, "fine_hold_s": 20, "mekf_min_s": 60, "status_every": 0}
+
+
+@pytest.fixture(scope="module")
+def short_mission():
+    from boards.twin.mission import run_mission
+    return run_mission("pycubed_1u", seed=2, duration_s=1200, config=SHORT)
+
+
+def test_twin_phase_sequence(short_mission):
+    s = short_mission["summary"]
+    seq = [e["mode"] for e in s["timeline"]]
+    assert seq[:5] == ["DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF"], seq
+    assert s["faults"] == 0 and s["mem_errors"] == 0 and s["ended"] == "duration"
+    # mag-cal produced a converged result that beats the raw magnetometer
+    assert s["magcal"]["converged"]
+    assert s["field_err_deg_final"] < 0.5 * s["field_err_deg_initial"]
+    # the MEKF was initialised and tracks the truth (TRIAD start; filter after)
+    assert s["att_err_deg_DIODE_CAL"]["median"] < 15.0
+    assert s["att_err_deg_first"] < 30.0
+    assert s["heap_peak_bytes"] < s["heap_device_bytes"]
+
+
+def test_twin_records_are_consistent(short_mission):
+    a = short_mission["arrays"]
+    n = len(a["t_s"])
+    assert n == short_mission["summary"]["cycles"]
+    assert np.all(np.diff(a["t_s"]) > 0)
+    # coils are never energised in MAG_CAL (clean magnetometer samples)
+    mc = a["mode"] == A.MAG_CAL
+    assert mc.any() and np.all(a["dipole_cmd"][mc] == 0.0)
+
+
+@pytest.mark.slow
+def test_twin_detumble_reduces_rate():
+    from boards.twin.mission import run_mission
+    dur = 2400 if os.environ.get("ADCS_FULL") == "1" else 900
+    r = run_mission("pycubed_1u", seed=1, duration_s=dur, config={"detumble_exit_deg_s": 0.01, "status_every": 0},
+                    sim_overrides={"attitude.initial": "tumbling"})
+    a = r["arrays"]
+    w = np.degrees(np.linalg.norm(a["omega_true"], axis=1))
+    assert np.all(a["mode"] == A.DETUMBLE)
+    assert w[-30:].mean() < 0.7 * w[:30].mean(), (w[:30].mean(), w[-30:].mean())
