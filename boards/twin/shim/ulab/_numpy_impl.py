@@ -16,7 +16,15 @@ _W = ndarray._wrap
 
 # --- helpers -------------------------------------------------------------------
 def _nested(obj):
-    """A list/tuple/range/iterable (≤ 2 levels) as a float64 numpy array; validates."""
+    """A list/tuple/range/iterable (≤ 2 levels) as a float64 numpy array; validates.
+    (Desktop convenience: a numpy array is accepted too, so tests can hand reference data in.)"""
+    if isinstance(obj, _np.ndarray):
+        if obj.ndim > MAX_DIMS or obj.ndim == 0:
+            raise ValueError("ulab on the PyCubed supports 1 or 2 dimensions (ULAB_MAX_DIMS=2), got shape %r"
+                             % (obj.shape,))
+        if obj.dtype.kind not in "biuf":
+            raise TypeError("cannot make a ulab array from a numpy %s array" % obj.dtype)
+        return obj.astype(_np.float64)
     if isinstance(obj, (str, bytes, dict, set)):
         raise TypeError("cannot make an ndarray from %s" % type(obj).__name__)
     try:
@@ -45,7 +53,7 @@ def _nested(obj):
 
 
 def _check_num(v):
-    if not isinstance(v, (int, float, bool)):
+    if not isinstance(v, (int, float, bool, _np.integer, _np.floating)):
         raise TypeError("array elements must be numbers, got %s" % type(v).__name__)
 
 
