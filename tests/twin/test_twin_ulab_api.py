@@ -188,9 +188,16 @@ def test_views_share_memory_and_inplace_ops():
     assert a[0, 0] == 0.0
     a *= 2.0
     assert a[1, 0] == 10.0
-    with pytest.raises(TypeError, match="change the dtype"):
-        i = np.zeros(2, dtype=np.int16)
+    i = np.zeros(2, dtype=np.int16)
+    with pytest.raises(TypeError, match="cannot cast output"):
         i += 0.5
+    with pytest.raises(TypeError, match="cannot be cast"):
+        i /= 2
+    u = np.array([250], dtype=np.uint8)
+    u += np.array([10], dtype=np.int8)      # C semantics: stored back into uint8, wraps
+    assert u.tolist() == [4] and u.dtype == np.uint8
+    with pytest.raises(ValueError, match="broadcast"):
+        i += np.ones(3, dtype=np.int16)
 
 
 def test_broadcasting_and_shape_api():

@@ -358,18 +358,30 @@ class ndarray:
             finally:
                 _release()
             return self
-        rc = _result_code(self._code, cy) if op != "div" else FLOAT
-        if rc != self._code:
-            _release()
-            raise TypeError("in-place %s would change the dtype from %s to %s (ulab cannot cast the output)"
-                            % (op, _NAME_OF[self._code], _NAME_OF[rc]))
         try:
-            res = _apply(op, self._a, self._code, y, cy, wrap=False)
+            if self._code != FLOAT:
+                if op == "div":
+                    raise TypeError("results cannot be cast to specified type ('/=' on an integer array)")
+                if cy == FLOAT:
+                    raise TypeError("cannot cast output with casting rule (in-place %s of an integer array "
+                                    "with a float)" % op)
             try:
-                _np.broadcast_to(res, self._a.shape)
+                _np.broadcast_to(y, self._a.shape)
             except ValueError:
-                raise ValueError("operands could not be broadcast together (in-place %s)" % op) from None
-            self._a[...] = res
+                raise ValueError("operands could not be broadcast together (in-place %s of %r by %r)"
+                                 % (op, self._a.shape, y.shape)) from None
+            with _np.errstate(all="ignore"):
+                if self._code == FLOAT:
+                    res = _apply(op, self._a, FLOAT, y, cy, wrap=False)
+                else:   # C: lhs op= rhs, stored back into the lhs type (wraps)
+                    xl = self._a.astype(_np.int64)
+                    yl = y.astype(_np.int64)
+                    if op == "pow":
+                        res = _np.power(xl.astype(_np.float64), yl.astype(_np.float64)).astype(_np.int64)
+                    else:
+                        res = {"add": _np.add, "sub": _np.subtract, "mul": _np.multiply}[op](xl, yl)
+                    res = res.astype(self._a.dtype) if self._code != BOOL else (res != 0)
+                self._a[...] = res
         finally:
             _release()
         return self
