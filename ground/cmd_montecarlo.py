@@ -38,6 +38,7 @@ FILTER_KEYS = ("diodecal_filter", "cal_filter", "filter_mode", "mekf_mode")
 
 PER_RUN_KEYS = (
     "field_initial_deg", "field_final_deg", "field_n", "sun_initial_deg", "sun_final_deg", "sun_n",
+    "sun_truecal_deg",
     "att_initial_deg", "att_initial_exact_deg", "att_final_deg", "att_final_exact_deg", "att_final_cayley",
     "att_final_t_s", "field_rms_sun_deg", "field_rms_ecl_deg", "sun_rms_sun_deg", "sun_valid_frac_sun",
     "att_rms_sun_deg", "att_rms_ecl_deg", "att_rms_all_deg", "att_ready_frac", "n_sun", "n_ecl",
@@ -160,6 +161,8 @@ def build_record(res):
         truth = {"diode_C": np.asarray(tr.diode_C), "diode_alpha": np.asarray(tr.diode_alpha),
                  "diode_eps": np.asarray(tr.diode_eps), "mag_params": np.asarray(tr.mag_params),
                  "mag_bias_uT": np.asarray(tr.mag_bias_uT), "mag_T": np.asarray(tr.mag_T)}
+        rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"] = (
+            truth["diode_C"], truth["diode_alpha"], truth["diode_eps"])
     return rec, truth
 
 
@@ -263,6 +266,10 @@ def tables(per_run, args):
         lines.append("%-28s %-16s %-16s %-28s <= %.2f %s" % (
             name, _fmt(ini), _fmt(fin), "%.2f (%.2f) -> %.2f (%.2f)" % (ti, tis, tf, tfs), M.ISSUE_TARGET[key],
             "MET" if r["meets_target"] else "missed"))
+    tc = g("sun_truecal_deg")
+    if tc[2]:
+        lines.append("%-28s %-16s %-16s (diagnostic: sun metric with the TRUE diode parameters = noise + "
+                     "unremoved-albedo floor)" % ("Sun vector, true diodes", "", _fmt(tc)))
     lines.append("(degrees; field over MAG_CAL with raw vs final calibration; sun over the whole run with "
                  "|I|>0.1, nominal vs final diodes, no albedo removal; attitude: TRIAD init -> mean of the last "
                  "10 DIODE_CAL cycles)")

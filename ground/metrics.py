@@ -52,6 +52,7 @@ The record (a dict; arrays are numpy, n = number of cycles, units in names)::
     mag_body_uT       (n,3)   the flight's calibrated reading (honest field)
     sun_body_est      (n,3), sun_valid (n,)   the flight's diode Sun vector (honest sun)
     bias_est_rad_s, bias_true_rad_s (n,3); sigma (n,k) per-state 1-sigma (att rad, bias rad/s, ...)
+    diode_C_true, diode_alpha_true, diode_eps_true (6,)  truth: gives the diagnostic sun_truecal_deg
     orbit_period_s    float   (default 5578 s)
 
 Quaternion algebra here uses scipy.spatial.transform.Rotation, not the flight
@@ -220,6 +221,12 @@ def thesis_metrics(rec):
     out["sun_initial_deg"] = _ms(angle_deg(s0, st)) if sel.any() else float("nan")
     out["sun_final_deg"] = _ms(angle_deg(s1, st)) if sel.any() else float("nan")
     out["sun_n"] = int(sel.sum())
+    # diagnostic (not a thesis row): the same metric with the TRUE diode parameters, i.e. the floor
+    # set by noise and unremoved albedo (optional record keys diode_C_true, diode_alpha_true, diode_eps_true)
+    out["sun_truecal_deg"] = float("nan")
+    if sel.any() and all(k in rec for k in ("diode_C_true", "diode_alpha_true", "diode_eps_true")):
+        s2 = ls_sun_vector(I[sel], rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"])
+        out["sun_truecal_deg"] = _ms(angle_deg(s2, st))
     # --- attitude
     ready = np.asarray(rec["est_ready"], bool)
     dc = np.nonzero((mode == "DIODE_CAL") & ready)[0]

@@ -168,14 +168,21 @@ def attitude_bias(rec, path, title=""):
     if "bias_est_rad_s" in rec:
         be = np.asarray(rec["bias_est_rad_s"], float)[m] * R2D
         bt = np.asarray(rec["bias_true_rad_s"], float)[m] * R2D
+        err = be - bt
         for i, c in enumerate(("tab:red", "tab:green", "tab:blue")):
-            ax.plot(t, be[:, i], color=c, lw=1, label="estimate %s" % AX[i])
-            ax.plot(t, bt[:, i], color=c, lw=0.8, ls=":")
+            ax.plot(t, err[:, i], color=c, lw=1, label="%s: est - truth (truth %.3f deg/s, final est %.3f)"
+                    % (AX[i], bt[-1, i], be[-1, i]))
             if sig is not None:
-                ax.fill_between(t, be[:, i] - 3 * R2D * sig[:, 3 + i], be[:, i] + 3 * R2D * sig[:, 3 + i],
-                                color=c, alpha=0.12)
-        ax.set_ylabel("gyro bias (deg/s)\n(dotted: truth, band: 3 sigma)")
-        ax.legend(fontsize=8, ncol=3)
+                ax.plot(t, 3 * R2D * sig[:, 3 + i], color=c, lw=0.6, ls="--")
+                ax.plot(t, -3 * R2D * sig[:, 3 + i], color=c, lw=0.6, ls="--")
+        tail = slice(max(1, len(t) // 20), None)          # skip the initial transient for the limits
+        lim = np.nanpercentile(np.abs(err[tail]), 99.5) if len(err[tail]) else 1.0
+        if sig is not None and len(err[tail]):
+            lim = max(lim, np.nanpercentile(3 * R2D * sig[tail, 3:6], 95))
+        lim = 1.5 * lim if np.isfinite(lim) and lim > 0 else 1.0
+        ax.set_ylim(-lim, lim)
+        ax.set_ylabel("gyro-bias estimate error (deg/s)\n(dashed: +-3 sigma)")
+        ax.legend(fontsize=7, ncol=1)
     ax.grid(alpha=0.3)
     ax.set_xlabel("time since start of diode calibration (min)")
     fig.suptitle("Attitude error and gyro-bias estimate (thesis Fig. 5.5) %s" % title)

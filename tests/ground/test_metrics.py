@@ -123,6 +123,10 @@ def test_thesis_metrics_known_answers():
     assert d["sun_initial_deg"] == pytest.approx(6.0, abs=1e-6)
     assert d["sun_final_deg"] == pytest.approx(0.0, abs=1e-6)
     assert d["sun_n"] == int((rec["lit_fraction"] > 0).sum())   # eclipse noise has ||I|| < 0.1
+    assert np.isnan(d["sun_truecal_deg"])                          # no truth in the record
+    rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"] = (
+        np.ones(6), M.NOMINAL_ALPHA, M.NOMINAL_EPS)                 # "truth" = nominal: floor = 6 deg
+    assert M.thesis_metrics(rec)["sun_truecal_deg"] == pytest.approx(6.0, abs=1e-6)
     # attitude: TRIAD error 10 deg; last 10 DIODE_CAL cycles 2 deg
     assert d["att_initial_exact_deg"] == pytest.approx(10.0, rel=1e-9)
     assert d["att_initial_deg"] == pytest.approx(math.degrees(2 * math.tan(math.radians(5.0))), rel=1e-9)
