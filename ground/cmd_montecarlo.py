@@ -307,6 +307,21 @@ def _jsonable(o):
     return o
 
 
+def _git_state():
+    """HEAD commit and whether firmware/, sim/, boards/ or ground/ had uncommitted changes at start."""
+    import subprocess
+
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "firmware", "sim", "boards", "ground"],
+                               cwd=repo, capture_output=True, text=True, timeout=10).stdout.strip()
+        return {"head": head, "dirty_files": dirty.splitlines()}
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def _parse_set(items):
     out = {}
     for it in items:
@@ -355,6 +370,7 @@ def run(args):
 
     from tqdm import tqdm
 
+    git_state = _git_state()
     t0 = time.perf_counter()
     results = []
     ctx = mp.get_context("spawn")
@@ -378,7 +394,7 @@ def run(args):
             "runs": args.runs, "orbits": args.orbits, "profile": args.profile, "filter": args.filter,
             "seed": args.seed, "scenario": args.scenario, "epoch": args.epoch, "duration_s": args.duration_s,
             "cycle_ms": args.cycle_ms, "workers": workers, "extra_config": extra,
-            "wall_total_s": time.perf_counter() - t0, "n_ok": sum(1 for r in results if r["ok"]),
+            "wall_total_s": time.perf_counter() - t0, "git": git_state, "n_ok": sum(1 for r in results if r["ok"]),
             "n_failed": sum(1 for r in results if not r["ok"])}
     with open(os.path.join(args.out, "table.json"), "w") as f:
         json.dump(_jsonable({"meta": meta, "table": tab}), f, indent=2)
