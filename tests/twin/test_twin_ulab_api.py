@@ -233,3 +233,18 @@ def test_functions_match_numpy_float32():
     out = np.zeros(7)
     assert np.cos(x, out=out) is out
     assert np.arctan2(np.array([1.0]), np.array([1.0]))[0] == pytest.approx(numpy.pi / 4, rel=1e-6)
+
+
+def test_reductions_follow_ulab_loops():
+    x = numpy.random.default_rng(5).standard_normal(200)
+    a = np.array(x)
+    assert np.mean(a) == pytest.approx(x.mean(), abs=1e-6)
+    assert np.std(a) == pytest.approx(x.std(), rel=1e-5)
+    assert np.std(a, ddof=1) == pytest.approx(x.std(ddof=1), rel=1e-5)
+    assert np.sum(a) == pytest.approx(x.sum(), abs=1e-4)
+    # integer sums along an axis accumulate in the array's own dtype and wrap (RUN_SUM)
+    u = np.array([[200], [100]], dtype=np.uint8)
+    assert np.sum(u, axis=0).tolist() == [44] and np.sum(u, axis=0).dtype == np.uint8
+    assert np.sum(np.array([200, 100], dtype=np.uint8)) == 300   # the total goes through a float mean
+    m = np.array([[1.0, 2.0], [3.0, 4.0]])
+    assert np.sum(m, axis=0).tolist() == [4.0, 6.0] and np.mean(m, axis=1).tolist() == [1.5, 3.5]

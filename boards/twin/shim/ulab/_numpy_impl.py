@@ -330,32 +330,66 @@ def _red_in(a, name):
     raise TypeError("%s: input must be an ndarray or an iterable" % name)
 
 
+def _welford(a, ax, std=False, ddof=0):
+    """ulab's RUN_MEAN_STD: running mean (and Welford S) in float32, element by element.
+    Returns (M, S, n) with the reduced axis removed (axis None: over the row-major flattening)."""
+    x = a._a.astype(_np.float32)
+    if ax is None:
+        x = x.reshape(-1, 1)
+        ax = 0
+    x = _np.moveaxis(x, ax, 0)
+    n = x.shape[0]
+    M = _np.zeros(x.shape[1:], dtype=_np.float32)
+    S = _np.zeros(x.shape[1:], dtype=_np.float32)
+    with _np.errstate(all="ignore"):
+        for i in range(n):
+            v = x[i]
+            m = M + (v - M) / _np.float32(i + 1)
+            if std:
+                S = S + (v - M) * (v - m)
+            M = m
+    return M, S, n
+
+
 def sum(a, axis=None):
+    """ulab sum: floats via the running mean times n; integer sums along an axis wrap in the dtype;
+    the total of an integer array is round(mean * n) (float32)."""
     a = _red_in(a, "sum")
     ax = _axis(a, axis)
-    if a._code == FLOAT:
-        r = _np.cumsum(a._a.astype(_np.float32), axis=ax, dtype=_np.float32)
-        r = r[-1] if ax is None else _np.take(r, -1, axis=ax)
-        return s30(r) if ax is None else _W(_np.ascontiguousarray(r), FLOAT)
-    r = _np.sum(a._a.astype(_np.int64), axis=ax)
     if ax is None:
-        return int(r)
-    return _W(_np.ascontiguousarray(r.astype(_NP_OF[a._code if a._code != BOOL else UINT8])),
-              a._code if a._code != BOOL else UINT8)
+        M, _, n = _welford(a, None)
+        if a._code == FLOAT:
+            return s30(M[0] * _np.float32(n))
+        return int(_np.round(M[0] * _np.float32(n)))
+    if a._code == FLOAT:
+        M, _, n = _welford(a, ax)
+        return _W(_np.ascontiguousarray(M * _np.float32(n)), FLOAT)
+    code = a._code if a._code != BOOL else UINT8
+    with _np.errstate(all="ignore"):
+        r = _np.sum(a._a.astype(_NP_OF[code]), axis=ax, dtype=_NP_OF[code])
+    return _W(_np.ascontiguousarray(r), code)
 
 
 def mean(a, axis=None):
     a = _red_in(a, "mean")
     ax = _axis(a, axis)
-    r = _np.mean(a._a.astype(_np.float32), axis=ax, dtype=_np.float32)
-    return s30(r) if ax is None else _W(_np.ascontiguousarray(r), FLOAT)
+    M, _, n = _welford(a, ax)
+    return s30(M[0]) if ax is None else _W(_np.ascontiguousarray(M), FLOAT)
 
 
 def std(a, axis=None, ddof=0):
     a = _red_in(a, "std")
     ax = _axis(a, axis)
-    r = _np.std(a._a.astype(_np.float32), axis=ax, ddof=ddof, dtype=_np.float32)
-    return s30(r) if ax is None else _W(_np.ascontiguousarray(r), FLOAT)
+    if not isinstance(ddof, int) or ddof < 0:
+        raise ValueError("ddof must be a non-negative int")
+    M, S, n = _welford(a, ax, std=True)
+    if ax is None and ddof >= n:
+        raise ValueError("ddof must be smaller than the length of the data set")
+    if ax is not None and n <= ddof:
+        return _W(_np.zeros(M.shape, dtype=_np.float32), FLOAT)
+    with _np.errstate(all="ignore"):
+        r = _np.sqrt(S / _np.float32(n - ddof))
+    return s30(r[0]) if ax is None else _W(_np.ascontiguousarray(r.astype(_np.float32)), FLOAT)
 
 
 def median(a, axis=None):
