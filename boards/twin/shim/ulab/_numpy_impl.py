@@ -263,6 +263,7 @@ def dot(a, b):
     if x.ndim == 1 and y.ndim == 1:
         if x.shape[0] != y.shape[0]:
             raise ValueError("dimensions do not match")
+        _heap.transient(_heap.array_cost(4, 1))   # ulab builds a 1-element result, then returns its float
         return s30(_seqdot(x[None, :], y[:, None])[0, 0])
     if x.ndim == 2 and y.ndim == 2:
         if x.shape[1] != y.shape[0]:
