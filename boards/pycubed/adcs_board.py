@@ -99,6 +99,17 @@ class Board:
         except (OSError, ValueError, KeyError, TypeError):
             return D.DEFAULT_EPOCH_NS
 
+    def deinit(self):
+        """Coils off and release both I2C buses (before a bus re-initialisation)."""
+        self.coils_off()
+        for k in self.buses:
+            bus = self.buses[k]
+            if bus is not None and hasattr(bus, "deinit"):
+                try:
+                    bus.deinit()
+                except Exception:  # noqa: BLE001
+                    pass
+
     def set_time_ns(self, t_ns):
         """Set the board clock (uplink / GPS)."""
         self._epoch_ns = int(t_ns)

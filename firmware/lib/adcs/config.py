@@ -63,7 +63,7 @@ SPEC = {
     "pointing_enable": (True, bool, None, None, "enter POINTING when pointing.py exists and MEKF converged"),
     "pointing_target": ("sun", str, None, None, "pointing target: 'sun' (point pointing_axis at the Sun)"),
     "pointing_axis": ([0.0, 0.0, 1.0], list, -1.0, 1.0, "body axis to point (unit vector, body frame)"),
-    "pointing_wn_rad_s": (0.004, float, 1e-5, 1.0, "pointing PD natural frequency (rad/s)"),
+    "pointing_wn_rad_s": (0.05, float, 1e-5, 1.0, "pointing PD natural frequency (rad/s); 0.004 gives dipoles below the DRV8830 dead band"),
     # --- models -------------------------------------------------------------
     "igrf_degree": (10, int, 1, 13, "IGRF degree evaluated on board"),
     "use_albedo": (False, bool, None, None, "add the on-board albedo model to the diode prediction"),
