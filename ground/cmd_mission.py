@@ -75,6 +75,11 @@ def print_report(s, out=print):
         if e:
             rows.append(("attitude error in %s" % ph, "mean %.2f, median %.2f deg (n=%d)" % (
                 e["mean"], e["median"], e["n"])))
+    for tag in ("lit", "eclipse"):
+        e = s.get("att_err_deg_after_cal_%s" % tag)
+        if e:
+            rows.append(("attitude error after cal, %s" % tag, "mean %.2f, median %.2f deg (n=%d)" % (
+                e["mean"], e["median"], e["n"])))
     rows += [
         ("gyro-bias error, final", _fmt(s.get("bias_err_deg_s_final"), " deg/s", 4)),
         ("field-vector error (MAG_CAL window)", "%s -> %s" % (_fmt(s.get("field_err_deg_initial"), " deg"),
@@ -99,6 +104,10 @@ def print_report(s, out=print):
     pe = s.get("pointing_err_deg")
     if pe:
         rows.append(("pointing error (axis to Sun, true)", _fmt(s.get("pointing_err_deg_true"), " deg mean")))
+    mk = s.get("mekf")
+    if mk:
+        rej = ", ".join("%s %d" % (k, v) for k, v in sorted(mk["rejected"].items()) if v)
+        rows.append(("MEKF re-inits / rejected", "%d / %s" % (mk["reinits"], rej or "none")))
     rows += [
         ("faults / MemoryError / read errors", "%s / %s / %s" % (s.get("faults"), s.get("mem_errors"),
                                                                  s.get("read_errors"))),

@@ -353,6 +353,12 @@ def summarize(a, adcs, sim, cfg):
                 e = err[m]
                 s["att_err_deg_%s" % name] = {"mean": float(np.mean(e)), "median": float(np.median(e)),
                                                "last": float(e[-1]), "n": int(m.sum())}
+        lit_t = a["lit_true"] > 0.5
+        for tag, sel in (("lit", lit_t), ("eclipse", ~lit_t)):
+            m = ready & (mode >= 3) & sel
+            if m.any():
+                s["att_err_deg_after_cal_%s" % tag] = {"mean": float(np.mean(err[m])),
+                                                        "median": float(np.median(err[m])), "n": int(m.sum())}
         be = np.degrees(np.linalg.norm(a["bias_est"] - a["bias_true"], axis=1))
         s["bias_err_deg_s_final"] = float(be[idx[-1]])
     s["bias_true_deg_s"] = float(np.degrees(np.linalg.norm(a["bias_true"][0]))) if len(t) else None
@@ -417,6 +423,11 @@ def summarize(a, adcs, sim, cfg):
                 [NOMINAL_ALPHA - tr.diode_alpha, NOMINAL_EPS - tr.diode_eps]))))),
         }
     s["mem_free_min"] = float(np.min(a["mem_free"])) if len(t) else None
+    est = getattr(adcs, "est", None) if adcs is not None else None
+    if est is not None:
+        s["mekf"] = {"mode": est.mode, "n_predict": int(getattr(est, "n_predict", 0)),
+                     "n_update": int(getattr(est, "n_update", 0)), "reinits": int(getattr(est, "reinits", 0)),
+                     "rejected": {k: int(v) for k, v in getattr(est, "rejected", {}).items()}}
     pm = mode == 6
     if pm.any():
         pe = a["pointing_err_deg"][pm]

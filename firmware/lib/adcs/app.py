@@ -692,7 +692,7 @@ class ADCS:
         r = est.update(self.mag_raw if self.ok_mag else None, self.sun_raw if self.ok_sun else None,
                        self.B_eci, self.s_eci, lit, alb)
         if r == 2:
-            self.event(_EV_INIT, "%s initialised by TRIAD" % est.mode)
+            self.event(_EV_INIT, "%s initialised by TRIAD (re-inits %d)" % (est.mode, est.reinits))
         if est.initialized:
             self.est_ready = True
             self._est_export(calibrating)
