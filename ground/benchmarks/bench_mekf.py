@@ -72,16 +72,18 @@ def run(args):
         "mode", "n", "persistent", "step peak", "largest", "pers.+peak", "reinit pk", "reset pk", "desk ms"))
     rows = []
     for mode in mekf.MODES:
+        # persistent = what the filter still holds after construction and a warm-up
+        # (includes workspace that is allocated lazily on first use)
         with heap.measure() as mc:
             f = mekf.MEKF({"mode": mode})
+            if mode == "mekf":    # attitude-only filter: flown after calibration (true diode params)
+                f.set_diode_params(u(truth_cal[0]), u(truth_cal[1]), u(truth_cal[2]))
+            for k in range(warm):
+                g, m, c, B, s, lit = udata[k]
+                if k:
+                    f.predict(g, 1.0)
+                f.update(m, c, B, s, lit)
         persistent = mc.live_bytes
-        if mode == "mekf":        # attitude-only filter: flown after calibration (true diode params)
-            f.set_diode_params(u(truth_cal[0]), u(truth_cal[1]), u(truth_cal[2]))
-        for k in range(warm):
-            g, m, c, B, s, lit = udata[k]
-            if k:
-                f.predict(g, 1.0)
-            f.update(m, c, B, s, lit)
         peak = 0
         largest = 0
         times = []

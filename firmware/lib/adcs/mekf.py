@@ -46,9 +46,10 @@ diagonal >= 1.
 Square-root steps (adcs.sqrkf.SqrtKF): predict ``F- = qr_r([F A^T; sqrt W])``
 (Algorithm 1 line 5) with ``A`` of Eqs. 5.12/5.33 in normalised units and the
 diagonal ``sqrt W = density * sqrt(dt) / D``; update = square-root Joseph form
-(Eq. 5.28) per block: first the magnetometer (3 rows), then the lit diodes
-(<= N rows) re-linearised at the magnetometer-updated state; each block is
-chi-square gated on its normalised innovation before it is committed.
+(Eq. 5.28) on one batch: the magnetometer rows (3) and the lit diode rows
+(<= N), all linearised at the prior state (Eq. 5.22). Each block is first
+chi-square gated on its own normalised innovation (from a small whitened
+innovation factor); only the accepted blocks enter the update.
 
 Memory: SqrtKF never forms Q (ulab's ``qr`` would allocate a 66x66 Q); its
 workspace and the filter's factor, spare factor and Jacobian rows are
@@ -76,6 +77,7 @@ The simultaneous-mode attitude Jacobian includes T (the reference branch used
 import math
 
 from ulab import numpy as np
+from ulab.scipy import linalg as spla
 
 from adcs import quat
 from adcs import sqrkf
@@ -262,14 +264,12 @@ class MEKF:
         # small work arrays (allocated once)
         self._tmp3 = np.zeros(3)
         self._tmp3b = np.zeros(3)
-        self._tmp4 = np.zeros(4)
         self._dq = np.zeros(4)
         self._qc = np.zeros(4)
-        self._y = np.zeros(max(3, N))
-        self._h = np.zeros(max(3, N))
-        self._sig = np.zeros(max(3, N))
-        self._scale = np.zeros(max(3, N))
-        self._PhiT = np.zeros((3, 3))
+        self._y = np.zeros(3 + N)        # measured (mag rows first, then lit diodes)
+        self._h = np.zeros(3 + N)        # predicted
+        self._sig = np.zeros(3 + N)      # noise sigma, physical
+        self._scale = np.zeros(3 + N)    # row normalisation (|B_N| for mag rows, 1 for diodes)
         self.mode = None
         self.n = 0
         self.F = None
@@ -294,7 +294,7 @@ class MEKF:
         self.F = Fn
         self.mode = mode
         self.n = n
-        mm = max(3, self.N)
+        mm = 3 + self.N                   # one batch: 3 magnetometer rows + up to N diodes
         self._kf = None                   # drop the old workspace before the new one
         self._kf = sqrkf.SqrtKF(n, mm)    # preallocated QR / gain workspace
         # spare factor: update results land here and are swapped in when accepted;
@@ -340,7 +340,7 @@ class MEKF:
             # marginal factor of states k.. : qr_r(F[:, k:])  (F[:, k:]^T F[:, k:] = P_n[k:, k:]),
             # factored in place in one dense copy, written into the spare factor
             M = F[:, k:].copy()
-            sqrkf.qr_r(M, out=Fn[k:, k:], overwrite=True)
+            sqrkf.qr_r(M, out=Fn[k:, k:], overwrite=True, chunk_bytes=1024)
             M = None
         for i in range(3):
             Fn[i, i] = sa
@@ -443,7 +443,7 @@ class MEKF:
             if sb is None:
                 return False
             bb = self.correct_mag(mag_uT, self._tmp3b)
-            qn = _triad.triad(sb, bb, s_eci_unit, B_eci_uT, self._tmp4)
+            qn = _triad.triad(sb, bb, s_eci_unit, B_eci_uT, self._qc)
             if qn is None or not _finite_vec(qn, 4):
                 return False
         except (ValueError, ZeroDivisionError):
@@ -470,7 +470,7 @@ class MEKF:
         for i in range(3):
             g[i] = (gyro_rad_s[i] - self.bias_rad_s[i]) * dt_s
         dq = quat.exp_rv(g, self._dq)
-        PhiT = quat.Q(dq, self._PhiT)
+        PhiT = quat.Q(dq)
         for i in range(3):
             for j in range(3):
                 A[i, j] = PhiT[j, i]
@@ -513,10 +513,9 @@ class MEKF:
         except ValueError:
             self.rejected["nonfinite_result"] += 1
             return False
-        PhiT = quat.Q(dq, self._PhiT)                 # exp([w]x dt) = Phi^T
         ok = True
         try:
-            self._predict_factor(PhiT, dt)
+            self._predict_factor(dq, dt)
         except (ValueError, ZeroDivisionError):
             self.rejected["linalg"] += 1
             ok = False
@@ -545,7 +544,7 @@ class MEKF:
             self.reset_covariance("all")
             self.rejected["nonfinite_result"] += 1
 
-    def _predict_factor(self, PhiT, dt):
+    def _predict_factor(self, dq, dt):
         # F- = qr_r([F A^T; sqrt(W)]) (Algorithm 1 line 5) in normalised units, into
         # the spare buffer; raises on failure (self.F untouched).
         n = self.n
@@ -554,9 +553,12 @@ class MEKF:
         for i in range(n):
             A[i, i] = 1.0
         c = -dt * self.D[3] / self.D[0]          # -dt I of Eq. 5.12 in normalised units
+        Phi = quat.Q(dq, A[0:3, 0:3])            # Q(dq) = exp([w]x dt), written in place ...
         for i in range(3):
-            for j in range(3):
-                A[i, j] = PhiT[j, i]             # exp(-[w]x dt) = Q(dq)^T
+            for j in range(i + 1, 3):            # ... and transposed: exp(-[w]x dt) = Q(dq)^T
+                t = Phi[i, j]
+                Phi[i, j] = Phi[j, i]
+                Phi[j, i] = t
             A[i, 3 + i] = c
         rdt = math.sqrt(dt)
         sw = self._sw
@@ -626,10 +628,10 @@ class MEKF:
                        + B_eci_uT[2] * B_eci_uT[2])
         return Bn
 
-    def _sun_rows(self, sun, s_eci_unit, lit, albedo):
+    def _sun_rows(self, sun, s_eci_unit, lit, albedo, r0=0):
         # Diode rows (thesis Eqs. 5.15-5.21, clipped, albedo per diode in AM0 units).
         # Rows of dark diodes (predicted n^T s_B <= dark_margin) are dropped.
-        # Fills self._y, self._h, self._H rows 0..m-1 (physical). Returns m.
+        # Fills self._y, self._h, self._H rows r0..r0+m-1 (physical). Returns m.
         H = self._H
         n = self.n
         N = self.N
@@ -644,7 +646,7 @@ class MEKF:
         sz = s[2] / sn
         margin = float(self.cfg["dark_margin"])
         cal = n > 6
-        m = 0
+        m = r0
         for j in range(N):
             nx = nrm[j, 0]
             ny = nrm[j, 1]
@@ -671,7 +673,7 @@ class MEKF:
                 H[m, self.i_alpha + j] = k * (da[0] * sx + da[1] * sy + da[2] * sz)   # Eq. 5.20
                 H[m, self.i_eps + j] = k * (de[0] * sx + de[1] * sy + de[2] * sz)     # Eq. 5.21 (correct)
             m += 1
-        return m
+        return m - r0
 
     def measurement_model(self, B_eci_uT, s_eci_unit, lit_fraction=1.0, albedo=None,
                           mag_uT=None, sun=None):
@@ -761,18 +763,16 @@ class MEKF:
                 return UPD_NONE
         applied = False
         gated = False
-        if mag_ok:
-            r = self._mag_block(mag_uT, B_eci_uT)
+        try:
+            r = self._batch(mag_ok, mag_uT, B_eci_uT, sun_ok, sun, s_eci_unit, lit, albedo)
             if r == 1:
                 applied = True
             elif r == 2:
                 gated = True
-        if sun_ok:
-            r = self._sun_block(sun, s_eci_unit, lit, albedo)
-            if r == 1:
-                applied = True
-            elif r == 2:
-                gated = True
+        except (ValueError, ZeroDivisionError):
+            self.rejected["linalg"] += 1
+        except MemoryError:
+            self.rejected["memory"] += 1
         if applied:
             self._gated_run = 0
             self.n_update += 1
@@ -783,50 +783,37 @@ class MEKF:
                 self.needs_init = True
         return UPD_OK if applied else UPD_NONE
 
-    def _mag_block(self, mag_uT, B_eci_uT):
-        try:
-            Bn = self._mag_rows(mag_uT, B_eci_uT)
-            if not (Bn > 1.0):          # < 1 uT: no usable field
-                self.rejected["nonfinite_input"] += 1
-                return 0
-            sig = float(self.cfg["sigma_mag_uT"])
-            for r in range(3):
-                self._scale[r] = Bn
-                self._sig[r] = sig
-            return self._update_block(3, "gate_mag")
-        except (ValueError, ZeroDivisionError):
-            self.rejected["linalg"] += 1
-        except MemoryError:
-            self.rejected["memory"] += 1
-        return 0
-
-    def _sun_block(self, sun, s_eci_unit, lit, albedo):
-        try:
-            m = self._sun_rows(sun, s_eci_unit, lit, albedo)
-            if m == 0:
-                return 0
-            sig = float(self.cfg["sigma_diode"])
-            for r in range(m):
-                self._scale[r] = 1.0
-                self._sig[r] = sig
-            return self._update_block(m, "gate_sun")
-        except (ValueError, ZeroDivisionError):
-            self.rejected["linalg"] += 1
-        except MemoryError:
-            self.rejected["memory"] += 1
-        return 0
-
-    def _update_block(self, m, gate_reason):
-        # Square-root update of one measurement block (Algorithm 1 lines 8-15,
-        # square-root Joseph form Eq. 5.28, by adcs.sqrkf.SqrtKF.update) in
-        # normalised units. The new factor goes to the spare buffer and is
-        # committed only if the chi-square gate and the finiteness checks pass.
-        # Returns 1 applied, 2 gated, 0 other rejection.
+    def _batch(self, mag_ok, mag_uT, B_eci_uT, sun_ok, sun, s_eci_unit, lit, albedo):
+        # Stack the magnetometer rows (0..2) and the lit diode rows (then on), all
+        # linearised at the prior state, normalise them, chi-square gate each block
+        # on its own normalised innovation, and apply the accepted rows in ONE
+        # square-root update. Returns 1 applied, 2 all gated, 0 nothing usable.
         n = self.n
         D = self.D
         H = self._H
-        z = self._z[0:m]
-        sv = self._sv[0:m]
+        mm = 0
+        if mag_ok:
+            Bn = self._mag_rows(mag_uT, B_eci_uT)
+            if Bn > 1.0:                 # < 1 uT: no usable field
+                sig = float(self.cfg["sigma_mag_uT"])
+                for r in range(3):
+                    self._scale[r] = Bn
+                    self._sig[r] = sig
+                mm = 3
+            else:
+                self.rejected["nonfinite_input"] += 1
+        ms = 0
+        if sun_ok:
+            ms = self._sun_rows(sun, s_eci_unit, lit, albedo, mm)
+            sig = float(self.cfg["sigma_diode"])
+            for r in range(mm, mm + ms):
+                self._scale[r] = 1.0
+                self._sig[r] = sig
+        m = mm + ms
+        if m == 0:
+            return 0
+        z = self._z
+        sv = self._sv
         Dn = D[0:n]
         for r in range(m):
             k = 1.0 / self._scale[r]
@@ -837,19 +824,74 @@ class MEKF:
         if not _finite_vec(z, m):
             self.rejected["nonfinite_result"] += 1
             return 0
-        kf = self._kf
-        dx, Fn = kf.update(self.F, H[0:m, :], sv, z, dx=self._dx, out=self._Fb)
-        chi2 = kf.nis
+        # per-block gates (thesis has none; an absurd innovation must not enter)
+        a = 0
+        b = m
+        gated = False
+        if mm:
+            chi2 = self._block_chi2(0, mm)
+            self.last_chi2_mag = chi2
+            if self._gate(chi2, mm, "gate_mag"):
+                a = mm
+                gated = True
+        if ms:
+            chi2 = self._block_chi2(mm, ms)
+            self.last_chi2_sun = chi2
+            if self._gate(chi2, ms, "gate_sun"):
+                b = mm
+                gated = True
+        if b <= a:
+            return 2 if gated else 0
+        return self._apply(a, b)
+
+    def _gate(self, chi2, m, reason):
         if not _finite(chi2):
             self.rejected["nonfinite_result"] += 1
-            return 0
-        if gate_reason == "gate_mag":
-            self.last_chi2_mag = chi2
-        else:
-            self.last_chi2_sun = chi2
+            return True
         if self.cfg["gate"] and chi2 > float(self.cfg["gate_scale"]) * _chi2_limit(m):
-            self.rejected[gate_reason] += 1
-            return 2
+            self.rejected[reason] += 1
+            return True
+        return False
+
+    def _block_chi2(self, r0, m):
+        # Normalised innovation squared z^T S^-1 z of rows r0..r0+m-1, S = H P H^T + V,
+        # from the whitened innovation factor G = qr_r([F H~^T; I]) (G^T G = S~ >= I):
+        # chi2 = |G^-T z~|^2 (whitened: H~ = H / sqrt V, z~ = z / sqrt V).
+        n = self.n
+        M = np.zeros((n + m, m))
+        zt = np.zeros(m)
+        M[0:n, :] = np.dot(self.F, self._H[r0:r0 + m, :].transpose())
+        for i in range(m):
+            k = 1.0 / self._sv[r0 + i]
+            M[0:n, i] *= k
+            M[n + i, i] = 1.0
+            zt[i] = self._z[r0 + i] * k
+        G = sqrkf.qr_r(M, overwrite=True)
+        M = None
+        w = spla.solve_triangular(G.transpose().copy(), zt, lower=True)
+        return np.dot(w, w)
+
+    def _apply(self, a, b):
+        # Square-root update with rows a..b-1 (Algorithm 1 lines 8-15, square-root
+        # Joseph form Eq. 5.28, by adcs.sqrkf.SqrtKF.update) in normalised units. The
+        # new factor goes to the spare buffer and is committed only if finite.
+        n = self.n
+        D = self.D
+        m = b - a
+        H = self._H
+        z = self._z
+        sv = self._sv
+        if a > 0:                       # move the accepted rows to the top ...
+            for i in range(m):
+                H[i, :] = H[a + i, :]
+                z[i] = z[a + i]
+                sv[i] = sv[a + i]
+        for i in range(m, H.shape[0]):  # ... and pad with null rows (H = 0, z = 0: no effect),
+            H[i, :] = 0.0               # so SqrtKF always sees one batch size (one workspace)
+            z[i] = 0.0
+            sv[i] = 1.0
+        kf = self._kf
+        dx, Fn = kf.update(self.F, H, sv, z, dx=self._dx, out=self._Fb)
         if not _finite_vec(dx, n) or not _finite(np.sum(Fn)):
             self.rejected["nonfinite_result"] += 1
             return 0
@@ -897,7 +939,7 @@ class MEKF:
                     self.mag_zeta[i] = self.mag_zeta[i] + dx[k] * D[k]
                     k = self.i_bmag + i
                     self.mag_bias_uT[i] = self.mag_bias_uT[i] + dx[k] * D[k]
-        self.last_rows += m
+        self.last_rows = m
         return 1
 
     # --------------------------------------------------------------- outputs
