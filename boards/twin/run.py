@@ -8,7 +8,8 @@ supervisor, storage, micropython, watchdog, nvm, adafruit_bus_device) and
 ``firmware/lib`` are put at the front of ``sys.path``; ``gc.mem_free()``/``gc.mem_alloc()``
 report from the heap accountant; ``time.monotonic_ns/monotonic/sleep/time`` follow the
 twin clock (real time by default, ``--clock sim`` for simulated time where ``sleep``
-returns at once).  ``microcontroller.reset()``, an expired watchdog and
+returns at once).  Device-absolute paths (``/adcs_config.json``, ``/sd/...``) refer to the
+``--drive`` folder (default: a temporary copy of ``firmware/``).  ``microcontroller.reset()``, an expired watchdog and
 ``supervisor.reload()`` end the script with exit status 3 ("the board would restart").
 """
 
@@ -26,6 +27,9 @@ def main(argv=None):
                     help="raise MemoryError when live ulab array bytes would exceed BYTES")
     ap.add_argument("--heap-report", action="store_true",
                     help="print the peak/live device bytes of ulab arrays to stderr at the end")
+    ap.add_argument("--drive", default=None, metavar="DIR",
+                    help="host folder standing for the CIRCUITPY drive ('/...' paths of the script; '/sd' "
+                         "is DIR/sd). Default: a temporary copy of firmware/, removed at exit")
     ap.add_argument("script")
     ap.add_argument("args", nargs=argparse.REMAINDER)
     ns = ap.parse_args(argv)
@@ -42,19 +46,32 @@ def main(argv=None):
         heap.set_limit(ns.heap_limit)
     clk = shimpath.Clock(simulated=(ns.clock == "sim"))
     status = 0
-    with heap.measure() as m:
-        with shimpath.patched_time(clk):
+    tmp = None
+    drive = ns.drive
+    if drive is None:
+        import shutil
+        import tempfile
+        tmp = tempfile.mkdtemp(prefix="circuitpy-")
+        drive = os.path.join(tmp, "CIRCUITPY")
+        shutil.copytree(os.path.join(shimpath.REPO, "firmware"), drive,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    try:
+        with heap.measure() as m, shimpath.circuitpy_drive(drive), shimpath.patched_time(clk):
             try:
                 runpy.run_path(ns.script, run_name="__main__")
             except SystemExit as e:
                 name = type(e).__name__
                 if name in ("TwinReset", "TwinReload"):
-                    print("[twin] %s: %s — the board would restart here" % (name, e), file=sys.stderr)
+                    print("[twin] %s: %s -- the board would restart here" % (name, e), file=sys.stderr)
                     status = 3
                 else:
                     status = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
                     if e.code is not None and not isinstance(e.code, int):
                         print(e.code, file=sys.stderr)
+    finally:
+        if tmp is not None:
+            import shutil
+            shutil.rmtree(tmp, ignore_errors=True)
     if ns.heap_report:
         print("[twin] ulab arrays: peak %d B, live at exit %d B, largest single %d B (device heap %d B)"
               % (m.peak_bytes, m.live_bytes, m.largest_bytes, heap.HEAP_BYTES), file=sys.stderr)

@@ -170,3 +170,58 @@ def patched_time(clk=None):
         for n, f in saved.items():
             setattr(_time, n, f)
         clock = old_clock
+
+
+# --------------------------------------------------------------------------------------
+# The CIRCUITPY drive.  Flight code opens device-absolute paths ("/adcs_config.json",
+# "/sd/log.txt", "/flight").  Inside ``circuitpy_drive(root)`` those paths are mapped
+# into the host folder ``root``; host paths are left alone.  A path "/X/..." is a drive
+# path when it is "/", has a single component ("/file"), starts with "/sd", or when X
+# exists in ``root`` (e.g. "/lib").  ``open``, ``os.stat/listdir/remove/unlink/rename/
+# mkdir/rmdir/statvfs`` are patched for the block (process-wide while it runs).
+
+import builtins as _builtins  # noqa: E402
+
+_FS_FUNCS = ("stat", "listdir", "remove", "unlink", "rename", "mkdir", "rmdir", "statvfs")
+
+
+def drive_path(path, root):
+    """Host path of device path ``path`` on a drive rooted at ``root`` (unchanged if not a drive path)."""
+    if not isinstance(path, str) or not path.startswith("/") or path.startswith("//"):
+        return path
+    parts = [p for p in path.split("/") if p]
+    if not parts:
+        return root
+    if len(parts) == 1 or parts[0] == "sd" or os.path.lexists(os.path.join(root, parts[0])):
+        return os.path.join(root, *parts)
+    return path
+
+
+@contextlib.contextmanager
+def circuitpy_drive(root):
+    """Within the block, device-absolute paths refer to files under ``root``."""
+    root = os.path.abspath(root)
+    os.makedirs(os.path.join(root, "sd"), exist_ok=True)
+    real_open = _builtins.open
+    saved = {n: getattr(os, n) for n in _FS_FUNCS if hasattr(os, n)}
+
+    def _open(file, *args, **kwargs):
+        return real_open(drive_path(file, root), *args, **kwargs)
+
+    def _wrap1(f):
+        def g(path=".", *args, **kwargs):
+            return f(drive_path(path, root), *args, **kwargs)
+        return g
+
+    def _rename(src, dst):
+        return saved["rename"](drive_path(src, root), drive_path(dst, root))
+
+    _builtins.open = _open
+    for n, f in saved.items():
+        setattr(os, n, _rename if n == "rename" else _wrap1(f))
+    try:
+        yield root
+    finally:
+        _builtins.open = real_open
+        for n, f in saved.items():
+            setattr(os, n, f)

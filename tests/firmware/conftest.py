@@ -7,7 +7,9 @@ Fixtures for flight-code tests:
 * ``i2c_fakes``: the ``busio`` module with every fake device detached after the test
   (attach with ``i2c_fakes.attach_i2c(board.SCL, board.SDA, i2c_fakes.RegisterDevice(0x68))``).
 * ``heap_limit``: call ``heap_limit(nbytes)`` to make ulab allocations raise MemoryError
-  beyond ``nbytes`` of live arrays for the rest of the test.
+  once more than ``nbytes`` (beyond what is live now) would be live, for the rest of the test.
+* ``drive``: a temporary CIRCUITPY drive (pathlib.Path); device paths such as
+  ``/adcs_config.json`` or ``/sd/log.txt`` refer to it during the test.
 """
 
 import os
@@ -43,3 +45,11 @@ def heap_limit():
     heap.set_limit(old)
     yield lambda nbytes: heap.set_limit(heap.live_bytes() + int(nbytes))
     heap.set_limit(old)
+
+
+@pytest.fixture
+def drive(tmp_path):
+    root = tmp_path / "CIRCUITPY"
+    root.mkdir()
+    with shimpath.circuitpy_drive(str(root)):
+        yield root

@@ -216,3 +216,25 @@ def test_micropython_const_and_storage():
     storage.remount("/", readonly=False)
     with pytest.raises(OSError):
         storage.remount("/nope")
+
+
+def test_circuitpy_drive_maps_device_paths_only(tmp_path):
+    import os
+    root = tmp_path / "CIRCUITPY"
+    root.mkdir()
+    (root / "lib").mkdir()
+    host_file = tmp_path / "host.txt"
+    host_file.write_text("host")
+    with shimpath.circuitpy_drive(str(root)):
+        with open("/adcs_config.json", "w") as f:
+            f.write("{}")
+        os.rename("/adcs_config.json", "/adcs_config.bak")
+        with open("/sd/log.txt", "w") as f:
+            f.write("x")
+        assert sorted(os.listdir("/")) == ["adcs_config.bak", "lib", "sd"]
+        os.stat("/lib")
+        assert open(str(host_file)).read() == "host"      # host paths untouched
+        os.remove("/adcs_config.bak")
+    assert (root / "sd" / "log.txt").read_text() == "x"
+    assert not os.path.exists("/adcs_config.bak") and not os.path.exists("/sd/log.txt")
+    assert open is __builtins__["open"] if isinstance(__builtins__, dict) else open is __builtins__.open

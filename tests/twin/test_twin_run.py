@@ -90,3 +90,22 @@ def test_telemetry_module_runs_identically_under_micropython():
                         env=dict(os.environ, PYTHONPATH=FIRMWARE_LIB))
     assert cp.returncode == 0, cp.stderr
     assert mp == cp.stdout.split()
+
+
+def test_twin_run_drive_holds_device_paths(tmp_path):
+    drive = tmp_path / "drive"
+    drive.mkdir()
+    p = twin_run(tmp_path, """
+        import os
+        with open("/boot_out.txt", "w") as f:
+            f.write("twin")
+        print(sorted(os.listdir("/")))
+    """, "--drive", str(drive))
+    assert p.returncode == 0, p.stderr
+    assert (drive / "boot_out.txt").read_text() == "twin"
+    p = twin_run(tmp_path, """
+        import os
+        print("code.py" in os.listdir("/"), os.stat("/lib/adcs/__init__.py")[6] > 0)
+    """)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["True", "True"]      # default drive: a copy of firmware/
