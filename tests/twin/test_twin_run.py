@@ -109,3 +109,42 @@ def test_twin_run_drive_holds_device_paths(tmp_path):
     """)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["True", "True"]      # default drive: a copy of firmware/
+
+
+SHIM = os.path.join(REPO, "boards", "twin", "shim")
+
+DRIVER_PROBE = """
+import board, busio
+from i2cdev import RegisterDevice, s16
+fake = busio.attach_i2c(board.SCL, board.SDA, busio.RegisterDevice(0x68, size=128))
+fake.regs[0x00] = 0xD8
+fake.regs[0x0C:0x12] = bytes([0x34, 0x12, 0xFE, 0xFF, 0x00, 0x80])
+i2c = busio.I2C(board.SCL, board.SDA)
+dev = RegisterDevice(i2c, 0x68)
+print(hex(dev.read_reg(0x00)))
+buf = bytearray(6)
+dev.read_into(0x0C, buf, 6)
+print(s16(buf[0], buf[1]), s16(buf[2], buf[3]), s16(buf[4], buf[5]))
+dev.write_reg(0x7E, 0x11)
+print(fake.regs[0x7E], len(fake.log))
+fake.fail_next = 1
+try:
+    dev.read_reg(0x00)
+except OSError as e:
+    print("OSError", e.args[0])
+print(i2c.try_lock())
+"""
+
+
+def test_pycubed_register_driver_runs_under_micropython_on_fake_bus():
+    """boards/pycubed/i2cdev.py against the twin's busio register fake: same results on
+    MicroPython 1.29 as on CPython (the fakes themselves are MicroPython-compatible)."""
+    if not os.path.exists(os.path.join(REPO, "boards", "pycubed", "i2cdev.py")):
+        pytest.skip("boards/pycubed/i2cdev.py not present")
+    path = [SHIM, os.path.join(REPO, "boards", "pycubed")]
+    mp = run_micropython(DRIVER_PROBE, path=path)
+    cp = subprocess.run([sys.executable, "-c", DRIVER_PROBE], capture_output=True, text=True, timeout=60,
+                        env=dict(os.environ, PYTHONPATH=os.pathsep.join(path)))
+    assert cp.returncode == 0, cp.stderr
+    assert mp.split() == cp.stdout.split()
+    assert mp.split() == ["0xd8", "4660", "-2", "-32768", "17", "5", "OSError", "5", "True"]

@@ -5,7 +5,12 @@ Signatures follow circuitpython-stubs.  Twin extras (not on the device) are pref
 watchdog in RESET mode so the runner can stop the script like a reboot would.
 """
 
-from boards.twin import shimpath as _sp
+
+
+def _clock():
+    # imported lazily so that board/busio/microcontroller also load under real MicroPython
+    from boards.twin import shimpath
+    return shimpath.clock
 
 NVM_SIZE = 8192   # CIRCUITPY_INTERNAL_NVM_SIZE for pycubed_v05 (pycubed-hardware.md §1)
 
@@ -137,7 +142,7 @@ class WatchDogTimer:
 
     def feed(self):
         self._check()
-        self._last = _sp.clock.now_ns()
+        self._last = _clock().now_ns()
 
     def deinit(self):
         self._mode = None
@@ -146,7 +151,7 @@ class WatchDogTimer:
         if self._mode is None or self._timeout is None:
             return
         import watchdog
-        if _sp.clock.now_ns() - self._last > self._timeout * 1e9:
+        if _clock().now_ns() - self._last > self._timeout * 1e9:
             mode, self._mode = self._mode, None
             if mode == watchdog.WatchDogMode.RESET:
                 cpu.reset_reason = ResetReason.WATCHDOG
@@ -159,7 +164,7 @@ _next_run_mode = RunMode.NORMAL
 
 
 def delay_us(delay):
-    _sp.clock.sleep(delay * 1e-6)
+    _clock().sleep(delay * 1e-6)
 
 
 def disable_interrupts():
