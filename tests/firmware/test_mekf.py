@@ -572,3 +572,30 @@ def test_33_state_step_fits_the_heap_budget():
     # the whole filter (its persistent arrays) plus one step's transients <= 32 KiB
     assert persistent + ms.peak_bytes <= 32 * 1024, (persistent, ms.peak_bytes)
     assert ms.live_bytes <= 512
+
+
+def test_real_memory_errors_from_the_heap_limit_keep_a_valid_filter():
+    from boards.twin import heap
+    f, tr = _lit_filter()
+    g, m, cur, lit = tr.meas(20.0)
+    gu, mu, cu, Bu, su = u(g), u(m), u(cur), u(tr.BN(20.0)), u(tr.s)
+    snap = _snapshot(f)
+    old = heap.set_limit(heap.live_bytes() + 1200)     # too little for a 24-state step
+    try:
+        ok_p = f.predict(gu, 1.0)
+        r = f.update(mu, cu, Bu, su, lit)
+    finally:
+        heap.set_limit(old)
+    assert not ok_p and r == mekf.UPD_NONE
+    assert f.rejected["memory"] == 2
+    assert onp.array_equal(f64(f.F), snap[2])           # factor untouched; attitude propagated
+    assert onp.array_equal(f64(f.C), snap[3])
+    assert f.predict(gu, 1.0) and f.update(mu, cu, Bu, su, lit) == mekf.UPD_OK
+
+
+def test_noise_profiles():
+    f = mekf.MEKF(mekf.profile("thesis-effective", mode="diode-cal"))
+    assert f.n == 24 and f.cfg["sigma_mag_uT"] == 0.4 and f.cfg["q_bias_rad_s_rts"] == 3.4e-6
+    assert mekf.MEKF(mekf.profile("thesis-stated")).cfg["sigma_diode"] == 0.01
+    with pytest.raises(ValueError, match="unknown MEKF noise profile"):
+        mekf.profile("thesis")

@@ -128,6 +128,33 @@ DEFAULTS = {
     "reinit_after": 30,      # consecutive gated updates before a TRIAD re-init (0 = never)
 }
 
+# Noise profiles: config overrides for MEKF(profile(name, mode=...)). W and V are the
+# filter's models; "thesis-*" follow thesis-reference-code.md section 3.4.
+PROFILES = {
+    # thesis Table 5.3 (specification sheets) with W of Eq. 5.29 as densities: the defaults
+    "thesis-stated": {"sigma_mag_uT": 0.3, "sigma_diode": 0.01},
+    # what the thesis simulator produced: magnetometer noise ~0, but its 20 km position
+    # error puts ~0.9 % of |B| (~0.4 uT) into the on-board IGRF reference; gyro 2.44e-5
+    # rad/s at 5 Hz (~1.1e-5 rad/sqrt(s): 1e-4 kept as a floor for model error), bias
+    # walk ~3.4e-6 rad/s/sqrt(s); diodes 0.01
+    "thesis-effective": {"sigma_mag_uT": 0.4, "sigma_diode": 0.01,
+                         "q_att_rad_rts": 1e-4, "q_bias_rad_s_rts": 3.4e-6},
+    # the V the thesis code ran with: "8 deg" = 0.1396 applied to uT residuals; diodes 0.05
+    "thesis-code": {"sigma_mag_uT": 0.1396, "sigma_diode": 0.05},
+}
+
+
+def profile(name, **overrides):
+    """Config dict of the noise profile ``name`` (see PROFILES) updated with ``overrides``."""
+    if name not in PROFILES:
+        raise ValueError("unknown MEKF noise profile %r (expected one of %s)"
+                         % (name, ", ".join(sorted(PROFILES))))
+    cfg = dict(PROFILES[name])
+    for k in overrides:
+        cfg[k] = overrides[k]
+    return cfg
+
+
 # 99.99 % chi-square quantiles, 1..9 degrees of freedom
 _CHI2 = (15.137, 18.421, 21.108, 23.513, 25.745, 27.856, 29.878, 31.828, 33.720)
 
