@@ -489,11 +489,12 @@ def _two(x, y, name):
 
 def _binary_fn(op, name):
     def f(x, y):
+        # ulab's compare_function: ndarray_from_mp_obj on both sides (scalars -> 1-element arrays)
         if not isinstance(x, ndarray):
-            if not isinstance(y, ndarray):
-                raise TypeError("%s: arguments must be ndarrays or scalars with an ndarray" % name)
-            xa, cx = _operand(x, y._code)
-            return _apply(op, xa, cx, y._a, y._code)
+            cy0 = y._code if isinstance(y, ndarray) else FLOAT
+            xa, cx = _operand(x, cy0)
+            ya, cy = (y._a, y._code) if isinstance(y, ndarray) else _operand(y, cx)
+            return _apply(op, xa, cx, ya, cy)
         ya, cy = _operand(y, x._code)
         return _apply(op, x._a, x._code, ya, cy)
     f.__name__ = name
@@ -506,9 +507,8 @@ not_equal = _binary_fn("ne", "not_equal")
 
 def _minmax2(npf, name):
     def f(x, y):
-        if not isinstance(x, ndarray) and not isinstance(y, ndarray):
-            raise TypeError("%s: at least one argument must be an ndarray" % name)
-        xa, cx = (x._a, x._code) if isinstance(x, ndarray) else _operand(x, y._code)
+        xa, cx = (x._a, x._code) if isinstance(x, ndarray) else _operand(
+            x, y._code if isinstance(y, ndarray) else FLOAT)
         ya, cy = (y._a, y._code) if isinstance(y, ndarray) else _operand(y, cx)
         from ._core import _result_code
         code = _result_code(cx, cy)
@@ -653,10 +653,20 @@ def convolve(a, v):
     return _W(_np.convolve(a._a.astype(_np.float32), v._a.astype(_np.float32)).astype(_np.float32), FLOAT)
 
 
+def _from_mp_obj(v, name):
+    """ulab's ndarray_from_mp_obj: an ndarray, or a scalar as a 1-element array (lists are rejected)."""
+    if isinstance(v, ndarray):
+        return v._a
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return _np.array([v], dtype=_np.float32)
+    raise TypeError("%s: wrong operand type %s (ndarray or scalar)" % (name, type(v).__name__))
+
+
 def interp(x, xp, fp, left=None, right=None):
-    for v in (x, xp, fp):
-        _arr(v, "interp")
-    r = _np.interp(x._a.astype(_np.float32), xp._a.astype(_np.float32), fp._a.astype(_np.float32),
+    xa, xpa, fpa = (_from_mp_obj(v, "interp") for v in (x, xp, fp))
+    if xpa.ndim != 1 or fpa.ndim != 1 or xpa.size < 2 or fpa.size < 2 or xpa.size != fpa.size:
+        raise ValueError("interp is defined for 1D iterables of equal length")
+    r = _np.interp(xa.astype(_np.float32).ravel(), xpa.astype(_np.float32), fpa.astype(_np.float32),
                    left=left, right=right)
     return _W(r.astype(_np.float32), FLOAT)
 
