@@ -66,6 +66,9 @@ BAD = [
     ("ULAB", "from ulab.numpy import zeros, vstack\n"),
     ("ULAB", "x = np.random.rand(3)\n"),
     ("NDARRAY", "y = x.astype(np.float)\n"),
+    ("NDARRAY", "s = x.sum()\n"),
+    ("LISTINDEX", "y = x[[0, 2]]\n"),
+    ("LISTINDEX", "x[1, [0, 2]] = 0.0\n"),
 ]
 
 GOOD = [
@@ -76,6 +79,7 @@ GOOD = [
     "from ulab import numpy as xp\nu = xp.zeros((3, 3), dtype=xp.int16)\n",
     "s = f'{x!r} {y:=^10}'\n",                                    # '=' as fill character, not {x=}
     "y = [x + 1 for x in r]\nif (n := len(y)) > 2:\n    pass\n",    # walrus outside a comprehension is fine
+    "from ulab import numpy as np\ns = np.sum(x, axis=0)\nm = stats.mean(axis=0)\ny = x[0, 1:3]\n",
 ]
 
 

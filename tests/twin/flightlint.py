@@ -10,7 +10,9 @@ Rules (each violation is reported as ``file:line: RULE message``):
 * MATCH       ``match`` statement
 * ULAB        ``np.<name>`` / ``linalg.<name>`` / ``spy.<name>`` (and names imported from the
               ulab modules) not in the ulab 6.5.3 list (boards/twin/shim/ulab/_names.py)
-* NDARRAY     ``.astype`` / ``.ndim`` (absent on ulab arrays)
+* NDARRAY     ``.astype`` / ``.ndim`` attributes and ``.sum()`` / ``.mean()`` / ``.std()`` calls (absent on
+              ulab arrays)
+* LISTINDEX   subscript with a list literal, ``a[[0, 2]]`` (ulab silently returns None)
 
 Names are resolved through the file's imports (``from ulab import numpy as xp`` makes
 ``xp.`` checked; ``from adcs import linalg`` makes ``linalg.`` *not* a ulab module).  The
@@ -128,6 +130,19 @@ class _Linter(ast.NodeVisitor):
                 return
         if node.attr in ("astype", "ndim"):
             self.err(node, "NDARRAY", ".%s does not exist on ulab arrays" % node.attr)
+        self.generic_visit(node)
+
+    def visit_Call(self, node):
+        f = node.func
+        if isinstance(f, ast.Attribute) and f.attr in ("sum", "mean", "std") and not node.args and not node.keywords:
+            self.err(node, "NDARRAY", ".%s() is not an ndarray method in ulab (use np.%s(a))" % (f.attr, f.attr))
+        self.generic_visit(node)
+
+    def visit_Subscript(self, node):
+        sl = node.slice
+        parts = sl.elts if isinstance(sl, ast.Tuple) else [sl]
+        if any(isinstance(p, (ast.List, ast.ListComp)) for p in parts):
+            self.err(node, "LISTINDEX", "list index: ulab silently returns None (assignment is ignored)")
         self.generic_visit(node)
 
     # syntax -------------------------------------------------------------------------
