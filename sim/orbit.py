@@ -4,9 +4,9 @@ pressure with a conical Earth shadow, and Sun/Moon point-mass third bodies
 (brahe's analytic Sun/Moon ephemerides for the perturbing accelerations: the
 JPL kernels would need a download). Offline: static EOP provider.
 
-The adaptive integrator's own steps (max step configurable, default 20 s) are
-recorded and evaluated in between by cubic Hermite interpolation on (r, v);
-with 20 s steps in LEO that adds < 1 mm (tests/sim/test_orbit.py checks it
+The adaptive integrator (DP54) reports the state on a fixed output grid
+(orbit.forces.max_step_s, default 10 s); in between, cubic Hermite
+interpolation on (r, v) adds < 1 mm in LEO (tests/sim/test_orbit.py checks it
 against direct propagation).
 """
 import math
@@ -78,6 +78,7 @@ class OrbitTruth:
                .with_abs_tol(float(forces["abs_tol"])).with_rel_tol(float(forces["rel_tol"])))
         p = np.array([params["mass_kg"], params["drag_area_m2"], params["cd"], params["srp_area_m2"],
                       params["cr"]], dtype=float)
+        self.seg = float(forces["max_step_s"])
         self._needs_params = bool(forces["drag"] or forces["srp"])
         self._p = p if self._needs_params else None
         self._fm, self._cfg = fm, cfg
@@ -102,7 +103,10 @@ class OrbitTruth:
         """Propagate until the recorded samples cover t_end (seconds since epoch)."""
         grew = False
         while self._t[-1] < t_end:
-            self.prop.step()
+            # fixed output grid k * seg (independent of who asks for what, so runs
+            # are reproducible); brahe's adaptive integrator steps inside it
+            k = int(round(self._t[-1] / self.seg)) + 1
+            self.prop.propagate_to(self.tb.epoch_bh + k * self.seg)
             t = self.prop.current_epoch() - self.tb.epoch_bh
             self._t.append(float(t))
             self._x.append(np.asarray(self.prop.current_state(), dtype=float))

@@ -55,7 +55,7 @@ SCHEMA = {
     "orbit.forces.drag": ("bool", True, None),
     "orbit.forces.srp": ("bool", True, None),
     "orbit.forces.third_body": ("bool", True, None),
-    "orbit.forces.max_step_s": ("float", 20.0, (1.0, 300.0)),
+    "orbit.forces.max_step_s": ("float", 10.0, (1.0, 60.0)),
     "orbit.forces.abs_tol": ("float", 1e-8, (1e-14, 1e-2)),
     "orbit.forces.rel_tol": ("float", 1e-10, (1e-14, 1e-4)),
     # spacecraft
