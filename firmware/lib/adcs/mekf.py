@@ -475,13 +475,17 @@ class MEKF:
                 return False
         except (ValueError, ZeroDivisionError):
             return False
+        try:
+            if self.initialized:
+                self.reset_covariance("attitude")
+                self.reinits += 1
+            else:
+                self.reset_covariance("all")
+        except MemoryError:
+            self.rejected["memory"] += 1
+            return False
         for i in range(4):
             self.q[i] = qn[i]
-        if self.initialized:
-            self.reset_covariance("attitude")
-            self.reinits += 1
-        else:
-            self.reset_covariance("all")
         self.initialized = True
         self.needs_init = False
         self._gated_run = 0
