@@ -105,3 +105,21 @@ def test_gc_mem_free_reports_from_the_accountant():
     assert gc.mem_alloc() == heap.live_bytes()
     del a
     assert gc.mem_free() == before
+
+
+def test_copy_deepcopy_pickle_charge_a_new_array():
+    import copy
+    import pickle
+    a = np.array([1.0, 2.0, 3.0])
+    with heap.measure() as m:
+        b = copy.deepcopy(a)
+        c = copy.copy(a)
+        d = pickle.loads(pickle.dumps(a))
+        assert m.live_bytes == 3 * 64
+        del b, c, d
+    assert m.live_bytes == 0                  # each copy freed exactly once
+    assert d_equal(pickle.loads(pickle.dumps(a)), a)
+
+
+def d_equal(x, y):
+    return x.tolist() == y.tolist() and x.dtype == y.dtype

@@ -188,6 +188,16 @@ class ndarray:
         raise TypeError("truth value of a ulab ndarray: on the device it is len(a) != 0, not its contents; "
                         "use np.any(a)/np.all(a) or len(a)")
 
+    # copy/deepcopy/pickle make a new, separately charged dense array (never a second owner of a charge)
+    def __copy__(self):
+        return self.copy()
+
+    def __deepcopy__(self, memo):
+        return self.copy()
+
+    def __reduce__(self):
+        return (_rebuild, (_np.array(self._a, copy=True, order="C"), self._code))
+
     def __array__(self, dtype=None, copy=None):   # lets desktop tests hand shim arrays to numpy
         return _np.array(self._a, dtype=dtype, copy=True)
 
@@ -413,6 +423,10 @@ class ndarray:
         if self._code == BOOL:
             return ndarray._wrap(~self._a, BOOL)
         return ndarray._wrap(~self._a, self._code)
+
+
+def _rebuild(data, code):
+    return ndarray._wrap(data, code)
 
 
 class _FlatIter:
