@@ -31,8 +31,11 @@ def _nested(obj):
         items = list(obj)
     except TypeError:
         raise TypeError("wrong input type: %s is not iterable" % type(obj).__name__) from None
-    if items and _b.all(not isinstance(i, (int, float, bool, ndarray)) for i in items) and \
+    if items and _b.all(not isinstance(i, (int, float, bool)) for i in items) and \
             _b.all(hasattr(i, "__iter__") for i in items):
+        for r in items:
+            if isinstance(r, ndarray) and len(r.shape) != 1:
+                raise ValueError("ulab on the PyCubed supports at most 2 dimensions (ULAB_MAX_DIMS=2)")
         rows = [list(r._a) if isinstance(r, ndarray) else list(r) for r in items]
         n = len(rows[0])
         for r in rows:
