@@ -1,0 +1,110 @@
+"""Sensor and actuator models: noise statistics against the configured values,
+bias random walk sigma*sqrt(dt), diode clipping before albedo, coil/driver model
+and magnetometer leakage."""
+import math
+
+import numpy as np
+import pytest
+
+from sim import Simulator, load_scenario
+from sim import sensors as S
+
+QUIET = {"sensors.sun.albedo": False, "sensors.magnetometer.rate_hz": 10.0, "sensors.gyro.rate_hz": 10.0,
+         "sensors.sun.rate_hz": 10.0, "sensors.position.rate_hz": 10.0}
+
+
+@pytest.fixture(scope="module")
+def log_and_sim():
+    # find a sunlit start: epoch chosen so the first 600 s are partly lit for this seed
+    sim = Simulator(load_scenario("pycubed_1u", QUIET), seed=11)
+    log = sim.run(800.0)
+    return log, sim
+
+
+def _check_stats(resid, sigma, n_eff):
+    m = resid.mean(axis=0)
+    s = resid.std(axis=0, ddof=1)
+    assert np.all(np.abs(m) < 4 * sigma / math.sqrt(n_eff)), (m, sigma)
+    assert np.all(np.abs(s / sigma - 1.0) < 4 / math.sqrt(2 * n_eff)), (s, sigma)
+
+
+def test_gyro_noise_statistics(log_and_sim):
+    log, sim = log_and_sim
+    r = log["gyro_meas_rad_s"] - log["omega_body_rad_s"] - log["gyro_bias_rad_s"]
+    _check_stats(r, 2.73e-4, len(r))
+
+
+def test_magnetometer_model_and_noise(log_and_sim):
+    log, sim = log_and_sim
+    pred = log["B_body_T"] @ sim.mag_T.T + sim.mag_bias_uT * 1e-6
+    r = (log["mag_meas_T"] - pred) * 1e6
+    _check_stats(r, 0.3, len(r))
+    # T follows Eq. 3.11
+    a, b, c, rho, lam, phi = sim.mag_params
+    assert np.isclose(sim.mag_T[1, 0], b * math.sin(rho)) and np.isclose(sim.mag_T[2, 2], c * math.cos(phi) * math.cos(lam))
+    assert sim.mag_T[0, 1] == 0 and sim.mag_T[0, 2] == 0 and sim.mag_T[1, 2] == 0
+
+
+def test_position_noise(log_and_sim):
+    log, sim = log_and_sim
+    r = (log["pos_meas_eci_m"] - log["r_eci_m"]) / 1e3
+    _check_stats(r, 20.0, len(r))
+
+
+def test_diode_model_and_noise(log_and_sim):
+    log, sim = log_and_sim
+    direct = np.maximum(0.0, log["sun_body"] @ sim.diode_normals.T)
+    lit = log["lit_fraction"]
+    assert lit.max() == 1.0       # the residual test below covers sunlit samples
+    r = log["sun_meas"] - sim.diode_C * (direct * lit[:, None] * _dist_factor(sim, log)[:, None] + log["albedo"])
+    _check_stats(r, 0.01, len(r))
+    dark = lit == 0.0
+    if dark.any():   # in eclipse: zero signal plus noise, never clipped
+        assert (log["sun_meas"][dark] < 0).any()
+
+
+def _dist_factor(sim, log):
+    e = sim._env_at(np.array([sim.t_s]))
+    d = np.linalg.norm(e[0, 9:12] - e[0, 0:3])
+    return np.full(len(log["t_s"]), (1.495978707e11 / d) ** 2)
+
+
+def test_bias_random_walk_scales_with_sqrt_dt():
+    sim = Simulator(load_scenario("pycubed_1u", dict(QUIET, **{"attitude.dt_s": 0.05, "sim.knot_s": 1.0})), seed=3)
+    log = sim.run(600.0)
+    d = np.diff(log["gyro_bias_rad_s"], axis=0)
+    _check_stats(d / math.sqrt(0.05), 1.45e-5, len(d))
+
+
+def test_diode_direct_term_clipped_before_albedo():
+    class ConstAlbedo:
+        def diode_irradiance(self, r, s, n):
+            return np.full(len(n), 0.2)
+
+    sc = load_scenario("pycubed_1u", {"sensors.sun.noise": 0.0, "sensors.sun.rate_hz": 10.0})
+    sim = Simulator(sc, seed=1, albedo_model=ConstAlbedo())
+    log = sim.run(20.0)
+    back = (log["sun_body"] @ sim.diode_normals.T) < 0
+    got = log["sun_meas"][back]
+    C = np.broadcast_to(sim.diode_C, back.shape)[back]
+    assert back.any() and np.allclose(got, C * 0.2)     # back-facing diodes keep their albedo light
+
+
+def test_coils_drv8830_quantisation_saturation_and_leak():
+    sc = load_scenario("pycubed_1u", {"sensors.magnetometer.noise_uT": 0.0})
+    sim = Simulator(sc, seed=1)
+    c = sim.coils
+    m_max = 100 * 0.0064 / 45.0 * 63 * S.DRV8830_V_PER_STEP
+    assert np.allclose(c.m_max, m_max)
+    m = sim.step(0.1, [1.0, -1.0, 0.0])
+    assert np.allclose(m, [m_max, -m_max, 0.0])
+    step_m = 100 * 0.0064 / 45.0 * S.DRV8830_V_PER_STEP
+    m = sim.step(0.1, [0.3 * m_max, 0.001 * m_max, 0.0])
+    assert np.isclose(m[0] / step_m, round(m[0] / step_m)) and m[1] == 0.0   # below VSET 6 coasts
+    # leak: magnetometer differs by T-independent leak_uT_per_Am2 * m while energised
+    s_on = sim.read_sensors().mag_uT
+    sim.coils_off()
+    sim2 = Simulator(sc, seed=1)
+    sim2.step(0.1, [1.0, -1.0, 0.0]); sim2.step(0.1, [0.3 * m_max, 0.001 * m_max, 0.0]); sim2.coils_off()
+    s_off = sim2.read_sensors().mag_uT
+    assert np.allclose(s_on - s_off, 400.0 * m, atol=1e-9)
