@@ -48,6 +48,7 @@ class Board:
         self.t0_ns = int(self._sensors_now()[0])
         self.t_end_ns = None if duration_s is None else self.t0_ns + int(round(duration_s * 1e9))
         self.n_reads = {"gyro": 0, "mag": 0, "sun": 0, "position": 0}
+        self.sun_saturated = 0
         self.steps = 0
 
     # -- simulator access ---------------------------------------------------------
@@ -63,8 +64,9 @@ class Board:
         if self._meas is None or t is None or t != self._cache_t:
             m = self.sim.read_sensors()
             tt = int(_field(m, "t_ns"))
+            sat = getattr(m, "sun_saturated", None) if not isinstance(m, dict) else m.get("sun_saturated")
             self._meas = (tt, _field(m, "gyro_rad_s"), _field(m, "mag_uT"), _field(m, "sun"),
-                          _field(m, "pos_eci_km"))
+                          _field(m, "pos_eci_km"), sat)
             self._cache_t = tt if t is None else t
         return self._meas
 
@@ -88,8 +90,17 @@ class Board:
         return True
 
     def read_sun(self, out):
+        """Like the PyCubed board: ``sun_saturated`` bit j set for a diode at
+        the sensor's clip level (only with the simulator's realism option)."""
         self.n_reads["sun"] += 1
-        self._fill(out, self._sensors_now()[3], 6)
+        m = self._sensors_now()
+        self._fill(out, m[3], 6)
+        sat = 0
+        if m[5] is not None:
+            for j in range(6):
+                if m[5][j]:
+                    sat |= 1 << j
+        self.sun_saturated = sat
         return True
 
     def read_position(self, out):

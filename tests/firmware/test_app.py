@@ -177,14 +177,16 @@ def test_status_line_printed_every_n_cycles():
 
 # ---------------------------------------------------------------- on the twin (truth simulator)
 
-SHORT = {"magcal_sample_s": 5, "magcal_samples": 80, "diodecal_min_s": 120, "diodecal_max_s": 400,
+SHORT = {"magcal_sample_s": 20, "magcal_samples": 100, "diodecal_min_s": 120, "diodecal_max_s": 400,
          "fine_max_s": 150, "fine_hold_s": 20, "mekf_min_s": 60, "status_every": 0}
 
 
 @pytest.fixture(scope="module")
 def short_mission():
     from boards.twin.mission import run_mission
-    return run_mission("pycubed_1u", seed=2, duration_s=1200, config=SHORT)
+    # mag-cal needs the field to turn in the sensor frame: 100 samples 20 s apart
+    # (a third of an orbit) instead of the thesis's 186 x 60 s
+    return run_mission("pycubed_1u", seed=3, duration_s=2600, config=SHORT)
 
 
 def test_twin_phase_sequence(short_mission):
@@ -196,8 +198,8 @@ def test_twin_phase_sequence(short_mission):
     assert s["magcal"]["converged"]
     assert s["field_err_deg_final"] < 0.5 * s["field_err_deg_initial"]
     # the MEKF was initialised and tracks the truth (TRIAD start; filter after)
-    assert s["att_err_deg_DIODE_CAL"]["median"] < 15.0
-    assert s["att_err_deg_first"] < 30.0
+    assert s["att_err_deg_DIODE_CAL"]["median"] < 5.0
+    assert s["magcal"]["scale_err_max"] < 0.05 and s["magcal"]["bias_err_uT_max"] < 1.0
     assert s["heap_peak_bytes"] < s["heap_device_bytes"]
 
 
@@ -221,3 +223,15 @@ def test_twin_detumble_reduces_rate():
     w = np.degrees(np.linalg.norm(a["omega_true"], axis=1))
     assert np.all(a["mode"] == A.DETUMBLE)
     assert w[-30:].mean() < 0.7 * w[:30].mean(), (w[:30].mean(), w[-30:].mean())
+
+
+def test_twin_runs_at_the_thesis_5hz_rate():
+    from boards.twin.mission import run_mission
+    r = run_mission("pycubed_1u", seed=4, duration_s=40, config={"cycle_ms": 200, "settle_ms": 50,
+                                                                  "status_every": 0})
+    s = r["summary"]
+    a = r["arrays"]
+    assert s["cycles"] == 200 and s["cycle_ms"] == 200
+    # measurement instants: tick + settle, on the 0.1-s integrator grid (50 ms rounds up to 100 ms)
+    np.testing.assert_allclose(np.diff(a["t_s"]), 0.2, atol=1e-9)
+    assert r["adcs"].board.n_reads["mag"] == 200

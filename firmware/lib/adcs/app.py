@@ -344,11 +344,13 @@ class ADCS:
         c0 = time.monotonic_ns()
         faulted = False
         # 1. duty cycle: coils off -> settle -> measure
+        # (the settle wait is kept even with the coils already off, so every
+        # measurement sits at the same phase of the cycle and dt stays uniform)
         if self._coils_on:
             b.coils_off()
             self._coils_on = False
-            if self.settle_ns > 0:
-                b.wait_until(tick_ns + self.settle_ns)
+        if self.settle_ns > 0:
+            b.wait_until(tick_ns + self.settle_ns)
         t = b.time_ns()
         dt_s = (t - self.t_ns) / 1e9 if self.cycle > 0 else 0.0
         self.t_ns = t
