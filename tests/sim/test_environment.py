@@ -124,3 +124,24 @@ def test_conical_shadow_against_brahe():
     assert fr[0] == 1.0 and fr[-1] == 0.0
     assert np.sum((fr > 0.01) & (fr < 0.99)) > 10       # a real penumbra was crossed
     assert np.all(np.diff(fr) <= 1e-12)                 # monotone entry
+
+
+def test_knot_interpolation_error_is_negligible():
+    """The field, Sun and orbit between the 1 s knots against direct evaluation at
+    the same instants: < 1e-4 uT (noise 0.3 uT), < 1 mm, < 1e-9 rad."""
+    from sim import Simulator, load_scenario
+
+    sim = Simulator(load_scenario("pycubed_1u", {"sensors.sun.albedo": False}), seed=2)
+    rng = np.random.default_rng(0)
+    ts = np.sort(rng.uniform(0.0, 60.0, 40))
+    e = sim._env_at(ts)
+    x = sim.orbit.state(ts)
+    assert np.max(np.abs(e[:, 0:3] - x[:, :3])) < 1e-3
+    R = env.gcrf_to_itrf(sim.tb, ts, sim._c2i)
+    r_ecef = np.einsum("nij,nj->ni", R, x[:, :3])
+    B = np.einsum("nji,nj->ni", R, env.igrf_ecef_uT(sim.tb, ts, r_ecef))
+    assert np.max(np.abs(e[:, 6:9] - B)) < 1e-4
+    s = env.sun_eci_m(sim.tb, ts, x[:, 3:])
+    u1 = e[:, 9:12] / np.linalg.norm(e[:, 9:12], axis=1, keepdims=True)
+    u2 = s / np.linalg.norm(s, axis=1, keepdims=True)
+    assert np.max(np.linalg.norm(u1 - u2, axis=1)) < 1e-9
