@@ -593,7 +593,12 @@ class ADCS:
         elif mode == POINTING:
             self._estimate(dt_s, False)
             if self.pointer is not None and self.est_ready:
-                self._point()
+                if self.sigma_att_deg <= float(cfg.pointing_max_sigma_deg):
+                    self._point()
+                elif self.ok_gyro and self.ok_mag:
+                    # attitude too uncertain to point (eclipse): damp the rate instead
+                    self._bcross(self.omega_est, self.mag_body)
+                    self.pointing_err_deg = float("nan")
             elif self.pointer is None:
                 self.pointing_failed = True
                 self.set_mode(MEKF, "no pointing controller")

@@ -63,10 +63,11 @@ SPEC = {
     "pointing_enable": (True, bool, None, None, "enter POINTING when pointing.py exists and MEKF converged"),
     "pointing_target": ("sun", str, None, None, "pointing target: 'sun' (point pointing_axis at the Sun)"),
     "pointing_axis": ([0.0, 0.0, 1.0], list, -1.0, 1.0, "body axis to point (unit vector, body frame)"),
+    "pointing_max_sigma_deg": (5.0, float, 0.01, 180.0, "above this attitude sigma POINTING only damps the rate (B-cross), e.g. in eclipse"),
     "pointing_wn_rad_s": (0.05, float, 1e-5, 1.0, "pointing PD natural frequency (rad/s); 0.004 gives dipoles below the DRV8830 dead band"),
     # --- models -------------------------------------------------------------
     "igrf_degree": (10, int, 1, 13, "IGRF degree evaluated on board"),
-    "use_albedo": (False, bool, None, None, "add the on-board albedo model to the diode prediction"),
+    "use_albedo": (True, bool, None, None, "give the MEKF the on-board albedo model (albedo.py) for the diode rows"),
     # --- faults and SAFE ----------------------------------------------------
     "fault_limit": (5, int, 1, 1000, "consecutive faulted cycles before SAFE"),
     "safe_hold_s": (600, int, 1, 10000000, "time in SAFE before retrying DETUMBLE"),
