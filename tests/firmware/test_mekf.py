@@ -599,3 +599,23 @@ def test_noise_profiles():
     assert mekf.MEKF(mekf.profile("thesis-stated")).cfg["sigma_diode"] == 0.01
     with pytest.raises(ValueError, match="unknown MEKF noise profile"):
         mekf.profile("thesis")
+
+
+def test_one_stuck_diode_is_dropped_not_the_whole_sun_block():
+    tr = Truth(seed=1)
+    f = mekf.MEKF({"mode": "diode-cal"})
+    rec = []
+    for k in range(120):
+        t = 2.0 * k
+        g, m, cur, lit = tr.meas(t)
+        lit_true = onp.sum(tr.N @ tr.R(t).inv().apply(tr.s) > 0.05)
+        cur = cur.copy()
+        cur[2] = 1.3                      # diode +Y stuck high
+        if k:
+            f.predict(u(g), 2.0)
+        f.update(u(m), u(cur), u(tr.BN(t)), u(tr.s), lit)
+        rec.append((err_deg(f64(f.q), tr.q(t)), f.last_rows, lit_true))
+    assert f.rejected["diode_row_dropped"] > 20
+    # the healthy diodes keep being used (rows beyond the 3 magnetometer rows)
+    assert sum(1 for r in rec[10:] if r[1] > 3) > 40
+    assert onp.mean([r[0] for r in rec[-20:]]) < 3.0

@@ -155,3 +155,27 @@ def test_sun_vector_noisy_accuracy():
             errs.append(_angle_deg(f64(got), s))
     assert len(errs) > 280
     assert onp.mean(errs) < 1.5
+
+
+def test_sun_vector_survives_one_stuck_diode():
+    # diode +Y stuck at 1.3: whenever it is not really lit, it is an outlier among >= 4 "lit"
+    rng = onp.random.default_rng(13)
+    nrm = ss.normals(ss.nominal_alpha(), ss.nominal_eps())
+    Nrm = f64(nrm)
+    C = onp.ones(6)
+    good = bad = 0
+    for _ in range(300):
+        s = rng.normal(size=3)
+        s /= onp.linalg.norm(s)
+        I = currents64(s, C, Nrm) + 0.005 * rng.normal(size=6)
+        I = onp.maximum(I, 0.0)
+        if Nrm[2] @ s > 0.0 or onp.sum(I > 0.05) < 3:
+            continue                         # stuck diode really lit, or too few others
+        I[2] = 1.3
+        got = ss.sun_vector(u(I), u(C), nrm)
+        if got is not None and _angle_deg(f64(got), s) < 2.0:
+            good += 1
+        else:
+            bad += 1
+    assert good + bad > 80
+    assert good >= 0.9 * (good + bad), (good, bad)

@@ -159,7 +159,7 @@ def profile(name, **overrides):
 _CHI2 = (15.137, 18.421, 21.108, 23.513, 25.745, 27.856, 29.878, 31.828, 33.720)
 
 REASONS = ("nonfinite_input", "bad_dt", "linalg", "memory", "gate_mag", "gate_sun",
-           "nonfinite_result", "absurd_step")
+           "nonfinite_result", "absurd_step", "diode_row_dropped")
 
 # update() return values
 UPD_NONE = 0       # nothing applied (no usable data, not initialised, or all rejected)
@@ -867,7 +867,16 @@ class MEKF:
                 gated = True
         if ms:
             chi2 = self._block_chi2(mm, ms)
+            if ms >= 3 and not (mm and a) and self._gate(chi2, ms, None):
+                # one bad diode (stuck, shadowed, glint) must not veto the others:
+                # drop the row with the largest standardised innovation, gate again
+                # (only when the magnetometer block, if any, agreed with the state)
+                ms = self._drop_worst_row(mm, ms)
+                chi2 = self._block_chi2(mm, ms)
+                if not self._gate(chi2, ms, None):
+                    self.rejected["diode_row_dropped"] += 1
             self.last_chi2_sun = chi2
+            b = mm + ms
             if self._gate(chi2, ms, "gate_sun"):
                 b = mm
                 gated = True
@@ -876,13 +885,39 @@ class MEKF:
         return self._apply(a, b)
 
     def _gate(self, chi2, m, reason):
+        # True = reject. reason None: test only, count nothing.
         if not _finite(chi2):
-            self.rejected["nonfinite_result"] += 1
+            if reason is not None:
+                self.rejected["nonfinite_result"] += 1
             return True
         if self.cfg["gate"] and chi2 > float(self.cfg["gate_scale"]) * _chi2_limit(m):
-            self.rejected[reason] += 1
+            if reason is not None:
+                self.rejected[reason] += 1
             return True
         return False
+
+    def _drop_worst_row(self, r0, m):
+        # Remove, among rows r0..r0+m-1, the one with the largest |z_r| / sqrt(S_rr)
+        # (S_rr = |F H_r^T|^2 + sv_r^2); the last row moves into its slot. Returns m - 1.
+        F = self.F
+        H = self._H
+        z = self._z
+        sv = self._sv
+        worst = r0
+        wv = -1.0
+        for r in range(r0, r0 + m):
+            c = np.dot(F, H[r, :])
+            srr = np.dot(c, c) + sv[r] * sv[r]
+            v = z[r] * z[r] / srr
+            if v > wv:
+                wv = v
+                worst = r
+        last = r0 + m - 1
+        if worst != last:
+            H[worst, :] = H[last, :]
+            z[worst] = z[last]
+            sv[worst] = sv[last]
+        return m - 1
 
     def _block_chi2(self, r0, m):
         # Normalised innovation squared z^T S^-1 z of rows r0..r0+m-1, S = H P H^T + V,

@@ -39,6 +39,7 @@ EPS_NOMINAL = (-0.25 * PI, 0.25 * PI, 0.0, 0.0, 0.25 * PI, -0.25 * PI)
 PAIRS = ((0, 1), (2, 3), (4, 5))
 
 LIT_THRESHOLD = 0.05      # calibrated current above which a diode counts as lit
+RESID_MAX = 0.15          # least-squares residual above which a lit diode is an outlier
 _DET_MIN = 1e-3           # det(N^T N) below this: lit normals are (near) coplanar
 
 
@@ -132,13 +133,63 @@ def _finish(x, out):
     return out
 
 
-def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD):
+def _lit_fit(currents, C, nrm, albedo, threshold, skip):
+    # normal equations of the lit diodes (excluding index ``skip``): (A, b, k)
+    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+    b0 = b1 = b2 = 0.0
+    k = 0
+    for j in range(len(currents)):
+        if j == skip:
+            continue
+        v = currents[j] / C[j]
+        if albedo is not None:
+            v -= albedo[j]
+        if v > threshold:
+            x = nrm[j, 0]
+            y = nrm[j, 1]
+            z = nrm[j, 2]
+            a00 += x * x
+            a01 += x * y
+            a02 += x * z
+            a11 += y * y
+            a12 += y * z
+            a22 += z * z
+            b0 += x * v
+            b1 += y * v
+            b2 += z * v
+            k += 1
+    return (a00, a01, a02, a11, a12, a22, b0, b1, b2), k
+
+
+def _worst_resid(currents, C, nrm, albedo, threshold, skip, x):
+    # largest |I~_j - n_j^T x| over the lit diodes other than ``skip``
+    w = 0.0
+    for j in range(len(currents)):
+        if j == skip:
+            continue
+        v = currents[j] / C[j]
+        if albedo is not None:
+            v -= albedo[j]
+        if v > threshold:
+            r = abs(v - (nrm[j, 0] * x[0] + nrm[j, 1] * x[1] + nrm[j, 2] * x[2]))
+            if r > w:
+                w = r
+    return w
+
+
+def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
+               resid_max=RESID_MAX):
     """Unit Sun vector in B from the diode currents, or None.
 
     1. Calibrate: ``I~_j = I_j / C_j - a_j`` (``a_j`` = albedo, 0 if None).
     2. If at least three diodes have ``I~_j > threshold`` and their normals are
        not coplanar: least squares ``s = (N^T N)^-1 N^T I~`` over the lit
-       diodes (N = their normals), normalised.
+       diodes (N = their normals), normalised. With four or more lit diodes
+       the fit is checked: if a residual ``|I~_j - n_j^T x|`` exceeds
+       ``resid_max`` (a stuck or shadowed diode; the model is exact to the
+       noise otherwise) each lit diode is left out in turn and the most
+       self-consistent fit is kept (smallest own worst residual plus
+       ``| |x| - 1 |``: calibrated currents of a unit vector).
     3. Otherwise (one or two lit, e.g. the Sun along a diode normal) the
        opposite-face fallback: for each pair (+X/-X, +Y/-Y, +Z/-Z) the lit
        diode gives ``n^T s = I~`` and an unlit pair gives ``n_+^T s = 0``
@@ -180,7 +231,33 @@ def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD)
     if k == 0:
         return None
     if k >= 3:
-        r = _finish(_solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2), out)
+        x = _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2)
+        if x is not None and k >= 4 and _worst_resid(currents, C, nrm, albedo, threshold, -1, x) > resid_max:
+            # an outlier (stuck / shadowed diode): leave each lit diode out in turn and
+            # keep the fit that is most self-consistent: its own worst residual plus
+            # how far |s| is from 1 (calibrated currents of a unit Sun vector)
+            best = None
+            bs = 1e30
+            for j in range(n):
+                v = currents[j] / C[j]
+                if albedo is not None:
+                    v -= albedo[j]
+                if not (v > threshold):
+                    continue
+                A, k2 = _lit_fit(currents, C, nrm, albedo, threshold, j)
+                if k2 < 3:
+                    continue
+                xj = _solve3(A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8])
+                if xj is None:
+                    continue
+                score = (_worst_resid(currents, C, nrm, albedo, threshold, j, xj)
+                         + abs(math.sqrt(xj[0] * xj[0] + xj[1] * xj[1] + xj[2] * xj[2]) - 1.0))
+                if score < bs:
+                    bs = score
+                    best = xj
+            if best is not None:
+                x = best
+        r = _finish(x, out)
         if r is not None or n != 6:
             return r
     if n != 6:
