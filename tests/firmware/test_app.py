@@ -122,6 +122,29 @@ def test_module_fault_is_isolated_then_safe_then_recovers():
     assert modes[-2:] == [A.SAFE, A.DETUMBLE]
 
 
+def test_actuator_and_wait_failures_never_stop_the_loop():
+    b = ScriptedBoard(rate_deg_s=30.0)
+    adcs = make(b, cycle_ms=50, settle_ms=0, detumble_law="bcross", fault_limit=100)
+
+    def bad_set(m):
+        raise OSError(5, "coil bus")
+    b.set_dipole = bad_set
+    real_wait = b.wait_until
+    n = {"w": 0}
+
+    def flaky_wait(t):
+        n["w"] += 1
+        if n["w"] == 2:
+            raise RuntimeError("rtc")
+        return real_wait(t)
+    b.wait_until = flaky_wait
+    adcs.run(max_cycles=4)
+    assert adcs.cycle == 4
+    texts = " ".join(e[2] for e in adcs.events)
+    assert "coil bus" in texts and "rtc" in texts
+    assert adcs.faults >= 4
+
+
 def test_memory_error_drops_estimator_to_safe():
     b = ScriptedBoard()
     adcs = make(b)

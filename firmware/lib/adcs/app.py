@@ -235,6 +235,7 @@ class ADCS:
             gc.collect()
             self.mem_free = mf()
         self._hook = getattr(board, "on_cycle", None)
+        self._feed = getattr(board, "feed_watchdog", None)   # optional: a board-level watchdog
 
         self.mode = BOOT
         self.mode_t0_ns = self.t_ns
@@ -336,7 +337,14 @@ class ADCS:
                 # overran: count the slip and skip whole periods (no catch-up burst)
                 self.slips += 1
                 tick += ((now - tick) // self.period_ns + 1) * self.period_ns
-            self.board.wait_until(tick)
+            try:
+                self.board.wait_until(tick)
+            except Exception as e:  # noqa: BLE001 - keep pacing with a plain sleep
+                self._on_fault("wait_until", e)
+                time.sleep(self.period_ns / 1e9)
+            feed = self._feed
+            if feed is not None:
+                feed()
 
     def step(self, tick_ns):
         """One control cycle starting at tick_ns (see module docstring)."""
@@ -346,11 +354,14 @@ class ADCS:
         # 1. duty cycle: coils off -> settle -> measure
         # (the settle wait is kept even with the coils already off, so every
         # measurement sits at the same phase of the cycle and dt stays uniform)
-        if self._coils_on:
-            b.coils_off()
-            self._coils_on = False
-        if self.settle_ns > 0:
-            b.wait_until(tick_ns + self.settle_ns)
+        try:
+            if self._coils_on:
+                b.coils_off()
+                self._coils_on = False
+            if self.settle_ns > 0:
+                b.wait_until(tick_ns + self.settle_ns)
+        except Exception as e:  # noqa: BLE001
+            faulted = self._on_fault("coils_off/settle", e)
         t = b.time_ns()
         dt_s = (t - self.t_ns) / 1e9 if self.cycle > 0 else 0.0
         self.t_ns = t
@@ -376,8 +387,11 @@ class ADCS:
         if self.mode != mode_before or not _finite3(self.dipole):
             self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
         if self.dipole[0] != 0.0 or self.dipole[1] != 0.0 or self.dipole[2] != 0.0:
-            b.set_dipole(self.dipole)
-            self._coils_on = True
+            self._coils_on = True        # set first: a half-done write must still be switched off
+            try:
+                b.set_dipole(self.dipole)
+            except Exception as e:  # noqa: BLE001
+                faulted = self._on_fault("set_dipole", e)
         # 6. telemetry, status, hook
         try:
             self._telemetry()
