@@ -90,3 +90,10 @@ COIL_DIPOLE_MAX_AM2 = (0.070, 0.053, 0.070)
 # 86400 s as the board convention does).
 DEFAULT_EPOCH_NS = (9497 * 86400 - 43200) * 1000000000
 TIME_FILE = "/adcs_time.json"          # {"t_ns": ..} written by the ground on uplink
+
+# --- Python-level watchdog ------------------------------------------------------
+# The MAX706 is fed by a hardware PWM, so it never sees a hung Python program
+# (pycubed-hardware.md Sec. 6).  WATCHDOG_S > 0 arms microcontroller.watchdog
+# (SAMD51: <= 16 s, RESET mode); the ADCS feeds it once per cycle.  0 = off
+# (development: a REPL session would otherwise be reset).
+WATCHDOG_S = 0

@@ -71,3 +71,25 @@ def test_dead_imu_on_shim_bus_degrades(devices):
     assert b.hardware["IMU"] is False and b.read_gyro([0.0] * 3) is False
     assert b.hardware["SUN0"] is True
     b.deinit()
+
+
+def test_watchdog_armed_and_fed_when_configured(devices, monkeypatch):
+    import adcs_board
+    import microcontroller
+    import pycubed_def
+    import watchdog
+    monkeypatch.setattr(pycubed_def, "WATCHDOG_S", 8)
+    b = adcs_board.Board(sleep=lambda s: None)
+    try:
+        assert b.hardware["WATCHDOG"] is True
+        w = microcontroller.watchdog
+        assert w.timeout == 8.0 and w.mode == watchdog.WatchDogMode.RESET
+        b.feed_watchdog()
+    finally:
+        microcontroller.watchdog.deinit()
+        b.deinit()
+    monkeypatch.setattr(pycubed_def, "WATCHDOG_S", 0)
+    b2 = adcs_board.Board(sleep=lambda s: None)
+    assert "WATCHDOG" not in b2.hardware
+    b2.feed_watchdog()            # a no-op when not armed
+    b2.deinit()
