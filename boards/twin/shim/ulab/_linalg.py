@@ -188,21 +188,22 @@ def cholesky(A):
         if _np.any(_np.abs(La[iu] - La.T[iu]) > EPS):
             raise ValueError("input matrix is asymmetric")
     La[_np.triu_indices(N, 1)] = 0
+    # ulab loops row by row: sum = L[i,j]; sum -= L[i,k] L[j,k] (k < j, in order); diagonal sqrt, else / L[j,j].
+    # Every entry needs only entries left of it, so computing column by column gives the same float32
+    # operations in the same order (and the same first failing pivot).
     with _np.errstate(all="ignore"):
-        for i in range(N):
-            for j in range(i + 1):
-                if j:
-                    prod = La[i, :j] * La[j, :j]
-                    seq = _np.concatenate((La[i, j:j + 1], -prod))
-                    s = _np.cumsum(seq, dtype=_np.float32)[-1]
-                else:
-                    s = La[i, j]
-                if i == j:
-                    if not s > 0:
-                        raise ValueError("matrix is not positive definite")
-                    La[i, i] = _np.sqrt(s)
-                else:
-                    La[i, j] = s / La[j, j]
+        for j in range(N):
+            if j:
+                prod = La[j:, :j] * La[j, :j][None, :]
+                seq = _np.concatenate((La[j:, j:j + 1], -prod), axis=1)
+                s = _np.cumsum(seq, axis=1, dtype=_np.float32)[:, -1]
+            else:
+                s = La[j:, 0].copy()
+            if not s[0] > 0:
+                raise ValueError("matrix is not positive definite")
+            d = _np.sqrt(s[0])
+            La[j, j] = d
+            La[j + 1:, j] = s[1:] / d
     return L
 
 
