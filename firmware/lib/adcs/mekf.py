@@ -54,8 +54,10 @@ innovation factor); only the accepted blocks enter the update.
 Memory: SqrtKF never forms Q (ulab's ``qr`` would allocate a 66x66 Q); its
 workspace and the filter's factor, spare factor and Jacobian rows are
 allocated once per ``set_mode``. Measured on the twin (ground/benchmarks/
-bench_mekf.py): 33 states = 24.6 KB persistent + 5.0 KB step peak = 28.9 KiB
-(goal 32 KiB); 24 states 14.8 + 3.7 KB; 6 states 3.8 + 1.2 KB.
+bench_mekf.py, live ulab arrays): 33 states = 27.0 KB persistent (incl. the
+SqrtKF workspace, 13 KB) + 4.9 KB step peak = 31.2 KiB (goal 32 KiB); 24
+states 16.8 + 3.7 KB; 6 states 5.2 + 0.9 KB; a TRIAD re-init / covariance
+reset peaks at 5.5 KB (33 states).
 
 ROBUSTNESS: ``predict`` and ``update`` never raise on bad data and never store
 NaN: non-finite inputs, a non-physical dt, a ValueError/ZeroDivisionError from
