@@ -539,6 +539,9 @@ def test_bad_configuration_raises_clear_errors():
     f = mekf.MEKF()
     with pytest.raises(ValueError, match="part must be"):
         f.reset_covariance("diodes")
+    with pytest.raises(ValueError, match="reset must be"):
+        f.set_mode("diode-cal", reset="diodes")
+    assert f.mode == "mekf" and f.n == 6
     with pytest.raises(ValueError, match="C must be 6"):
         f.set_diode_params(C=np.ones(5))
     with pytest.raises(ValueError, match="scale factors"):

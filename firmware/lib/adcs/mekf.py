@@ -316,6 +316,8 @@ class MEKF:
         with it dropped), ``'attitude+bias'``, ``'all'`` or ``'none'``.
         """
         n = n_states(mode, self.N)
+        if reset not in ("attitude", "attitude+bias", "all", "none"):
+            raise ValueError("set_mode: reset must be 'attitude', 'attitude+bias', 'all' or 'none'")
         Fn = np.eye(n)
         if self.F is not None:
             k = min(n, self.n)
