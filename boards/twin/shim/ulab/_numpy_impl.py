@@ -7,8 +7,8 @@ import builtins as _b
 
 import numpy as _np
 
-from ._core import (_release, ndarray, BOOL, UINT8, INT8, UINT16, INT16, FLOAT, _NP_OF, _CODE_OF, _NAME_OF, _INTS,
-                    check_dtype, s30, _scalar_out, _operand, _apply, _PRINT, _check_shape, absent, MAX_DIMS)
+from ._core import (_release, ndarray, BOOL, UINT8, INT16, UINT16, FLOAT, _NP_OF, _CODE_OF, _NAME_OF,
+                    check_dtype, s30, _scalar_out, _operand, _apply, _PRINT, MAX_DIMS)
 from boards.twin import heap as _heap
 
 _W = ndarray._wrap
@@ -70,7 +70,7 @@ def _cast(a64, code):
         return a64.astype(_np.int64).astype(dt)
 
 
-def _arr(x, name, allow_scalar=False):
+def _arr(x, name):
     """Require an ndarray argument (ulab functions mostly take ndarrays)."""
     if isinstance(x, ndarray):
         return x
@@ -482,14 +482,6 @@ def trace(a):
 
 
 # --- elementwise two-argument -----------------------------------------------------
-def _two(x, y, name):
-    if not isinstance(x, ndarray) and not isinstance(y, ndarray):
-        if isinstance(x, (int, float)) and isinstance(y, (int, float)):
-            return None
-        raise TypeError("%s: at least one argument must be an ndarray" % name)
-    return True
-
-
 def _binary_fn(op, name):
     def f(x, y):
         # ulab's compare_function: ndarray_from_mp_obj on both sides (scalars -> 1-element arrays)
