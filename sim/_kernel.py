@@ -280,3 +280,10 @@ def interp_many(knots, kt0, kh, ts, out):
 def lit_many(r, rs, out):
     for i in range(r.shape[0]):
         out[i] = lit_fraction(r[i], rs[i])
+
+
+@njit(cache=True)
+def rot_n2b_many(q, v, out):
+    """out[i] = Q(q[i])^T v[i] for rows."""
+    for i in range(q.shape[0]):
+        rot_n2b(q[i], v[i], out[i])

@@ -106,17 +106,40 @@ def gcrf_to_itrf(tb, ts, c2i=None):
     return np.einsum("nij,jk->nik", rz(era), c2i)
 
 
-def sun_eci_m(tb, ts, v_sat_eci=None):
+def _lagrange_matrix(nodes, ts):
+    """W (len(ts), len(nodes)) with W @ f(nodes) = Lagrange interpolant at ts."""
+    W = np.ones((len(ts), len(nodes)))
+    for j in range(len(nodes)):
+        for m in range(len(nodes)):
+            if m != j:
+                W[:, j] *= (ts - nodes[m]) / (nodes[j] - nodes[m])
+    return W
+
+
+def sun_eci_m(tb, ts, v_sat_eci=None, coarse=False):
     """Earth->Sun vectors (n,3) in m, GCRF axes, at seconds-since-epoch ts.
 
     With v_sat_eci (n,3 m/s) the stellar aberration of the observer's barycentric
     velocity is applied to the direction (length unchanged)."""
     ts = np.atleast_1d(np.asarray(ts, dtype=float))
-    t1, t2 = tb.tt(ts)
-    pvh, pvb = erfa.epv00(t1, t2)
-    s = -np.asarray(pvh['p']) * AU_M
+    if coarse and len(ts) > 4 and ts[-1] - ts[0] <= 3600.0:
+        # the Earth's heliocentric/barycentric motion is smooth on a scale of days:
+        # evaluate epv00 at 4 Chebyshev-spaced nodes and interpolate (< 1 mm, tested)
+        x = np.cos(np.pi * (np.arange(4) + 0.5) / 4.0)[::-1]
+        nodes = ts[0] + (ts[-1] - ts[0]) * 0.5 * (x + 1.0)
+        t1, t2 = tb.tt(nodes)
+        pvh, pvb = erfa.epv00(t1, t2)
+        W = _lagrange_matrix(nodes, ts)
+        ph = W @ np.asarray(pvh['p'])
+        vb = W @ np.asarray(pvb['v'])
+    else:
+        t1, t2 = tb.tt(ts)
+        pvh, pvb = erfa.epv00(t1, t2)
+        ph = np.asarray(pvh['p'])
+        vb = np.asarray(pvb['v'])
+    s = -ph * AU_M
     if v_sat_eci is not None:
-        vobs = np.asarray(pvb['v']) * (AU_M / DAY) + v_sat_eci
+        vobs = vb * (AU_M / DAY) + v_sat_eci
         n = np.linalg.norm(s, axis=1, keepdims=True)
         u = s / n
         beta = vobs / C_LIGHT

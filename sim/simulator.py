@@ -50,12 +50,9 @@ def quat_to_dcm(q):
 
 def rot_n2b_rows(q, v):
     """Q(q_i)^T v_i for rows (n,4), (n,3) -> (n,3), elementwise (same bits for any n)."""
-    s, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    a, b, c = v[:, 0], v[:, 1], v[:, 2]
-    o0 = (1 - 2 * (y * y + z * z)) * a + 2 * (x * y + s * z) * b + 2 * (x * z - s * y) * c
-    o1 = 2 * (x * y - s * z) * a + (1 - 2 * (x * x + z * z)) * b + 2 * (y * z + s * x) * c
-    o2 = 2 * (x * z + s * y) * a + 2 * (y * z - s * x) * b + (1 - 2 * (x * x + y * y)) * c
-    return np.stack([o0, o1, o2], axis=1)
+    out = np.empty((q.shape[0], 3))
+    K.rot_n2b_many(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float), out)
+    return out
 
 
 def _load_albedo(sc):
@@ -222,7 +219,7 @@ class Simulator:
         tk = t0 + h * np.arange(nk)
         x = self.orbit.state(tk)
         r, v = x[:, :3], x[:, 3:]
-        sun = env.sun_eci_m(self.tb, tk, v)
+        sun = env.sun_eci_m(self.tb, tk, v, coarse=True)
         c2i = _c2i(self.tb, c * self.chunk_s + 0.5 * self.chunk_s)
         R = env.gcrf_to_itrf(self.tb, tk, c2i)
         r_ecef = np.einsum("nij,nj->ni", R, r)
@@ -319,8 +316,9 @@ class Simulator:
         sun_eci = d / dn[:, None]
         R = env.gcrf_to_itrf(self.tb, ts, self._c2i)
         r_ecef = np.einsum("nij,nj->ni", R, r)
-        om = np.array([0.0, 0.0, K.OMEGA_EARTH])
-        v_ecef = np.einsum("nij,nj->ni", R, v) - np.cross(om, r_ecef)
+        v_ecef = np.einsum("nij,nj->ni", R, v)
+        v_ecef[:, 0] += K.OMEGA_EARTH * r_ecef[:, 1]      # - omega_E x r_ecef
+        v_ecef[:, 1] -= K.OMEGA_EARTH * r_ecef[:, 0]
         return {"t_s": ts, "q": q, "omega_rad_s": w, "gyro_bias_rad_s": beta,
                 "r_eci_km": r * 1e-3, "v_eci_km_s": v * 1e-3, "r_ecef_km": r_ecef * 1e-3,
                 "v_ecef_km_s": v_ecef * 1e-3, "B_eci_uT": B, "B_body_uT": rot_n2b_rows(q, B),

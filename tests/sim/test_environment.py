@@ -145,3 +145,7 @@ def test_knot_interpolation_error_is_negligible():
     u1 = e[:, 9:12] / np.linalg.norm(e[:, 9:12], axis=1, keepdims=True)
     u2 = s / np.linalg.norm(s, axis=1, keepdims=True)
     assert np.max(np.linalg.norm(u1 - u2, axis=1)) < 1e-9
+    # the chunk's coarse epv00 nodes against a direct evaluation at every knot
+    tk = np.linspace(-1.0, 62.0, 64)
+    d = env.sun_eci_m(sim.tb, tk, None, coarse=True) - env.sun_eci_m(sim.tb, tk)
+    assert np.max(np.linalg.norm(d, axis=1)) < 0.15      # 1e-12 relative (measured 7 mm)
