@@ -148,3 +148,24 @@ def test_pycubed_register_driver_runs_under_micropython_on_fake_bus():
     assert cp.returncode == 0, cp.stderr
     assert mp.split() == cp.stdout.split()
     assert mp.split() == ["0xd8", "4660", "-2", "-32768", "17", "5", "OSError", "5", "True"]
+
+
+CONFIG_PROBE = r"""
+import adcs.config as c
+d, errs = c.parse_text("cycle_ms = 500\n# comment\nsettle_ms=50  # inline\nbogus line\ndetumble_law = 'bcross'\n")
+print(sorted(d.items()))
+print(len(errs), errs[0].split(":")[0] if errs else "")
+j, jerr = c.parse('{"cycle_ms": 300}', True)
+print(j, jerr)
+"""
+
+
+def test_config_parsing_runs_identically_under_micropython():
+    if not os.path.exists(os.path.join(FIRMWARE_LIB, "adcs", "config.py")):
+        pytest.skip("firmware/lib/adcs/config.py not present")
+    code, mp, err = run_micropython(CONFIG_PROBE, path=[FIRMWARE_LIB], check=False)
+    cp = subprocess.run([sys.executable, "-c", CONFIG_PROBE], capture_output=True, text=True, timeout=60,
+                        env=dict(os.environ, PYTHONPATH=FIRMWARE_LIB))
+    assert cp.returncode == 0, cp.stderr
+    assert code == 0, err
+    assert mp.splitlines() == cp.stdout.splitlines()
