@@ -239,3 +239,9 @@ def test_cho_solve_takes_L_directly():
     assert numpy.allclose(x, numpy.linalg.solve(S, b), rtol=1e-4, atol=1e-5)
     with pytest.raises(TypeError, match="takes L directly"):
         slinalg.cho_solve((L, True), U(b))
+
+
+def test_norm_running_mean_rounding_like_ulab():
+    # dot += (v*v - dot)/count in float32: a unit quaternion does not come out as exactly 1
+    n = np.linalg.norm(np.array([1.0, 0.0, 0.0, 0.0]))
+    assert n != 1.0 and abs(n - 1.0) < 5e-7
