@@ -98,6 +98,10 @@ SCHEMA = {
     "sensors.magnetometer.bias_sigma_uT": ("float", 1.0, (0.0, 100.0)),
     "sensors.magnetometer.lsb_uT": ("float", 1.0 / 16.0, (1e-4, 10.0)),
     "sensors.magnetometer.range_uT": ("float", 1300.0, (100.0, 5000.0)),
+    # per-axis gain of the PyCubed bmx160.py driver's single 1/16 uT/LSB decoding of the
+    # BMM150 words (pycubed-hardware.md §4.1: x, y ~1.7-1.8x high, z ~0.8x); applied
+    # after T when sensors.realism is on; [1, 1, 1] = a correct driver
+    "sensors.magnetometer.driver_gain": ("vec3", [1.0, 1.0, 1.0], (0.1, 10.0)),
     "sensors.sun.rate_hz": ("float", 5.0, (0.1, 100.0)),
     "sensors.sun.noise": ("float", None, (0.0, 1.0)),
     "sensors.sun.C_sigma": ("float", 0.15, (0.0, 0.5)),

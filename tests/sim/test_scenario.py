@@ -110,3 +110,23 @@ def test_step_rejects_non_multiple_dt():
         sim.step(0.15)
     sim.step(0.3)
     assert sim.t_ns - sim.epoch_t_ns == 300_000_000
+
+
+def test_tle_scenario_and_truth_command(tmp_path):
+    """A TLE orbit through the scenario file path and `adcs truth` end to end."""
+    from ground import cli
+
+    l1 = "1 25544U 98067A   25152.00000000  .00016717  00000-0  10270-3 0  9991"
+    l2 = "2 25544  51.6400 200.0000 0003000 100.0000 260.0000 15.50000000    05"
+    out = tmp_path / "t.npz"
+    rc = cli.main(["truth", "--scenario", "pycubed_1u", "--seed", "2", "--duration", "20", "--out", str(out),
+                   "--set", "orbit.kind=tle", "--set", "orbit.tle_line1=" + l1, "--set", "orbit.tle_line2=" + l2,
+                   "--set", "sensors.sun.albedo=false", "--log-every", "1.0"])
+    assert rc == 0
+    d = np.load(out)
+    assert d["t_s"].shape == (21,) and d["t_s"][-1] == 20.0
+    r = np.linalg.norm(d["r_eci_m"], axis=1)
+    assert 6.6e6 < r.min() < r.max() < 6.9e6
+    assert np.allclose(np.linalg.norm(d["q_body_to_eci"], axis=1), 1.0)
+    assert str(d["quaternion_convention"]).startswith("scalar-first")
+    assert cli.main(["truth", "--scenario", "pycubed_1u", "--out", str(out), "--set", "orbit.i_deg_mean=500"]) == 2

@@ -108,3 +108,21 @@ def test_coils_drv8830_quantisation_saturation_and_leak():
     sim2.step(0.1, [1.0, -1.0, 0.0]); sim2.step(0.1, [0.3 * m_max, 0.001 * m_max, 0.0]); sim2.coils_off()
     s_off = sim2.read_sensors().mag_uT
     assert np.allclose(s_on - s_off, 400.0 * m, atol=1e-9)
+
+
+def test_device_realism_quantises_and_saturates():
+    sc = load_scenario("pycubed_1u", {"sensors.realism": True, "sensors.sun.albedo": False,
+                                      "sensors.sun.saturation": 0.5, "sensors.magnetometer.driver_gain": [1.75, 1.75, 0.8]})
+    sim = Simulator(sc, seed=11)
+    log = sim.run(300.0)
+    g = log["gyro_meas_rad_s"]
+    lsb = math.radians(500.0) / 32768.0
+    assert np.allclose(g / lsb, np.round(g / lsb), atol=1e-6)
+    m = log["mag_meas_T"] * 1e6
+    assert np.allclose(m * 16.0, np.round(m * 16.0), atol=1e-6)
+    s = log["sun_meas"]
+    assert s.min() >= 0.0 and s.max() <= 0.5
+    assert np.array_equal(log["sun_saturated"], s >= 0.5) and log["sun_saturated"].any()
+    ideal = Simulator(load_scenario("pycubed_1u", {"sensors.sun.albedo": False}), seed=11).run(300.0)
+    ratio = np.median(np.abs(m / (ideal["mag_meas_T"] * 1e6)), axis=0)
+    assert np.allclose(ratio, [1.75, 1.75, 0.8], rtol=0.02)
