@@ -676,7 +676,8 @@ class ADCS:
             return
         self.est_ready = False
         gc.collect()
-        est = self._try(lambda: mm.MEKF({"mode": kind}), "mekf init")
+        s0 = float(self.cfg.mekf_sigma0_att_deg) * D2R
+        est = self._try(lambda: mm.MEKF({"mode": kind, "sigma0_att_rad": s0}), "mekf init")
         if est is None:
             self.est_kind = None
             return

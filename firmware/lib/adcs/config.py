@@ -57,6 +57,7 @@ SPEC = {
     "fine_hold_s": (60, int, 0, 86400, "the rate must stay below tau_2 this long"),
     "fine_max_s": (10800, int, 10, 10000000, "time cap of FINE_DETUMBLE"),
     # --- MEKF (attitude + bias) ---------------------------------------------
+    "mekf_sigma0_att_deg": (8.0, float, 0.1, 180.0, "MEKF initial attitude sigma at a TRIAD (re)start (thesis 8 deg)"),
     "mekf_sigma_att_deg": (2.0, float, 0.0, 180.0, "leave MEKF for POINTING when the attitude sigma is below this"),
     "mekf_sigma_bias_deg_s": (0.05, float, 0.0, 100.0, "... and the gyro-bias sigma is below this"),
     "mekf_min_s": (300, int, 0, 10000000, "minimum time in MEKF before POINTING"),
