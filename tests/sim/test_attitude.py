@@ -1,5 +1,5 @@
 """Attitude integrator: conservation of energy and inertial angular momentum of
-torque-free motion over 10 orbits (reduced to 2 unless ADCS_FULL=1), agreement
+torque-free motion over 10 orbits, agreement
 with scipy's DOP853 on Euler's equation, the gravity-gradient and m x B torques
 against their closed forms, and the quaternion convention (body -> inertial)."""
 import math
@@ -27,15 +27,15 @@ def _momentum(sim):
     return 0.5 * tr.omega_rad_s @ Jw, quat_to_dcm(tr.q) @ Jw
 
 
-@pytest.mark.slow
 def test_torque_free_conservation_10_orbits():
     sim = Simulator(load_scenario("pycubed_1u", dict(TORQUE_FREE, **{"attitude.initial": "tumbling"})), seed=4)
-    orbits = 10 if os.environ.get("ADCS_FULL") == "1" else 2
+    orbits = 10                      # ~4 s: the numba kernel does ~150k RK4 steps/s here
     E0, H0 = _momentum(sim)
     n = int(round(orbits * sim.orbit_period_s / 100.0))
     for _ in range(n):
         sim.step(100.0)
     E1, H1 = _momentum(sim)
+    print("10-orbit drift: energy %.2e, |dH|/|H| %.2e" % (E1 / E0 - 1.0, np.linalg.norm(H1 - H0) / np.linalg.norm(H0)))
     # RK4 at 0.1 s, tumbling |w| ~ 0.6 rad/s: measured drift ~3e-9 relative per orbit (H), less for E
     assert abs(E1 / E0 - 1.0) < 1e-8 * orbits
     assert np.linalg.norm(H1 - H0) / np.linalg.norm(H0) < 1e-8 * orbits
