@@ -94,8 +94,8 @@ def test_j2_raan_drift_matches_analytic_rate():
 
 def test_j2_against_independent_integrator_one_day():
     """brahe EGM2008 degree-2/order-0 against scipy DOP853 on the analytic J2
-    acceleration about the Earth's pole (CIP) in GCRF. Measured agreement ~ metres
-    after one day; bar 20 m."""
+    acceleration about the Earth's pole (CIP) in GCRF. Measured agreement 0.008 m
+    after 1 h, 0.19 m after one day; bar 1 m."""
     tb, x0, orb = _j2_only(dt.datetime(2000, 1, 1, 12))
     gm = bh.GravityModel.from_model_type(bh.GravityModelType.EGM2008_120)
     J2 = -math.sqrt(5.0) * gm.get_c(2, 0)
@@ -118,12 +118,13 @@ def test_j2_against_independent_integrator_one_day():
     sol = solve_ivp(f, (0.0, 86400.0), x0, method="DOP853", rtol=1e-12, atol=1e-6, dense_output=True)
     for t in (3600.0, 43200.0, 86400.0):
         d = np.linalg.norm(orb.state([t])[0, :3] - sol.sol(t)[:3])
-        assert d < 20.0, (t, d)
+        assert d < 1.0, (t, d)
 
 
 def test_full_force_model_against_sgp4():
     """A TLE propagated numerically (20x20, drag, SRP, Sun/Moon) against SGP4
-    itself over 6 hours: SGP4's own accuracy is ~1 km/day, so the bar is 10 km."""
+    itself over 6 hours: measured 0.3 km at 1 h, 2.3 km at 6 h (SGP4 is a mean-element
+    theory good to ~1-3 km), so the bar is 10 km."""
     from sgp4.api import Satrec, jday
 
     l1 = "1 25544U 98067A   25152.00000000  .00016717  00000-0  10270-3 0  9991"
