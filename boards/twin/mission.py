@@ -217,7 +217,7 @@ def load_code_module():
 
 
 def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, config=None, config_path=None,
-                sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0):
+                sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0, keep_cal=False):
     """Fly the flight software on the twin.
 
     scenario: sim scenario name or path; seed: int; duration_s: mission length
@@ -239,12 +239,21 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     if duration_s is None:
         duration_s = orbits * sim.orbit_period_s
     duration_s = float(duration_s)
+    config = dict(config or {})
+    # the flight default /adcs_cal.json would land in the desktop's root: keep
+    # the twin's calibration store in out_dir, or off
+    if "cal_path" not in config:
+        config["cal_path"] = os.path.join(out_dir, "adcs_cal.json") if out_dir else ""
     if config_path:
         cfg = fconfig.load(config_path)
-        if config:
-            cfg.update(config)
+        cfg.update(config)
     else:
-        cfg = fconfig.Config(config or {})
+        cfg = fconfig.Config(config)
+    if out_dir:
+        os.makedirs(out_dir, exist_ok=True)
+        stale = cfg.cal_path and os.path.abspath(cfg.cal_path).startswith(os.path.abspath(out_dir))
+        if stale and os.path.exists(cfg.cal_path) and not keep_cal:
+            os.remove(cfg.cal_path)        # a fresh mission starts uncalibrated
     board = Board(sim, duration_s=duration_s)
     n_cycles = int(duration_s * 1000 / cfg.cycle_ms) + 2
     pbar = None

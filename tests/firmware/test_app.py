@@ -84,7 +84,7 @@ class ScriptedBoard:
 
 
 def make(board, **cfg):
-    c = config.Config(dict({"status_every": 0}, **cfg))
+    c = config.Config(dict({"status_every": 0, "cal_path": ""}, **cfg))
     assert c.errors == []
     return A.ADCS(board, c, log=None)
 
@@ -179,7 +179,7 @@ def test_detumble_exit_needs_hold_time_and_goes_to_magcal():
 
 def test_config_errors_become_events_and_beacon_decodes():
     b = ScriptedBoard()
-    c = config.Config({"cycle_ms": "fast", "status_every": 0, "beacon_every": 1})
+    c = config.Config({"cycle_ms": "fast", "status_every": 0, "beacon_every": 1, "cal_path": ""})
     adcs = A.ADCS(b, c, log=None)
     assert any("cycle_ms" in e[2] for e in adcs.events)
     adcs.run(max_cycles=2)
@@ -189,10 +189,40 @@ def test_config_errors_become_events_and_beacon_decodes():
     assert abs(d["rate_deg_s"] - 2.0) < 1e-3
 
 
+def test_calibration_store_round_trip_skips_finished_phases(tmp_path):
+    path = str(tmp_path / "adcs_cal.json")
+    b = ScriptedBoard(rate_deg_s=5.0)
+    adcs = make(b, cal_path=path)
+    assert not adcs.magcal_done
+    adcs.magcal_done = True
+    adcs.mag_params = [1.1, 0.9, 1.05, 0.02, -0.01, 0.03, 1.5, -2.0, 0.5]
+    adcs.diodecal_done = True
+    for j in range(6):
+        adcs.C_est[j] = 0.9 + 0.02 * j
+    adcs._save_cal()
+    assert not os.path.exists(path + ".tmp")
+    b2 = ScriptedBoard(rate_deg_s=5.0)
+    a2 = make(b2, cal_path=path, detumble_exit_deg_s=10.0, detumble_hold_s=0)
+    assert a2.magcal_done and a2.diodecal_done
+    assert a2.mag_params == pytest.approx(adcs.mag_params)
+    assert float(a2.C_est[5]) == pytest.approx(1.0, abs=1e-6)
+    # the restored magnetometer calibration is applied: x = (B~x - x0) / a
+    a2.run(max_cycles=2)
+    assert float(a2.mag_body[0]) == pytest.approx((float(a2.mag_raw[0]) - 1.5) / 1.1, rel=1e-5)
+    assert a2.mode == A.FINE_DETUMBLE                   # MAG_CAL and DIODE_CAL skipped
+
+
+def test_calibration_store_malformed_is_ignored(tmp_path):
+    path = tmp_path / "adcs_cal.json"
+    path.write_text("{not json")
+    adcs = make(ScriptedBoard(), cal_path=str(path))
+    assert not adcs.magcal_done and any("recalibrating" in e[2] for e in adcs.events)
+
+
 def test_status_line_printed_every_n_cycles():
     lines = []
     b = ScriptedBoard()
-    adcs = A.ADCS(b, config.Config({"status_every": 2}), log=lines.append)
+    adcs = A.ADCS(b, config.Config({"status_every": 2, "cal_path": ""}), log=lines.append)
     adcs.run(max_cycles=5)
     status = [l for l in lines if "DETUMBLE t=" in l]
     assert len(status) == 3

@@ -179,6 +179,7 @@ class ADCS:
         self.magcal_tries = 0
         self.magcal_done = False
         self.magcal_failed = False
+        self.mag_params = None           # [a, b, c, rho, lam, phi, x0, y0, z0] of the active calibration
         self._magcal_last_ns = None
         ss = m["sunsensor"]
         if ss:
@@ -237,6 +238,7 @@ class ADCS:
         self._hook = getattr(board, "on_cycle", None)
         self._feed = getattr(board, "feed_watchdog", None)   # optional: a board-level watchdog
 
+        self._load_cal()
         self.mode = BOOT
         self.mode_t0_ns = self.t_ns
         start = cfg.start_mode
@@ -642,6 +644,8 @@ class ADCS:
             self.magcal_tries += 1
             if res.converged:
                 self.magcal_done = True
+                self.mag_params = [float(res.params[i]) for i in range(9)]
+                self._save_cal()
                 b = res.bias
                 self.event(_EV_MAG_OK, "magnetometer calibrated: n=%d rms=%.2f uT bias=[%.1f %.1f %.1f] uT"
                            % (res.n_samples, res.residual_rms_uT, b[0], b[1], b[2]))
@@ -689,9 +693,8 @@ class ADCS:
         """Hand the magnetometer calibration and the current diode parameters
         to the MEKF (it corrects the raw magnetometer itself)."""
         est = self.est
-        mc = self.magcal
-        if mc is not None and mc.calibrated and mc.result is not None and mc.result.converged:
-            p = mc.result.params
+        p = self.mag_params
+        if p is not None:
             est.set_mag_params((p[0], p[1], p[2]), (p[3], p[4], p[5]), (p[6], p[7], p[8]))
         if self.C_est is not None:
             est.set_diode_params(self.C_est, self.alpha_est, self.eps_est)
@@ -774,10 +777,84 @@ class ADCS:
         if ss is not None and self.C_est is not None:
             ss.normals(self.alpha_est, self.eps_est, self.normals)
         self.diodecal_done = self.est_ready
+        if self.diodecal_done:
+            self._save_cal()
         cm = sum(self.C_est[j] for j in range(6)) / 6.0 if self.C_est is not None else 0.0
         self.event(_EV_DIODE, "diodes calibrated (%s): mean C %.3f, sigma att %.2f deg"
                    % (why, cm, self.sigma_att_deg))
         self.set_mode(FINE_DETUMBLE, "diode calibration %s" % why.split(":")[0])
+
+    # -- calibration store ----------------------------------------------------------
+    def _save_cal(self):
+        """Write the finished calibrations to cal_path (temp file + rename,
+        as config.save).  A read-only drive (development boot) is logged, not
+        fatal."""
+        path = self.cfg.cal_path
+        if not path:
+            return
+        d = {"version": 1, "t_ns": self.t_ns}
+        if self.magcal_done and self.mag_params is not None:
+            d["mag_params"] = self.mag_params
+        if self.diodecal_done and self.C_est is not None:
+            d["diode_C"] = [float(self.C_est[j]) for j in range(6)]
+            d["diode_alpha"] = [float(self.alpha_est[j]) for j in range(6)]
+            d["diode_eps"] = [float(self.eps_est[j]) for j in range(6)]
+        try:
+            import json
+            import os
+            tmp = path + ".tmp"
+            with open(tmp, "w") as f:
+                f.write(json.dumps(d))
+            try:
+                os.rename(tmp, path)
+            except OSError:
+                try:
+                    os.remove(path)
+                except OSError:
+                    pass
+                os.rename(tmp, path)
+            self.event(_EV_INIT, "calibration saved to %s" % path)
+        except Exception as e:  # noqa: BLE001 - read-only drive etc.
+            self.event(_EV_FAULT, "calibration not saved (%s): %s" % (path, e))
+
+    def _load_cal(self):
+        """Restore calibrations from cal_path (flags set, phases skipped)."""
+        path = self.cfg.cal_path
+        if not path:
+            return
+        try:
+            import json
+            with open(path, "r") as f:
+                d = json.load(f)
+        except OSError:
+            return
+        except Exception as e:  # noqa: BLE001 - malformed store: ignore it, recalibrate
+            self.event(_EV_CONFIG, "calibration store %s unreadable (%s); recalibrating" % (path, e))
+            return
+        try:
+            p = d.get("mag_params")
+            if p is not None and len(p) == 9 and self.magcal is not None:
+                a, b, c, rho, lam, phi = p[0], p[1], p[2], p[3], p[4], p[5]
+                cl = math.cos(lam)
+                T = np.array([[a, 0.0, 0.0], [b * math.sin(rho), b * math.cos(rho), 0.0],
+                              [c * math.sin(lam), c * math.sin(phi) * cl, c * math.cos(phi) * cl]])  # Eq. 3.11
+                self.magcal.set_calibration(T, (p[6], p[7], p[8]))
+                self.mag_params = [float(x) for x in p]
+                self.magcal_done = True
+            C = d.get("diode_C")
+            if C is not None and self.C_est is not None and len(C) == 6:
+                for j in range(6):
+                    self.C_est[j] = C[j]
+                    self.alpha_est[j] = d["diode_alpha"][j]
+                    self.eps_est[j] = d["diode_eps"][j]
+                self.mods["sunsensor"].normals(self.alpha_est, self.eps_est, self.normals)
+                self.diodecal_done = True
+            self.event(_EV_INIT, "calibration restored from %s (mag %s, diodes %s)"
+                       % (path, self.magcal_done, self.diodecal_done))
+        except Exception as e:  # noqa: BLE001
+            self.magcal_done = self.diodecal_done = False
+            self.mag_params = None
+            self.event(_EV_CONFIG, "calibration store %s invalid (%s); recalibrating" % (path, e))
 
     # -- POINTING ----------------------------------------------------------------
     def _make_pointer(self, pm):

@@ -69,6 +69,8 @@ SPEC = {
     # --- models -------------------------------------------------------------
     "igrf_degree": (10, int, 1, 13, "IGRF degree evaluated on board"),
     "use_albedo": (True, bool, None, None, "give the MEKF the on-board albedo model (albedo.py) for the diode rows"),
+    # --- persistence ----------------------------------------------------------
+    "cal_path": ("/adcs_cal.json", str, None, None, "calibration store (reloaded at boot, skips finished phases); '' = off"),
     # --- faults and SAFE ----------------------------------------------------
     "fault_limit": (5, int, 1, 1000, "consecutive faulted cycles before SAFE"),
     "safe_hold_s": (600, int, 1, 10000000, "time in SAFE before retrying DETUMBLE"),
