@@ -126,3 +126,39 @@ def test_device_realism_quantises_and_saturates():
     ideal = Simulator(load_scenario("pycubed_1u", {"sensors.sun.albedo": False}), seed=11).run(300.0)
     ratio = np.median(np.abs(m / (ideal["mag_meas_T"] * 1e6)), axis=0)
     assert np.allclose(ratio, [1.75, 1.75, 0.8], rtol=0.02)
+
+
+def test_albedo_is_called_in_earth_fixed_frames():
+    """The diode albedo the simulator logs equals the albedo model evaluated on
+    independently built inputs: ECEF satellite position and Earth->Sun vector
+    from brahe's GCRF->ITRF rotation, diode normals rotated body->GCRF by scipy
+    and then into ECEF (the three frame defects of the thesis code, §7.1)."""
+    import brahe as bh
+    from scipy.spatial.transform import Rotation
+
+    from sim import environment as env
+
+    class Spy:
+        def __init__(self):
+            from sim.albedo import AlbedoModel
+
+            self.m = AlbedoModel.load(quiet=True)
+
+        def diode_irradiance(self, r, s, n):
+            return self.m.diode_irradiance(r, s, n)
+
+    spy = Spy()
+    sc = load_scenario("pycubed_1u", {"sensors.sun.noise": 0.0})
+    sim = Simulator(sc, seed=5, albedo_model=spy)
+    sim.step(1.0)
+    sim.read_sensors()
+    tr = sim.truth()
+    assert tr.lit_fraction == 1.0 and np.all(tr.albedo > 1e-3)      # sunlit, Earth in view
+    R = np.asarray(bh.rotation_eci_to_ecef(sim.tb.epoch(sim.t_s)))
+    s_eci = env.sun_eci_m(sim.tb, [sim.t_s], (tr.v_eci_km_s * 1e3)[None])[0]
+    n_eci = Rotation.from_quat(np.roll(tr.q, -1)).apply(sim.diode_normals)
+    want = spy.m.diode_irradiance(R @ (tr.r_eci_km * 1e3), R @ s_eci, (R @ n_eci.T).T)
+    assert np.allclose(tr.albedo, want, rtol=1e-4, atol=1e-7)
+    # attitude matters: flipping the body changes which diodes see the Earth
+    flipped = spy.m.diode_irradiance(R @ (tr.r_eci_km * 1e3), R @ s_eci, -(R @ n_eci.T).T)
+    assert not np.allclose(flipped, want, atol=1e-4)
