@@ -24,6 +24,8 @@ def add_arguments(p):
     p.add_argument("--config", default=None, help="flight config file (JSON or key = value) as on the drive")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one flight-config key (repeatable), e.g. --set cycle_ms=200")
+    p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one scenario key (repeatable), e.g. --sim sensors.profile=thesis-effective")
     p.add_argument("--quick", action="store_true",
                    help="shortened phases (mag-cal every 10 s x 60, shorter caps) for a fast look")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -34,13 +36,19 @@ QUICK = {"magcal_sample_s": 10, "magcal_samples": 60, "diodecal_min_s": 300, "di
          "fine_max_s": 1200, "mekf_min_s": 120}
 
 
-def _parse_sets(items):
+def _parse_sets(items, opt="--set", typed=False):
     out = {}
     for it in items:
         if "=" not in it:
-            raise SystemExit("adcs mission: --set needs KEY=VALUE, got %r" % it)
+            raise SystemExit("adcs mission: %s needs KEY=VALUE, got %r" % (opt, it))
         k, v = it.split("=", 1)
-        out[k.strip()] = v.strip()
+        v = v.strip()
+        if typed:
+            try:
+                v = json.loads(v)
+            except ValueError:
+                pass                      # plain string
+        out[k.strip()] = v
     return out
 
 
@@ -127,12 +135,12 @@ def run(args):
     from boards.twin.mission import run_mission
     cfg = dict(QUICK) if args.quick else {}
     cfg.update(_parse_sets(args.set))
+    sim_over = _parse_sets(args.sim, "--sim", typed=True) or None
     res = run_mission(args.scenario, seed=args.seed, duration_s=args.duration, out_dir=args.out,
                       config=cfg, config_path=args.config, progress=not args.no_progress,
-                      log=print if args.verbose else None, orbits=args.orbits)
+                      log=print if args.verbose else None, orbits=args.orbits, sim_overrides=sim_over)
     s = res["summary"]
     print_report(s)
     print("")
     print("wrote %s" % ", ".join(os.path.join(args.out, f) for f in ("mission.npz", "summary.json", "flight_log.txt")))
-    _ = json
     return 0 if s.get("faults", 0) == 0 else 1

@@ -41,6 +41,15 @@ def test_config_file_and_bad_set_reported(tmp_path, capsys):
     assert any("settle_ms" in e for e in s["config_errors"]) and "settle_ms" in text
 
 
+def test_sim_override_reaches_the_simulator(tmp_path):
+    rc = cli.main(["mission", "--duration", "20", "--no-progress", "--out", str(tmp_path / "o"),
+                   "--sim", "attitude.initial=tumbling", "--sim", "sensors.profile=thesis-effective"])
+    assert rc == 0
+    a = np.load(tmp_path / "o" / "mission.npz")
+    # tumbling start: N(0.35, 0.15) rad/s per axis, far above the detumbled ~0.05 rad/s
+    assert np.degrees(np.linalg.norm(a["omega_true"][0])) > 8.0
+
+
 def test_desktop_error_metrics_are_independent():
     from boards.twin import mission as M
     from scipy.spatial.transform import Rotation
