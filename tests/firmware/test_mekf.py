@@ -622,3 +622,19 @@ def test_one_stuck_diode_is_dropped_not_the_whole_sun_block():
     # the healthy diodes keep being used (rows beyond the 3 magnetometer rows)
     assert sum(1 for r in rec[10:] if r[1] > 3) > 40
     assert onp.mean([r[0] for r in rec[-20:]]) < 3.0
+
+
+def test_overconfident_noise_model_inflates_instead_of_rejecting():
+    # the filter believes the magnetometer is 4x better than it is (model errors not in V):
+    # moderately large innovations are used with inflated noise, not thrown away
+    res = {}
+    for hard in (9.0, 1.0):                     # 1.0: plain gate, no inflation
+        tr = Truth(seed=8, sig_m=1.0)
+        f = mekf.MEKF({"mode": "mekf", "sigma_mag_uT": 0.25, "gate_hard": hard})
+        f.set_diode_params(u(tr.C), u(tr.al), u(tr.ep))
+        rec = []
+        run(f, tr, 0, 60, dt=2.0, record=rec)
+        res[hard] = (f.inflated["mag"], f.rejected["gate_mag"], onp.mean([r[1] for r in rec[-20:]]))
+    infl, rej, err = res[9.0]
+    assert infl > 5 and rej <= 2 and err < 3.0
+    assert res[1.0][0] == 0 and res[1.0][1] >= infl      # the plain gate rejects them all

@@ -63,7 +63,13 @@ ROBUSTNESS: ``predict`` and ``update`` never raise on bad data and never store
 NaN: non-finite inputs, a non-physical dt, a ValueError/ZeroDivisionError from
 ulab's linear algebra, a MemoryError, a chi-square-gated innovation or a
 non-finite result are rejected, counted in ``self.rejected[reason]``, and the
-last good state is kept. After ``reinit_after`` consecutive gated updates the
+last good state is kept. Gate (per block, normalised innovation squared vs
+L = ``gate_scale`` x the 99.99 % chi-square quantile): chi2 <= L used as is;
+L < chi2 <= ``gate_hard`` L used with its noise inflated by sqrt(chi2/L)
+(counted in ``self.inflated``; keeps an overconfident filter from starving);
+beyond that rejected. A diode block beyond ``gate_hard`` L first loses its
+worst row (one stuck/shadowed diode; ``rejected['diode_row_dropped']``), and
+is never inflated when the magnetometer block was rejected. After ``reinit_after`` consecutive gated updates the
 filter flags ``needs_init`` and re-initialises its attitude by TRIAD at the
 next sunlit update (calibration states kept), counted in ``self.reinits``.
 
@@ -124,7 +130,9 @@ DEFAULTS = {
     "sun_threshold": 0.05,   # lit threshold of the TRIAD sun vector (sunsensor)
     # robustness
     "gate": True,            # chi-square gate on the normalised innovation
-    "gate_scale": 1.0,       # multiplies the 99.99 % chi-square quantile
+    "gate_scale": 1.0,       # multiplies the 99.99 % chi-square quantile (the gate L)
+    "gate_hard": 9.0,        # L < chi2 <= gate_hard L: use the block with its noise inflated
+                             # by sqrt(chi2/L) (bounded influence); above: reject it
     "max_dt_s": 60.0,        # predict rejects dt outside (0, max_dt_s]
     "max_rate_rad_s": 10.0,  # predict rejects |gyro| above this
     "reinit_after": 30,      # consecutive gated updates before a TRIAD re-init (0 = never)
@@ -162,6 +170,8 @@ _CHI2 = (15.137, 18.421, 21.108, 23.513, 25.745, 27.856, 29.878, 31.828, 33.720)
 
 REASONS = ("nonfinite_input", "bad_dt", "linalg", "memory", "gate_mag", "gate_sun",
            "nonfinite_result", "absurd_step", "diode_row_dropped")
+# counted in MEKF.inflated (not rejections): blocks used with inflated noise
+INFLATED = ("mag", "sun")
 
 # update() return values
 UPD_NONE = 0       # nothing applied (no usable data, not initialised, or all rejected)
@@ -283,6 +293,7 @@ class MEKF:
         for r in REASONS:
             self.rejected[r] = 0
         self.reinits = 0
+        self.inflated = {"mag": 0, "sun": 0}
         self.n_predict = 0
         self.n_update = 0
         self.n_eclipse = 0
@@ -866,39 +877,53 @@ class MEKF:
         if mm:
             chi2 = self._block_chi2(0, mm)
             self.last_chi2_mag = chi2
-            if self._gate(chi2, mm, "gate_mag"):
+            if self._gate(chi2, 0, mm, "gate_mag", "mag", True):
                 a = mm
                 gated = True
         if ms:
             chi2 = self._block_chi2(mm, ms)
-            if ms >= 3 and not (mm and a) and self._gate(chi2, ms, None):
+            if ms >= 3 and not (mm and a) and self._over(chi2, ms) > float(self.cfg["gate_hard"]):
                 # one bad diode (stuck, shadowed, glint) must not veto the others:
                 # drop the row with the largest standardised innovation, gate again
                 # (only when the magnetometer block, if any, agreed with the state)
                 ms = self._drop_worst_row(mm, ms)
                 chi2 = self._block_chi2(mm, ms)
-                if not self._gate(chi2, ms, None):
-                    self.rejected["diode_row_dropped"] += 1
+                self.rejected["diode_row_dropped"] += 1
             self.last_chi2_sun = chi2
             b = mm + ms
-            if self._gate(chi2, ms, "gate_sun"):
+            # (no inflation for the diodes when the magnetometer block was rejected)
+            if self._gate(chi2, mm, ms, "gate_sun", "sun", not (mm and a)):
                 b = mm
                 gated = True
         if b <= a:
             return 2 if gated else 0
         return self._apply(a, b)
 
-    def _gate(self, chi2, m, reason):
-        # True = reject. reason None: test only, count nothing.
+    def _over(self, chi2, m):
+        # chi2 / L (L = the gate); 0 when gating is off
+        if not self.cfg["gate"]:
+            return 0.0
+        return chi2 / (float(self.cfg["gate_scale"]) * _chi2_limit(m))
+
+    def _gate(self, chi2, r0, m, reason, block, may_inflate):
+        # True = reject the block. Between the gate L and gate_hard L the block is
+        # kept with its noise inflated by sqrt(chi2 / L) (so its chi2 drops to <= L):
+        # an overconfident filter (model errors not in V) keeps using good data,
+        # while garbage (far beyond the gate) is rejected.
         if not _finite(chi2):
-            if reason is not None:
-                self.rejected["nonfinite_result"] += 1
+            self.rejected["nonfinite_result"] += 1
             return True
-        if self.cfg["gate"] and chi2 > float(self.cfg["gate_scale"]) * _chi2_limit(m):
-            if reason is not None:
-                self.rejected[reason] += 1
-            return True
-        return False
+        r = self._over(chi2, m)
+        if r <= 1.0:
+            return False
+        if may_inflate and r <= float(self.cfg["gate_hard"]):
+            k = math.sqrt(r)
+            for i in range(r0, r0 + m):
+                self._sv[i] *= k
+            self.inflated[block] += 1
+            return False
+        self.rejected[reason] += 1
+        return True
 
     def _drop_worst_row(self, r0, m):
         # Remove, among rows r0..r0+m-1, the one with the largest |z_r| / sqrt(S_rr)
@@ -971,7 +996,7 @@ class MEKF:
             p[i] = dx[i] * D[i]
         if not (p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 1.0):   # > 57 deg in one step
             self.rejected["absurd_step"] += 1
-            return 0
+            return 2
         dq = quat.exp_rv(p, self._dq)
         qc = quat.qmul(self.q, dq, self._qc)
         quat.normalize(qc)
@@ -979,12 +1004,12 @@ class MEKF:
             for j in range(self.N):
                 if not (self.C[j] + dx[self.i_C + j] * D[self.i_C + j] > 0.05):
                     self.rejected["absurd_step"] += 1
-                    return 0
+                    return 2
             if n > self.i_s:
                 for i in range(3):
                     if not (self.mag_s[i] + dx[self.i_s + i] * D[self.i_s + i] > 0.05):
                         self.rejected["absurd_step"] += 1
-                        return 0
+                        return 2
         # commit (Algorithm 1 line 15): multiplicative attitude, additive rest
         self._Fb = self.F
         self.F = Fn
