@@ -111,6 +111,11 @@ SCHEMA = {
     "sensors.sun.sun_distance_scaling": ("bool", True, None),
     "sensors.sun.saturation": ("float", 1.0, (0.05, 10.0)),
     "sensors.sun.lsb": ("float", 1.0 / 4096.0, (1e-7, 0.1)),
+    # TSL2561 integration time (realism only): 0 = off (saturation/lsb above as given);
+    # 13.7, 101 or 402 ms: one new reading per integration period, raw-count clip at the
+    # driver thresholds (4900, 37000, 65000), count scale proportional to the integration
+    # time, with sensors.sun.saturation = the reading that clips at 402 ms
+    "sensors.sun.integration_ms": ("choice", 0.0, (0.0, 13.7, 101.0, 402.0)),
     "sensors.position.rate_hz": ("float", 1.0, (0.01, 100.0)),
     "sensors.position.noise_km": ("float", None, (0.0, 1000.0)),
     # actuators
@@ -175,9 +180,10 @@ def _check(key, val, where):
             bad("must be true or false")
         return val
     if kind == "choice":
-        if val not in c:
-            bad("is not allowed (allowed: %s)" % ", ".join(c))
-        return val
+        numeric = not isinstance(c[0], str)
+        if (numeric and (isinstance(val, bool) or not isinstance(val, (int, float)))) or val not in c:
+            bad("is not allowed (allowed: %s)" % ", ".join("%g" % x if numeric else x for x in c))
+        return float(val) if numeric else val
     if kind in ("float", "int"):
         if isinstance(val, bool) or not isinstance(val, (int, float)):
             bad("must be a number in %s" % _rng(c))

@@ -38,6 +38,24 @@ NOMINAL_ALPHA = np.array([0.0, math.pi, math.pi / 2, -math.pi / 2, 0.0, math.pi]
 NOMINAL_EPS = np.array([-math.pi / 4, math.pi / 4, 0.0, 0.0, math.pi / 4, -math.pi / 4])
 
 
+# TSL2561 (pycubed-hardware.md §4.2): integration time (ms) -> adafruit_tsl2561 clip threshold (raw counts)
+TSL2561_CLIP_COUNTS = {13.7: 4900.0, 101.0: 37000.0, 402.0: 65000.0}
+
+
+def tsl2561_scale(integration_ms, saturation_402):
+    """(lsb, saturation) of the diode reading for a TSL2561 integration time.
+
+    The raw count accumulates over the integration period, so counts per unit
+    reading are proportional to it; the reading `saturation_402` is what reaches
+    the 402 ms clip (65000 counts). Shorter periods: coarser LSB, higher clip
+    (x2.21 at 13.7 ms, x2.27 at 101 ms, matching the driver's ~70 vs ~32 klux)."""
+    t = float(integration_ms)
+    if t not in TSL2561_CLIP_COUNTS:
+        raise ValueError("sensors.sun.integration_ms = %r is not a TSL2561 setting (13.7, 101, 402)" % (t,))
+    counts_per_unit = TSL2561_CLIP_COUNTS[402.0] / float(saturation_402) * t / 402.0
+    return 1.0 / counts_per_unit, TSL2561_CLIP_COUNTS[t] / counts_per_unit
+
+
 def quantise(x, lsb, lo, hi):
     """Round to the LSB and clip to the range (device realism)."""
     return np.clip(np.round(np.asarray(x) / lsb) * lsb, lo, hi)

@@ -165,6 +165,13 @@ class Simulator:
         self._held = {}
         self._held_k = {k: None for k in self._rates}
         self.realism = bool(sc["sensors"]["realism"])
+        # diode LSB and clip level (realism); a TSL2561 integration time fixes both
+        # and the update rate (one new reading per integration period)
+        self._sun_lsb, self._sun_sat = float(ss_["lsb"]), float(ss_["saturation"])
+        t_int = float(ss_["integration_ms"])
+        if self.realism and t_int > 0.0:
+            self._sun_lsb, self._sun_sat = S.tsl2561_scale(t_int, ss_["saturation"])
+            self._rates["sun"] = 1000.0 / t_int
         if albedo_model == "auto":
             key = (sc["sensors"]["sun"]["albedo"], sc["sensors"]["sun"]["albedo_grid"])
             if key not in _ALBEDO_CACHE:
@@ -373,8 +380,8 @@ class Simulator:
             I = self.diode_C * (direct * scale[:, None] + alb) + sc["sun"]["noise"] * self._rng_sun.standard_normal((len(i), 6))
             sat = np.zeros(I.shape, dtype=bool)
             if self.realism:
-                sat = I >= sc["sun"]["saturation"]
-                I = S.quantise(I, sc["sun"]["lsb"], 0.0, sc["sun"]["saturation"])
+                sat = I >= self._sun_sat
+                I = S.quantise(I, self._sun_lsb, 0.0, self._sun_sat)
             out["sun"] = I
             out["sun_saturated"] = sat
             out["albedo"] = alb

@@ -162,3 +162,33 @@ def test_albedo_is_called_in_earth_fixed_frames():
     # attitude matters: flipping the body changes which diodes see the Earth
     flipped = spy.m.diode_irradiance(R @ (tr.r_eci_km * 1e3), R @ s_eci, -(R @ n_eci.T).T)
     assert not np.allclose(flipped, want, atol=1e-4)
+
+
+def test_tsl2561_integration_time_sets_rate_lsb_and_clip():
+    """integration_ms: one new diode reading per integration period; raw-count clip
+    at the driver thresholds, counts proportional to the integration time."""
+    base = {"sensors.realism": True, "sensors.sun.albedo": False, "sensors.sun.saturation": 0.5,
+            "sensors.sun.rate_hz": 10.0}
+    logs = {}
+    for t_int in (402.0, 101.0):
+        sim = Simulator(load_scenario("pycubed_1u", dict(base, **{"sensors.sun.integration_ms": t_int})), seed=11)
+        logs[t_int] = sim.run(120.0)
+        lsb, sat = S.tsl2561_scale(t_int, 0.5)
+        s = logs[t_int]["sun_meas"]
+        assert np.allclose(s / lsb, np.round(s / lsb), atol=1e-6)
+        assert s.min() >= 0.0 and s.max() <= sat + 1e-12
+        assert np.array_equal(logs[t_int]["sun_saturated"], s >= sat)
+        # new readings (any diode changed) no more often than once per integration period
+        t = logs[t_int]["t_s"]
+        changed = np.nonzero(np.any(np.diff(s, axis=0) != 0, axis=1))[0] + 1
+        n_periods = int(t[-1] * 1000.0 / t_int) + 1
+        assert n_periods - 2 <= len(changed) + 1 <= n_periods
+    assert S.tsl2561_scale(402.0, 0.5) == pytest.approx((0.5 / 65000.0, 0.5))
+    lsb13, sat13 = S.tsl2561_scale(13.7, 1.0)
+    assert sat13 == pytest.approx(4900.0 / 65000.0 * 402.0 / 13.7)          # ~2.2x the 402 ms clip
+    assert lsb13 == pytest.approx(402.0 / 13.7 / 65000.0)
+    # the 402 ms setting clips where the 101 ms one does not (clip 0.5 vs 1.13)
+    assert logs[402.0]["sun_saturated"].any()
+    assert logs[101.0]["sun_meas"].max() > 0.5
+    with pytest.raises(Exception, match="integration_ms"):
+        load_scenario("pycubed_1u", {"sensors.sun.integration_ms": 200.0})
