@@ -66,8 +66,8 @@ non-finite result are rejected, counted in ``self.rejected[reason]``, and the
 last good state is kept. Gate (per block, normalised innovation squared vs
 L = ``gate_scale`` x the 99.99 % chi-square quantile): chi2 <= L used as is;
 L < chi2 <= ``gate_hard`` L used with its noise inflated by sqrt(chi2/L)
-(counted in ``self.inflated``; keeps an overconfident filter from starving);
-beyond that rejected. A diode block beyond ``gate_hard`` L first loses its
+(counted in ``self.inflated``; keeps an overconfident filter from starving;
+off by default, gate_hard = 1); beyond that rejected. A diode block beyond ``gate_hard`` L first loses its
 worst row (one stuck/shadowed diode; ``rejected['diode_row_dropped']``), and
 is never inflated when the magnetometer block was rejected. After ``reinit_after`` consecutive gated updates the
 filter flags ``needs_init`` and re-initialises its attitude by TRIAD at the
@@ -131,8 +131,10 @@ DEFAULTS = {
     # robustness
     "gate": True,            # chi-square gate on the normalised innovation
     "gate_scale": 1.0,       # multiplies the 99.99 % chi-square quantile (the gate L)
-    "gate_hard": 9.0,        # L < chi2 <= gate_hard L: use the block with its noise inflated
-                             # by sqrt(chi2/L) (bounded influence); above: reject it
+    "gate_hard": 1.0,        # L < chi2 <= gate_hard L: use the block with its noise inflated
+                             # by sqrt(chi2/L) (bounded influence); above: reject it. 1.0 =
+                             # plain gate (default: on the twin, with unmodelled albedo, 9.0
+                             # helped one seed and let biased diode rows in on another)
     "max_dt_s": 60.0,        # predict rejects dt outside (0, max_dt_s]
     "max_rate_rad_s": 10.0,  # predict rejects |gyro| above this
     "reinit_after": 30,      # consecutive gated updates before a TRIAD re-init (0 = never)
