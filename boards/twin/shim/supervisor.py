@@ -47,8 +47,8 @@ def reload():
     raise TwinReload("supervisor.reload()")
 
 
-def set_next_code_file(filename, *, reload_on_success=False, reload_on_error=False, sticky_on_success=False,
-                       sticky_on_error=False, sticky_on_reload=False):
+def set_next_code_file(filename, *, working_directory=None, reload_on_success=False, reload_on_error=False,
+                       sticky_on_success=False, sticky_on_error=False, sticky_on_reload=False):
     global _next_code
     _next_code = filename
 

@@ -12,11 +12,11 @@ class I2CDevice:
                 if not self.i2c.probe(device_address):
                     raise ValueError("No I2C device at address: 0x%x" % device_address)
 
-    def readinto(self, buf, *, start=0, end=_sys.maxsize):
-        self.i2c.readfrom_into(self.device_address, buf, start=start, end=end)
+    def readinto(self, buffer, *, start=0, end=_sys.maxsize):
+        self.i2c.readfrom_into(self.device_address, buffer, start=start, end=end)
 
-    def write(self, buf, *, start=0, end=_sys.maxsize):
-        self.i2c.writeto(self.device_address, buf, start=start, end=end)
+    def write(self, buffer, *, start=0, end=_sys.maxsize):
+        self.i2c.writeto(self.device_address, buffer, start=start, end=end)
 
     def write_then_readinto(self, out_buffer, in_buffer, *, out_start=0, out_end=_sys.maxsize, in_start=0,
                             in_end=_sys.maxsize):
