@@ -149,3 +149,26 @@ def test_knot_interpolation_error_is_negligible():
     tk = np.linspace(-1.0, 62.0, 64)
     d = env.sun_eci_m(sim.tb, tk, None, coarse=True) - env.sun_eci_m(sim.tb, tk)
     assert np.max(np.linalg.norm(d, axis=1)) < 0.15      # 1e-12 relative (measured 7 mm)
+
+
+def test_igrf_in_leo_agrees_with_ppigrf():
+    """brahe's IGRF-14 (through our ECEF wrapper) against ppigrf, an independent
+    implementation, at random LEO points mid-2026 (measured <= 0.045 nT; bar 0.5 nT,
+    << the 0.3 uT sensor noise; the residue is the decimal-year convention)."""
+    ppigrf = pytest.importorskip("ppigrf")
+    when = dt.datetime(2026, 7, 1)
+    tb = env.TimeBase(when)
+    rng = np.random.default_rng(0)
+    for _ in range(8):
+        th = math.acos(rng.uniform(-1, 1))
+        ph = rng.uniform(0, 2 * math.pi)
+        r = 6378e3 + rng.uniform(300e3, 800e3)
+        x = r * np.array([math.sin(th) * math.cos(ph), math.sin(th) * math.sin(ph), math.cos(th)])
+        b = env.igrf_ecef_uT(tb, [0.0], x[None, :])[0] * 1e3
+        br, bt, bp = ppigrf.igrf_gc(r / 1e3, math.degrees(th), math.degrees(ph), when)
+        up = x / r
+        east = np.array([-math.sin(ph), math.cos(ph), 0.0])
+        south = np.cross(east, up)
+        want = np.array([np.ravel(br)[0], np.ravel(bt)[0], np.ravel(bp)[0]], dtype=float)
+        assert np.all(np.abs(np.array([b @ up, b @ south, b @ east]) - want) < 0.5)
+        assert np.linalg.norm(want) > 15000.0
