@@ -152,7 +152,13 @@ def test_board_pins_and_singleton():
     assert board.board_id == "pycubed_v05"
     assert board.SDA2 is board.TX2 is microcontroller.pin.PA17
     assert board.SCL is microcontroller.pin.PB13
-    assert board.I2C() is board.I2C()
+    i2c = board.I2C()
+    assert i2c is board.I2C()
+    i2c.deinit()                                 # frees SCL/SDA for busio.I2C(board.SCL, board.SDA) ...
+    assert board.I2C() is not i2c                # ... and the next board.I2C() is a new bus, as on the device
+    board.I2C().deinit()
+    import busio
+    busio.I2C(board.SCL, board.SDA).deinit()     # the pins are free again (no leak into other tests)
 
 
 def test_digitalio_and_spi_chip_select():

@@ -53,17 +53,19 @@ _singletons = {}
 
 def I2C():
     """The board's default I2C bus (SCL, SDA), a singleton."""
-    if "i2c" not in _singletons:
+    i = _singletons.get("i2c")
+    if i is None or getattr(i, "_deinited", False):   # as on the device: a new one after deinit()
         import busio
-        _singletons["i2c"] = busio.I2C(SCL, SDA)
-    return _singletons["i2c"]
+        i = _singletons["i2c"] = busio.I2C(SCL, SDA)
+    return i
 
 
 def SPI():
-    if "spi" not in _singletons:
+    s = _singletons.get("spi")
+    if s is None or getattr(s, "_deinited", False):
         import busio
-        _singletons["spi"] = busio.SPI(SCK, MOSI, MISO)
-    return _singletons["spi"]
+        s = _singletons["spi"] = busio.SPI(SCK, MOSI, MISO)
+    return s
 
 
 def UART():
