@@ -69,6 +69,22 @@ BAD = [
     ("NDARRAY", "s = x.sum()\n"),
     ("LISTINDEX", "y = x[[0, 2]]\n"),
     ("LISTINDEX", "x[1, [0, 2]] = 0.0\n"),
+    ("IMPORT", "import itertools\n"),                       # not in the pycubed_v05 build
+    ("IMPORT", "from functools import partial\n"),
+    ("IMPORT", "import copy\n"),
+    ("IMPORT", "from datetime import datetime\n"),
+    ("IMPORT", "import logging\n"),
+    ("IMPORT", "import sim.orbit\n"),                        # desktop code is not on the drive
+    ("STDLIB", "import os\np = os.path.join('/sd', 'log.txt')\n"),
+    ("STDLIB", "import os\nos.makedirs('/sd/a')\n"),
+    ("STDLIB", "from os import path\n"),
+    ("STDLIB", "import time\nt = time.perf_counter()\n"),
+    ("STDLIB", "import time as _t\nt = _t.time_ns()\n"),
+    ("NDARRAY", "m = x.max()\n"),
+    ("NDARRAY", "x.fill(0.0)\n"),
+    ("NDARRAY", "y = a.dot(b)\n"),
+    ("NDARRAY", "y = a.ravel()\n"),
+    ("NDARRAY", "y = a.clip(0.0, 1.0)\n"),
 ]
 
 GOOD = [
@@ -80,6 +96,13 @@ GOOD = [
     "s = f'{x!r} {y:=^10}'\n",                                    # '=' as fill character, not {x=}
     "y = [x + 1 for x in r]\nif (n := len(y)) > 2:\n    pass\n",    # walrus outside a comprehension is fine
     "from ulab import numpy as np\ns = np.sum(x, axis=0)\nm = stats.mean(axis=0)\ny = x[0, 1:3]\n",
+    "import os\nimport time\nimport gc\nimport json\nimport struct\nfrom micropython import const\n"
+    "os.stat('/sd')\nos.sync()\nos.rename('/a', '/b')\nt = time.monotonic_ns()\ntime.sleep(0.1)\n",
+    "import board\nimport busio\nimport digitalio\nimport microcontroller\nimport storage\nimport supervisor\n"
+    "from watchdog import WatchDogMode\nfrom adafruit_bus_device.i2c_device import I2CDevice\n",
+    "import adcs.quat\nfrom adcs import sqrkf\nimport adcs_board\nfrom i2cdev import RegisterDevice\n"
+    "from . import helper\n",                                    # the flight code's own modules
+    "from ulab import numpy as np\nm = np.max(x)\nv = np.linalg.norm(x)\nk = max(a, b)\n",
 ]
 
 
@@ -106,3 +129,16 @@ def test_lint_names_match_the_shim():
     assert sorted(n for n in vars(linalg) if not n.startswith("_")) == sorted(flightlint.MODULES["ulab.numpy.linalg"])
     assert sorted(n for n in vars(slinalg) if not n.startswith("_")) == sorted(
         flightlint.MODULES["ulab.scipy.linalg"])
+
+
+def test_test_file_basenames_are_unique():
+    """pytest's default (prepend) import mode imports test files by basename, as the test dirs are
+    not packages: two tests/**/test_x.py abort collection of the whole suite (`make test`)."""
+    seen = {}
+    for dirpath, dirnames, filenames in os.walk(os.path.join(REPO, "tests")):
+        dirnames[:] = [d for d in dirnames if d != "__pycache__"]
+        for fn in filenames:
+            if fn.startswith("test_") and fn.endswith(".py"):
+                seen.setdefault(fn, []).append(os.path.relpath(os.path.join(dirpath, fn), REPO))
+    dupes = {k: v for k, v in seen.items() if len(v) > 1}
+    assert not dupes, "test modules with the same basename break `pytest tests` collection: %s" % dupes

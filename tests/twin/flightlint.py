@@ -5,13 +5,19 @@ Rules (each violation is reported as ``file:line: RULE message``):
 
 * MATMUL      ``@`` / ``@=``                      (ulab has no __matmul__, issue #277)
 * FSTR_EQ     f-string self-documenting ``{x=}``
-* IMPORT      ``typing``, ``dataclasses``, ``enum``, ``abc``, ``numpy``, ``scipy`` imports
+* IMPORT      ``typing``, ``dataclasses``, ``enum``, ``abc``, ``numpy``, ``scipy`` imports, and any
+              module that the pycubed_v05 CircuitPython build does not have (``itertools``,
+              ``functools``, ``copy``, ``datetime``, ``logging``, ...: see ``CIRCUITPY_MODULES``);
+              the flight code's own modules (firmware/, firmware/lib/, boards/pycubed/) are allowed
+* STDLIB      ``os.<name>`` / ``time.<name>`` that CircuitPython's ``os`` / ``time`` lack
+              (``os.path``, ``os.makedirs``, ``os.environ``, ``time.perf_counter``, ``time.time_ns``, ...)
 * WALRUS      ``:=`` inside a comprehension
 * MATCH       ``match`` statement
 * ULAB        ``np.<name>`` / ``linalg.<name>`` / ``spy.<name>`` (and names imported from the
               ulab modules) not in the ulab 6.5.3 list (boards/twin/shim/ulab/_names.py)
-* NDARRAY     ``.astype`` / ``.ndim`` attributes and ``.sum()`` / ``.mean()`` / ``.std()`` calls (absent on
-              ulab arrays)
+* NDARRAY     ``.astype`` / ``.ndim`` attributes, argument-less ``.sum() .mean() .std() .max() .min()
+              .any() .all() .argmax() .argmin()`` calls and ``.fill() .dot() .ravel() .squeeze() .item()
+              .cumsum() .prod() .round() .clip()`` calls (none is an ndarray method in ulab 6.5.3)
 * LISTINDEX   subscript with a list literal, ``a[[0, 2]]`` (ulab silently returns None)
 
 Names are resolved through the file's imports (``from ulab import numpy as xp`` makes
@@ -46,6 +52,29 @@ MODULES = {
     "ulab.scipy.special": set(N.SCIPY_SPECIAL),
     "ulab.utils": set(N.UTILS),
 }
+# Modules of the pycubed_v05 CircuitPython 9.2/10 build ("Included modules" of its board page in
+# circuitpython-stubs 10.3.1), the core modules every build has, and the two frozen libraries.
+CIRCUITPY_MODULES = set((
+    "_asyncio _pixelmap adafruit_bus_device adafruit_pixelbuf aesio alarm analogio array atexit audiocore "
+    "audioio audiomixer audiomp3 binascii bitbangio board builtins busio codeop collections countio "
+    "digitalio errno floppyio frequencyio getpass i2ctarget io json locale math microcontroller msgpack "
+    "neopixel_write nvm onewireio os pulseio pwmio rainbowio random re rotaryio rtc samd sdcardio select "
+    "spitarget storage struct supervisor synthio sys time touchio traceback ulab usb_cdc usb_hid usb_midi "
+    "warnings watchdog zlib "
+    "gc micropython "                        # core
+    "adafruit_register neopixel").split())   # frozen into the pycubed_v05 firmware
+# CircuitPython's os and time (shared-bindings/os, shared-bindings/time): nothing else exists there.
+STDLIB_ATTRS = {
+    "os": set("chdir getcwd getenv listdir mkdir remove rename rmdir sep stat statvfs sync uname unlink "
+              "urandom utime".split()),
+    "time": set("localtime mktime monotonic monotonic_ns sleep struct_time time".split()),
+}
+STDLIB_HINTS = {"path": "CircuitPython has no os.path: join with '/' and use os.stat",
+                "perf_counter": "use time.monotonic_ns()", "time_ns": "use time.monotonic_ns() or the board's time_ns()",
+                "makedirs": "use os.mkdir per level", "environ": "use os.getenv()"}
+NDARRAY_NOARG_CALLS = ("sum", "mean", "std", "max", "min", "any", "all", "argmax", "argmin")
+NDARRAY_CALLS = ("fill", "dot", "ravel", "squeeze", "item", "cumsum", "prod", "round", "clip")
+
 DEFAULT_BINDINGS = {"np": "ulab.numpy", "spy": "ulab.scipy"}
 FALLBACK_LINALG = "ulab.numpy.linalg"     # bare `linalg` when nothing else binds it
 
@@ -53,12 +82,20 @@ _FSTR_EQ = re.compile(r"(?<!\{)\{[^{}]*?[^=!<>{}\s]\s*=\s*(![rsa])?(:[^{}]*)?\}"
 
 
 class _Linter(ast.NodeVisitor):
-    def __init__(self, filename, source):
+    def __init__(self, filename, source, local_modules=None):
         self.filename = filename
         self.source = source
         self.errors = []
         self.bind = {}          # local name -> ulab module path (or None: known non-ulab)
+        self.std = {}           # local name -> "os" / "time" (bound by import)
+        self.local = flight_modules() if local_modules is None else set(local_modules)
         self._comp = 0
+
+    def _check_module(self, node, name):
+        top = name.split(".")[0]
+        if top in BANNED_IMPORTS or top in CIRCUITPY_MODULES or top in self.local:
+            return
+        self.err(node, "IMPORT", "module %s does not exist on CircuitPython 9.2/10 (pycubed_v05)" % name)
 
     def err(self, node, rule, msg):
         self.errors.append("%s:%d: %s %s" % (self.filename, getattr(node, "lineno", 0), rule, msg))
@@ -69,6 +106,9 @@ class _Linter(ast.NodeVisitor):
             top = a.name.split(".")[0]
             if top in BANNED_IMPORTS:
                 self.err(node, "IMPORT", "import of %s (not available on CircuitPython)" % a.name)
+            self._check_module(node, a.name)
+            if a.name in STDLIB_ATTRS:
+                self.std[a.asname or a.name] = a.name
             if a.name in MODULES:
                 if a.asname:
                     self.bind[a.asname] = a.name
@@ -84,8 +124,13 @@ class _Linter(ast.NodeVisitor):
         top = mod.split(".")[0]
         if top in BANNED_IMPORTS and node.level == 0:
             self.err(node, "IMPORT", "import from %s (not available on CircuitPython)" % mod)
+        if node.level == 0:
+            self._check_module(node, mod)
         for a in node.names:
             local = a.asname or a.name
+            if node.level == 0 and mod in STDLIB_ATTRS and a.name not in STDLIB_ATTRS[mod] and a.name != "*":
+                self.err(node, "STDLIB", "%s.%s does not exist on CircuitPython (%s)"
+                         % (mod, a.name, STDLIB_HINTS.get(a.name, "absent")))
             if node.level == 0 and mod in MODULES:
                 full = mod + "." + a.name
                 if a.name not in MODULES[mod]:
@@ -113,6 +158,13 @@ class _Linter(ast.NodeVisitor):
         while isinstance(cur, ast.Attribute):
             chain.append(cur.attr)
             cur = cur.value
+        if isinstance(cur, ast.Name) and cur.id in self.std and len(chain) >= 1:
+            std = self.std[cur.id]
+            attr = chain[-1]
+            if attr not in STDLIB_ATTRS[std]:
+                self.err(node, "STDLIB", "%s.%s does not exist on CircuitPython (%s)"
+                         % (std, attr, STDLIB_HINTS.get(attr, "absent")))
+            return
         if isinstance(cur, ast.Name):
             mod = self._module_of(cur.id)
             if mod is not None:
@@ -134,9 +186,19 @@ class _Linter(ast.NodeVisitor):
 
     def visit_Call(self, node):
         f = node.func
-        if isinstance(f, ast.Attribute) and f.attr in ("sum", "mean", "std") and not node.args and not node.keywords:
-            self.err(node, "NDARRAY", ".%s() is not an ndarray method in ulab (use np.%s(a))" % (f.attr, f.attr))
+        if isinstance(f, ast.Attribute) and not self._is_module_ref(f.value):
+            if f.attr in NDARRAY_NOARG_CALLS and not node.args and not node.keywords:
+                self.err(node, "NDARRAY", ".%s() is not an ndarray method in ulab (use np.%s(a))" % (f.attr, f.attr))
+            elif f.attr in NDARRAY_CALLS:
+                self.err(node, "NDARRAY", ".%s() is not an ndarray method in ulab 6.5.3" % f.attr)
         self.generic_visit(node)
+
+    def _is_module_ref(self, node):
+        """True for ``np`` / ``np.linalg`` / ``os``...: a module, not an array."""
+        while isinstance(node, ast.Attribute):
+            node = node.value
+        return isinstance(node, ast.Name) and (self._module_of(node.id) is not None or node.id in self.std
+                                               or node.id in ("math", "random"))
 
     def visit_Subscript(self, node):
         sl = node.slice
@@ -179,14 +241,15 @@ class _Linter(ast.NodeVisitor):
         self.generic_visit(node)
 
 
-def lint_source(source, filename="<string>"):
-    """Return the list of violations (strings) in ``source``."""
+def lint_source(source, filename="<string>", local_modules=None):
+    """Return the list of violations (strings) in ``source``.  ``local_modules``: top-level
+    names that are flight-code modules (default: :func:`flight_modules`)."""
     try:
         tree = ast.parse(source, filename)
     except SyntaxError as e:
         return ["%s:%s: SYNTAX %s" % (filename, e.lineno, e.msg)]
     # two passes so that imports anywhere in the file bind names before use-checks
-    lin = _Linter(filename, source)
+    lin = _Linter(filename, source, local_modules)
     for node in ast.walk(tree):
         if isinstance(node, (ast.Import, ast.ImportFrom)):
             lin.visit(node)
@@ -198,6 +261,28 @@ def lint_source(source, filename="<string>"):
 def lint_file(path):
     with open(path, encoding="utf-8") as f:
         return lint_source(f.read(), os.path.relpath(path, REPO))
+
+
+def flight_modules():
+    """Top-level module names the flight code provides itself: packages and modules in
+    firmware/lib/, firmware/*.py, and boards/<target>/*.py (each target's adcs_board and drivers
+    are copied to CIRCUITPY/lib)."""
+    names = set()
+    dirs = [os.path.join(REPO, "firmware", "lib"), os.path.join(REPO, "firmware")]
+    boards = os.path.join(REPO, "boards")
+    if os.path.isdir(boards):
+        dirs += [os.path.join(boards, d) for d in sorted(os.listdir(boards))
+                 if d not in ("twin", "__pycache__") and os.path.isdir(os.path.join(boards, d))]
+    for d in dirs:
+        if not os.path.isdir(d):
+            continue
+        for fn in os.listdir(d):
+            full = os.path.join(d, fn)
+            if fn.endswith(".py"):
+                names.add(fn[:-3])
+            elif os.path.isdir(full) and os.path.exists(os.path.join(full, "__init__.py")):
+                names.add(fn)
+    return names
 
 
 def flight_files():
