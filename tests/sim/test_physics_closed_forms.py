@@ -273,3 +273,34 @@ def test_configured_gravity_degree_is_used_and_third_bodies_act(orbit_setup):
     assert 0.5 < np.linalg.norm(tb - g20) < 100.0    # luni-solar: ~1e-6 m/s^2 in LEO
     sc = load_scenario("pycubed_1u")
     assert sc["orbit"]["forces"]["gravity_degree"] >= 20 and sc["orbit"]["forces"]["gravity_order"] >= 20
+
+
+def test_third_body_ephemeris_error_is_negligible_for_the_orbit():
+    """brahe's low-precision Sun/Moon drive only the third-body accelerations (the
+    Sun the sensors see is ERFA epv00). Against ERFA (epv00, moon98) over a lunar
+    month at 2025: Moon <= ~100 arcsec and 0.06 % in distance, Sun <= ~300 arcsec;
+    the resulting tidal-acceleration error in LEO is < 1e-8 m/s^2, far below the
+    Harris-Priester drag uncertainty (~1e-7 m/s^2 at 420 km)."""
+    import brahe as bh
+    import erfa
+
+    tb = env.TimeBase(dt.datetime(2025, 6, 1))
+    ts = np.linspace(0.0, 27.3 * 86400.0, 60)
+    moon = np.array([bh.moon_position(tb.epoch(t)) for t in ts])
+    t1, t2 = tb.tt(ts)
+    moon_ref = np.asarray(erfa.moon98(t1, t2)["p"]) * env.AU_M
+    sun = np.array([bh.sun_position(tb.epoch(t)) for t in ts])
+    sun_ref = env.sun_eci_m(tb, ts)
+    def tidal(gm, d, r):
+        return gm * ((d - r) / np.linalg.norm(d - r) ** 3 - d / np.linalg.norm(d) ** 3)
+
+    worst = 0.0
+    for i in range(len(ts)):
+        for r in 6.8e6 * np.vstack([np.eye(3), -np.eye(3)]):
+            worst = max(worst,
+                        np.linalg.norm(tidal(4.9028e12, moon[i], r) - tidal(4.9028e12, moon_ref[i], r)),
+                        np.linalg.norm(tidal(1.32712440018e20, sun[i], r) - tidal(1.32712440018e20, sun_ref[i], r)))
+    print("third-body acceleration error max %.2e m/s^2" % worst)
+    assert env.angle_between_deg(moon, moon_ref).max() < 200.0 / 3600.0
+    assert env.angle_between_deg(sun, sun_ref).max() < 600.0 / 3600.0
+    assert worst < 1e-8, worst
