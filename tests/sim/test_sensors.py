@@ -192,3 +192,17 @@ def test_tsl2561_integration_time_sets_rate_lsb_and_clip():
     assert logs[101.0]["sun_meas"].max() > 0.5
     with pytest.raises(Exception, match="integration_ms"):
         load_scenario("pycubed_1u", {"sensors.sun.integration_ms": 200.0})
+
+
+def test_mag_T_reproduces_thesis_component_equations():
+    """T of Eq. 3.11 applied to B equals the component form, Eqs. 2.10-2.12."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        a, b, c = 1.0 + 0.2 * rng.standard_normal(3)
+        rho, lam, phi = np.radians(4.0) * rng.standard_normal(3)
+        B = 40.0 * rng.standard_normal(3)
+        Bx, By, Bz = B
+        want = [a * Bx,
+                b * (Bx * math.sin(rho) + By * math.cos(rho)),
+                c * (Bx * math.sin(lam) + By * math.cos(lam) * math.sin(phi) + Bz * math.cos(lam) * math.cos(phi))]
+        assert np.allclose(S.mag_T(a, b, c, rho, lam, phi) @ B, want, rtol=1e-13, atol=1e-12)
