@@ -126,6 +126,9 @@ def print_report(s, out=print):
     out("Summary:")
     for k, v in rows:
         out("  %-*s  %s" % (w, k, v))
+    out("")
+    out("Thesis Table 5.4 for reference (20-30 runs, 3 orbits, thesis-as-run noise; final attitude is the")
+    out("calibrating filter's): field 8.04 -> 0.26 deg, sun 7.33 -> 2.85 deg (albedo in), attitude 8.97 -> 1.07 deg.")
     if s.get("config_errors"):
         out("")
         out("Config errors (defaults used): " + "; ".join(s["config_errors"]))
