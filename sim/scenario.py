@@ -97,7 +97,8 @@ SCHEMA = {
     "sensors.magnetometer.angle_sigma_deg": ("float", None, (0.0, 30.0)),
     "sensors.magnetometer.bias_sigma_uT": ("float", 1.0, (0.0, 100.0)),
     "sensors.magnetometer.lsb_uT": ("float", 1.0 / 16.0, (1e-4, 10.0)),
-    "sensors.magnetometer.range_uT": ("float", 1300.0, (100.0, 5000.0)),
+    "sensors.magnetometer.range_uT": ("float", 1300.0, (100.0, 5000.0)),      # BMM150 x, y: +-1300 uT
+    "sensors.magnetometer.range_z_uT": ("float", 2500.0, (100.0, 5000.0)),    # BMM150 z: +-2500 uT
     # per-axis gain of the PyCubed bmx160.py driver's single 1/16 uT/LSB decoding of the
     # BMM150 words (pycubed-hardware.md §4.1: x, y ~1.7-1.8x high, z ~0.8x); applied
     # after T when sensors.realism is on; [1, 1, 1] = a correct driver

@@ -366,7 +366,7 @@ class Simulator:
             m = Bb @ self.mag_T.T + self.mag_bias_uT + coil_leak_uT[i] + sc["magnetometer"]["noise_uT"] * self._rng_mag.standard_normal((len(i), 3))
             if self.realism:
                 m = m * np.asarray(sc["magnetometer"]["driver_gain"])
-                lim = sc["magnetometer"]["range_uT"]
+                lim = np.array([sc["magnetometer"]["range_uT"]] * 2 + [sc["magnetometer"]["range_z_uT"]])
                 m = S.quantise(m, sc["magnetometer"]["lsb_uT"], -lim, lim)
             out["mag"] = m
         if "sun" in kinds_idx:

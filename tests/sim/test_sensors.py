@@ -206,3 +206,15 @@ def test_mag_T_reproduces_thesis_component_equations():
                 b * (Bx * math.sin(rho) + By * math.cos(rho)),
                 c * (Bx * math.sin(lam) + By * math.cos(lam) * math.sin(phi) + Bz * math.cos(lam) * math.cos(phi))]
         assert np.allclose(S.mag_T(a, b, c, rho, lam, phi) @ B, want, rtol=1e-13, atol=1e-12)
+
+
+def test_magnetometer_range_clips_per_axis():
+    """BMM150 ranges: +-range_uT on x, y and +-range_z_uT on z (realism only);
+    a large coil leak drives the reading into the limits."""
+    sc = load_scenario("pycubed_1u", {"sensors.realism": True, "sensors.sun.albedo": False,
+                                      "sensors.magnetometer.range_uT": 100.0, "sensors.magnetometer.range_z_uT": 150.0,
+                                      "actuators.coils.leak_uT_per_Am2": [5e4, 5e4, 5e4], "actuators.coils.driver": "ideal"})
+    sim = Simulator(sc, seed=1)
+    sim.step(0.1, [0.05, -0.05, 0.05])        # leak 2500 uT per axis
+    m = sim.read_sensors().mag_uT
+    assert np.allclose(m, [100.0, -100.0, 150.0])
