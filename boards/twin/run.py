@@ -1,6 +1,7 @@
 """Run a flight-style script on the desktop twin, as ``micropython file.py`` would on a board.
 
-    python -m boards.twin.run [--clock real|sim] [--heap-limit BYTES] [--heap-report] script.py [args...]
+    python -m boards.twin.run [--clock real|sim] [--heap-limit BYTES] [--heap-report] [--drive DIR]
+                              [--desktop-imports] script.py [args...]
     make twin-run FILE=script.py
 
 The strict shim (``boards/twin/shim``: ulab, board, busio, digitalio, microcontroller,
@@ -11,12 +12,23 @@ twin clock (real time by default, ``--clock sim`` for simulated time where ``sle
 returns at once).  Device-absolute paths (``/adcs_config.json``, ``/sd/...``) refer to the
 ``--drive`` folder (default: a temporary copy of ``firmware/``).  ``microcontroller.reset()``, an expired watchdog and
 ``supervisor.reload()`` end the script with exit status 3 ("the board would restart").
+The script and firmware/lib may import only what the board has (CircuitPython's modules, the
+shim, their own modules): ``import numpy`` raises ImportError as on the device, unless
+``--desktop-imports`` is given.
 """
 
 import argparse
 import os
 import runpy
 import sys
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
 
 
 def main(argv=None):
@@ -30,6 +42,9 @@ def main(argv=None):
     ap.add_argument("--drive", default=None, metavar="DIR",
                     help="host folder standing for the CIRCUITPY drive ('/...' paths of the script; '/sd' "
                          "is DIR/sd). Default: a temporary copy of firmware/, removed at exit")
+    ap.add_argument("--desktop-imports", action="store_true",
+                    help="let the script import desktop modules (numpy, typing, sim, ...); by default only "
+                         "what the board has can be imported, as on the device")
     ap.add_argument("script")
     ap.add_argument("args", nargs=argparse.REMAINDER)
     ns = ap.parse_args(argv)
@@ -56,7 +71,9 @@ def main(argv=None):
         shutil.copytree(os.path.join(shimpath.REPO, "firmware"), drive,
                         ignore=shutil.ignore_patterns("__pycache__"))
     try:
-        with heap.measure() as m, shimpath.circuitpy_drive(drive), shimpath.patched_time(clk):
+        roots = [script_dir, shimpath.FIRMWARE_LIB, drive]
+        guard = shimpath.device_imports(roots) if not ns.desktop_imports else _nothing()
+        with heap.measure() as m, shimpath.circuitpy_drive(drive), shimpath.patched_time(clk), guard:
             try:
                 runpy.run_path(ns.script, run_name="__main__")
             except SystemExit as e:

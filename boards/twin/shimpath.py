@@ -225,3 +225,72 @@ def circuitpy_drive(root):
         _builtins.open = real_open
         for n, f in saved.items():
             setattr(os, n, f)
+
+
+# --------------------------------------------------------------------------------------
+# Imports the board can satisfy.  CircuitPython on the pycubed_v05 has exactly these modules
+# (the "Included modules" of its board page in circuitpython-stubs 10.3.1, the core gc and
+# micropython, and the frozen adafruit_register/neopixel); anything else (numpy, typing,
+# itertools, functools, copy, datetime, logging, ...) raises ImportError on the device.
+# The gate's lint (tests/twin/flightlint.py) uses the same list.
+
+CIRCUITPY_MODULES = frozenset((
+    "_asyncio _pixelmap adafruit_bus_device adafruit_pixelbuf aesio alarm analogio array atexit audiocore "
+    "audioio audiomixer audiomp3 binascii bitbangio board builtins busio codeop collections countio "
+    "digitalio errno floppyio frequencyio getpass i2ctarget io json locale math microcontroller msgpack "
+    "neopixel_write nvm onewireio os pulseio pwmio rainbowio random re rotaryio rtc samd sdcardio select "
+    "spitarget storage struct supervisor synthio sys time touchio traceback ulab usb_cdc usb_hid usb_midi "
+    "warnings watchdog zlib "
+    "gc micropython "
+    "adafruit_register neopixel").split())
+
+
+def _under(path, roots):
+    path = os.path.abspath(path)
+    for r in roots:
+        if path == r or path.startswith(r + os.sep):
+            return True
+    return False
+
+
+@contextlib.contextmanager
+def device_imports(roots):
+    """Within the block, code whose file lies under one of ``roots`` (the script's folder,
+    firmware/lib, the drive) may import only what the board has: a CircuitPython module
+    (:data:`CIRCUITPY_MODULES`) or a module that itself lives under ``roots`` or the shim.
+    Anything else raises ``ImportError`` naming the module, as on the device.  Imports made
+    by the shim and by the standard library are not affected (the shim is backed by numpy)."""
+    import importlib.util
+    roots = [os.path.abspath(r) for r in roots]
+    allowed_files = roots + [SHIM]
+    real_import = _builtins.__import__
+    verdict = {}
+
+    def _ok(top):
+        if top in CIRCUITPY_MODULES:
+            return True
+        if top not in verdict:
+            ok = False
+            try:
+                spec = importlib.util.find_spec(top)
+            except (ImportError, ValueError):
+                spec = None
+            if spec is not None:
+                locs = list(spec.submodule_search_locations or []) + ([spec.origin] if spec.origin else [])
+                ok = any(_under(loc, allowed_files) for loc in locs if loc and os.path.exists(loc))
+            verdict[top] = ok
+        return verdict[top]
+
+    def _import(name, globals=None, locals=None, fromlist=(), level=0):
+        if level == 0 and globals is not None:
+            f = globals.get("__file__")
+            if f and _under(f, roots) and not _ok(name.split(".")[0]):
+                raise ImportError("no module named '%s' on the board (CircuitPython 9.2/10, pycubed_v05 has "
+                                  "no such module; the twin refuses it)" % name)
+        return real_import(name, globals, locals, fromlist, level)
+
+    _builtins.__import__ = _import
+    try:
+        yield
+    finally:
+        _builtins.__import__ = real_import

@@ -52,17 +52,13 @@ MODULES = {
     "ulab.scipy.special": set(N.SCIPY_SPECIAL),
     "ulab.utils": set(N.UTILS),
 }
-# Modules of the pycubed_v05 CircuitPython 9.2/10 build ("Included modules" of its board page in
-# circuitpython-stubs 10.3.1), the core modules every build has, and the two frozen libraries.
-CIRCUITPY_MODULES = set((
-    "_asyncio _pixelmap adafruit_bus_device adafruit_pixelbuf aesio alarm analogio array atexit audiocore "
-    "audioio audiomixer audiomp3 binascii bitbangio board builtins busio codeop collections countio "
-    "digitalio errno floppyio frequencyio getpass i2ctarget io json locale math microcontroller msgpack "
-    "neopixel_write nvm onewireio os pulseio pwmio rainbowio random re rotaryio rtc samd sdcardio select "
-    "spitarget storage struct supervisor synthio sys time touchio traceback ulab usb_cdc usb_hid usb_midi "
-    "warnings watchdog zlib "
-    "gc micropython "                        # core
-    "adafruit_register neopixel").split())   # frozen into the pycubed_v05 firmware
+# Modules of the pycubed_v05 CircuitPython 9.2/10 build: the twin's list (boards/twin/shimpath.py),
+# which `python -m boards.twin.run` enforces at run time too.
+sys.path.insert(0, REPO)
+try:
+    from boards.twin.shimpath import CIRCUITPY_MODULES
+finally:
+    sys.path.pop(0)
 # CircuitPython's os and time (shared-bindings/os, shared-bindings/time): nothing else exists there.
 STDLIB_ATTRS = {
     "os": set("chdir getcwd getenv listdir mkdir remove rename rmdir sep stat statvfs sync uname unlink "

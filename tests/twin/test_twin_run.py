@@ -169,3 +169,32 @@ def test_config_parsing_runs_identically_under_micropython():
     assert cp.returncode == 0, cp.stderr
     assert code == 0, err
     assert mp.splitlines() == cp.stdout.splitlines()
+
+
+def test_twin_run_refuses_modules_the_board_lacks(tmp_path):
+    """As on the device, a flight-style script (and firmware/lib) cannot import numpy, typing,
+    itertools or desktop packages; CircuitPython modules, the shim and its own modules work."""
+    (tmp_path / "helper.py").write_text("VALUE = 7\n")
+    for mod in ("numpy", "typing", "itertools", "functools", "sim.orbit", "scipy.linalg"):
+        p = twin_run(tmp_path, "import %s\n" % mod)
+        assert p.returncode != 0, mod
+        assert "no module named '%s' on the board" % mod in p.stderr, (mod, p.stderr)
+    p = twin_run(tmp_path, """
+        import gc, json, math, os, re, struct, sys, time, collections, random
+        from micropython import const
+        import board, busio, digitalio, microcontroller, storage, supervisor, watchdog
+        from adafruit_bus_device.i2c_device import I2CDevice
+        from ulab import numpy as np
+        from ulab.scipy import linalg
+        import adcs.quat
+        import helper
+        try:
+            import itertools
+        except ImportError:
+            print("fallback")
+        print(helper.VALUE, np.sum(np.ones(3)))
+    """)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["fallback", "7", "3.0"]
+    p = twin_run(tmp_path, "import numpy\nprint(numpy.float64(1.5))\n", "--desktop-imports")
+    assert p.returncode == 0 and p.stdout.strip() == "1.5", p.stderr
