@@ -110,3 +110,25 @@ def test_pointing_laws_run_identically_under_micropython():
     assert mp.splitlines() == cp.splitlines()
     assert mp.splitlines()[0].startswith("mag True")
     assert mp.splitlines()[-1] == "ValueError MagPointing"
+
+
+HEAP_PROBE = r"""
+import gc
+import adcs.telemetry as t
+p = t.BeaconPacker()
+for i in range(100):
+    b = p.pack()          # the flight-side packer in a loop: no growth
+gc.collect()
+print(len(b), p.seq)
+"""
+
+
+def test_telemetry_packer_runs_under_a_micropython_heap_limit():
+    """`-X heapsize=` is in force: the import + 100 beacons fit in 128 KiB (64-bit unix port,
+    larger objects than the 32-bit board), and the same code fails with MemoryError at 8 KiB."""
+    if not os.path.exists(os.path.join(FIRMWARE_LIB, "adcs", "telemetry.py")):
+        pytest.skip("firmware/lib/adcs/telemetry.py not present")
+    n, seq = run_micropython(HEAP_PROBE, path=[FIRMWARE_LIB], heapsize="128k").split()
+    assert int(n) > 8 and seq == "100"
+    rc, out, err = run_micropython(HEAP_PROBE, path=[FIRMWARE_LIB], heapsize="8k", check=False)
+    assert rc != 0 and "MemoryError" in out + err
