@@ -177,6 +177,30 @@ def test_detumble_exit_needs_hold_time_and_goes_to_magcal():
     assert adcs.mode == A.MAG_CAL
 
 
+def test_detumble_ends_on_field_rate_when_gyro_bias_exceeds_tau1():
+    """A 30 deg/s gyro reading that is all bias: the field does not turn in the
+    body frame, so B-dot's |db/dt| test ends DETUMBLE; the thesis's raw-gyro
+    test alone (bcross law) never would."""
+    b = ScriptedBoard(rate_deg_s=30.0, mag_const=True)
+    adcs = make(b, detumble_exit_deg_s=15.0, detumble_hold_s=5)
+    adcs.run(max_cycles=10)
+    assert adcs.mode == A.MAG_CAL and adcs.mag_rate_deg_s < 1e-3
+    assert any("|db/dt|" in e[2] for e in adcs.events)
+    adcs.run(max_cycles=5)
+    assert adcs.mode == A.MAG_CAL                    # no bounce back: the field rate is low
+    b2 = ScriptedBoard(rate_deg_s=30.0, mag_const=True)
+    a2 = make(b2, detumble_exit_deg_s=15.0, detumble_hold_s=5, detumble_law="bcross")
+    a2.run(max_cycles=10)
+    assert a2.mode == A.DETUMBLE
+
+
+def test_field_rate_measures_rotation():
+    b = ScriptedBoard()                               # field turns 0.01 rad/s about body z
+    adcs = make(b)
+    adcs.run(max_cycles=3)
+    assert adcs.mag_rate_deg_s == pytest.approx(math.degrees(0.01) * 30 / math.hypot(30, 10), rel=1e-3)
+
+
 def test_config_errors_become_events_and_beacon_decodes():
     b = ScriptedBoard()
     c = config.Config({"cycle_ms": "fast", "status_every": 0, "beacon_every": 1, "cal_path": ""})

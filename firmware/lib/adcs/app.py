@@ -152,6 +152,9 @@ class ADCS:
         self.in_sun = False
         self.sun_valid = False
         self.rate_deg_s = 0.0
+        self.mag_rate_deg_s = 360.0      # |d b^/dt| of the calibrated field direction (bias-free rate bound)
+        self._bhat_prev = None
+        self._t_prev_mag = None
         self.sigma_att_deg = 180.0
         self.sigma_bias_deg_s = 100.0
         self._coils_on = False
@@ -454,12 +457,34 @@ class ADCS:
             else:
                 for i in range(3):
                     self.mag_body[i] = self.mag_raw[i]
+            self._mag_rate()
         g = self.gyro
         bb = self.bias_est
         for i in range(3):
             self.omega_est[i] = g[i] - bb[i]
         self.rate_deg_s = _norm3(self.omega_est) * R2D
         self._sun_from_diodes()
+
+    def _mag_rate(self):
+        """Angular rate of the field direction in the body frame, |b^_k - b^_k-1| / dt
+        (deg/s).  It sees the rotation perpendicular to B without the gyro bias,
+        so the rough detumble can end even when |bias| exceeds tau_1 (the
+        thesis's raw-gyro test alone would then never pass)."""
+        m = self.mag_body
+        n = _norm3(m)
+        if not (n > 1.0):
+            return
+        bx, by, bz = m[0] / n, m[1] / n, m[2] / n
+        p = self._bhat_prev
+        tp = self._t_prev_mag
+        self._bhat_prev = (bx, by, bz)
+        self._t_prev_mag = self.t_ns
+        if p is None or tp is None or self.t_ns <= tp:
+            return
+        dx, dy, dz = bx - p[0], by - p[1], bz - p[2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        ang = 2.0 * math.asin(d / 2.0) if d < 2.0 else math.pi
+        self.mag_rate_deg_s = ang / ((self.t_ns - tp) / 1e9) * R2D
 
     def _sun_from_diodes(self):
         """Diode Sun vector and the thesis hysteresis flag on |I / C|."""
@@ -579,8 +604,11 @@ class ADCS:
                     dr.command(self.gyro, self.mag_body, self.dipole, dt_s)
                 elif self.ok_gyro:
                     self._bcross(self.gyro, self.mag_body)
-            if self._held(self.ok_gyro and raw < float(cfg.detumble_exit_deg_s), cfg.detumble_hold_s):
-                self.set_mode(self._next_after_detumble(), "|w~| = %.2f deg/s < tau_1" % raw)
+            tau1 = float(cfg.detumble_exit_deg_s)
+            slow = (self.ok_gyro and raw < tau1) or (cfg.detumble_law == "bdot" and self.mag_rate_deg_s < tau1)
+            if self._held(slow, cfg.detumble_hold_s):
+                self.set_mode(self._next_after_detumble(), "|w~| = %.2f deg/s, |db/dt| = %.2f deg/s < tau_1"
+                              % (raw, self.mag_rate_deg_s))
             elif ms >= int(cfg.detumble_max_s):
                 self.event(_EV_TIMEOUT, "DETUMBLE time cap %d s (|w~| = %.2f deg/s)" % (ms, raw))
                 self.set_mode(self._next_after_detumble(), "time cap")
@@ -631,7 +659,8 @@ class ADCS:
             self.set_mode(self._next_after_detumble(), "no magcal module")
             return
         raw = _norm3(self.gyro) * R2D
-        if self.ok_gyro and raw > 2.0 * float(cfg.detumble_exit_deg_s):
+        tau1 = float(cfg.detumble_exit_deg_s)
+        if self.ok_gyro and raw > 2.0 * tau1 and self.mag_rate_deg_s > tau1:
             self.set_mode(DETUMBLE, "rate %.1f deg/s > 2 tau_1 during MAG_CAL" % raw)
             return
         last = self._magcal_last_ns
