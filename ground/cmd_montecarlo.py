@@ -371,6 +371,9 @@ def run(args):
     from tqdm import tqdm
 
     git_state = _git_state()
+    partial = os.path.join(args.out, "runs_partial.jsonl")
+    if os.path.exists(partial):
+        os.remove(partial)
     t0 = time.perf_counter()
     results = []
     ctx = mp.get_context("spawn")
@@ -384,6 +387,8 @@ def run(args):
                     r = {"run": -1, "seed": -1, "ok": False, "error": "worker died: %s %s" % (type(e).__name__, e),
                          "wall_s": 0.0}
                 results.append(r)
+                with open(partial, "a") as f:       # survives an interrupted Monte Carlo
+                    f.write(json.dumps(_jsonable({k: v for k, v in r.items() if k != "traceback"})) + "\n")
                 bar.set_postfix(failed=sum(1 for x in results if not x["ok"]))
                 bar.update(1)
     results.sort(key=lambda r: r["run"])
