@@ -91,6 +91,10 @@ def diode_parameters(rec, truth, path, diode=0, title=""):
     ini = {"C": np.asarray(rec["diode_C0"]), "alpha": np.asarray(rec["diode_alpha0"]) * R2D,
            "eps": np.asarray(rec["diode_eps0"]) * R2D}
     sig = np.asarray(rec["sigma"], float) if "sigma" in rec else None
+    # show the calibration phase and a margin after it (the estimates are frozen afterwards)
+    idx = np.nonzero(M._modes(rec) == "DIODE_CAL")[0]
+    t_end = tm[idx[-1]]
+    m = m & (tm <= t_end + max(5.0, 0.25 * t_end))
     offs = {"C": 6, "alpha": 12, "eps": 18}
     unit = {"C": "", "alpha": " (deg)", "eps": " (deg)"}
     name = {"C": "scale factor C", "alpha": "azimuth alpha", "eps": "elevation eps"}
