@@ -201,6 +201,17 @@ def test_field_rate_measures_rotation():
     assert adcs.mag_rate_deg_s == pytest.approx(math.degrees(0.01) * 30 / math.hypot(30, 10), rel=1e-3)
 
 
+def test_pointing_rate_envelope_falls_back_then_disables():
+    b = ScriptedBoard(rate_deg_s=10.0)
+    adcs = make(b, start_mode="POINTING", pointing_max_rate_deg_s=3.0, pointing_max_aborts=2)
+    adcs.run(max_cycles=1)
+    assert adcs.mode == A.FINE_DETUMBLE and adcs.pointing_aborts == 1 and not adcs.pointing_failed
+    adcs.set_mode(A.POINTING, "test")
+    adcs.run(max_cycles=1)
+    assert adcs.mode == A.FINE_DETUMBLE and adcs.pointing_failed
+    assert sum("POINTING rate" in e[2] for e in adcs.events) == 2
+
+
 def test_config_errors_become_events_and_beacon_decodes():
     b = ScriptedBoard()
     c = config.Config({"cycle_ms": "fast", "status_every": 0, "beacon_every": 1, "cal_path": ""})

@@ -209,6 +209,7 @@ class ADCS:
         self.pointer = None
         self.pointing_err_deg = 0.0
         self.pointing_failed = False
+        self.pointing_aborts = 0
         self._sun_B = np.zeros(3)
         self._nadir_N = np.zeros(3)
         self._nadir_B = np.zeros(3)
@@ -636,6 +637,15 @@ class ADCS:
                               % (self.sigma_att_deg, self.sigma_bias_deg_s))
         elif mode == POINTING:
             self._estimate(dt_s, False)
+            if self.ok_gyro and self.rate_deg_s > float(cfg.pointing_max_rate_deg_s):
+                # safety envelope: magnetic pointing can pump energy in; damp first
+                self.pointing_aborts += 1
+                if self.pointing_aborts >= int(cfg.pointing_max_aborts):
+                    self.pointing_failed = True
+                self.event(_EV_TIMEOUT, "POINTING rate %.2f deg/s above %.2f (abort %d)"
+                           % (self.rate_deg_s, float(cfg.pointing_max_rate_deg_s), self.pointing_aborts))
+                self.set_mode(FINE_DETUMBLE, "rate too high for POINTING")
+                return
             if self.pointer is not None and self.est_ready:
                 if self.sigma_att_deg <= float(cfg.pointing_max_sigma_deg):
                     self._point()

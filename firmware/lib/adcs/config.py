@@ -65,6 +65,8 @@ SPEC = {
     "pointing_target": ("sun", str, None, None, "pointing target: 'sun' (point pointing_axis at the Sun)"),
     "pointing_axis": ([0.0, 0.0, 1.0], list, -1.0, 1.0, "body axis to point (unit vector, body frame)"),
     "pointing_max_sigma_deg": (5.0, float, 0.01, 180.0, "above this attitude sigma POINTING only damps the rate (B-cross), e.g. in eclipse"),
+    "pointing_max_rate_deg_s": (3.0, float, 0.01, 360.0, "POINTING falls back to FINE_DETUMBLE above this |w - b^|"),
+    "pointing_max_aborts": (3, int, 1, 1000, "after this many rate fall-backs POINTING is disabled (MEKF hold)"),
     "pointing_wn_rad_s": (0.05, float, 1e-5, 1.0, "pointing PD natural frequency (rad/s); 0.004 gives dipoles below the DRV8830 dead band"),
     # --- models -------------------------------------------------------------
     "igrf_degree": (10, int, 1, 13, "IGRF degree evaluated on board"),
