@@ -165,3 +165,31 @@ def test_bad_record_named():
     rec["sun_meas"] = rec["sun_meas"][:, :5]
     with pytest.raises(M.RecordError, match="sun_meas"):
         M.honest_metrics(rec)
+
+
+def test_plots_from_synthetic_record(tmp_path):
+    """Every figure (incl. Figs. 5.7-5.9 of the simultaneous filter) renders from a record."""
+    from ground import plots
+
+    rec = synthetic(n_mag=50, n_dc=60, n_mekf=40)
+    n = len(rec["t_s"])
+    rng = np.random.default_rng(1)
+    rec["C_est"] = 1.0 + 0.01 * rng.standard_normal((n, 6))
+    rec["alpha_est"] = M.NOMINAL_ALPHA + 0.01 * rng.standard_normal((n, 6))
+    rec["eps_est"] = M.NOMINAL_EPS + 0.01 * rng.standard_normal((n, 6))
+    rec["sigma"] = np.full((n, 33), 0.01)
+    rec["bias_est_rad_s"] = 1e-3 * rng.standard_normal((n, 3))
+    rec["bias_true_rad_s"] = np.zeros((n, 3))
+    rec["mag_s_est"] = 1.0 + 0.05 * rng.standard_normal((n, 3))
+    rec["mag_zeta_est"] = 0.01 * rng.standard_normal((n, 3))
+    rec["mag_bias_est_uT"] = rng.standard_normal((n, 3))
+    truth = {"diode_C": np.ones(6), "diode_alpha": M.NOMINAL_ALPHA, "diode_eps": M.NOMINAL_EPS,
+             "mag_params": np.array([1.1, 0.9, 1.0, 0.01, 0.02, -0.01]), "mag_bias_uT": np.array([1.0, 0, -1])}
+    paths = plots.all_plots(rec, truth, str(tmp_path), "(synthetic)")
+    assert [p.rsplit("/", 1)[1] for p in paths] == ["fig5_3_field_error_hist.png", "fig5_4_diode_params.png",
+                                                    "fig5_5_attitude_bias.png", "fig5_7-9_mag_params.png"]
+    for p in paths:
+        with open(p, "rb") as f:
+            assert f.read(4) == b"\x89PNG"
+    del rec["mag_s_est"]                      # not the simultaneous filter: no Figs. 5.7-5.9
+    assert len(plots.all_plots(rec, truth, str(tmp_path / "b"))) == 3
