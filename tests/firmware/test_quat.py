@@ -272,3 +272,39 @@ def test_bad_input_raises():
         quat.inv_cayley(u([0.0, 1.0, 0.0, 0.0]))
     with pytest.raises(ValueError, match="non-finite"):
         quat.integrate(u([1.0, 0.0, 0.0, 0.0]), u([float("inf"), 0.0, 0.0]), 0.1)
+
+
+def test_non_finite_or_zero_quaternions_raise():
+    """Nothing fails silently: a NaN/inf quaternion raises everywhere; a zero quaternion raises
+    where a rotation is needed (Q, rotate, log, the error metrics) but is valid algebra (L, R, G,
+    qmul, conj: e.g. a pure quaternion [0, omega] with omega = 0)."""
+    nan, inf = float("nan"), float("inf")
+    one = u([1.0, 0.0, 0.0, 0.0])
+    v = u([1.0, 2.0, 3.0])
+    for bad in (u([nan, 0.0, 0.0, 0.0]), u([1.0, 0.0, inf, 0.0])):
+        for f in (quat.L, quat.R, quat.G, quat.Q, quat.conj, quat.log_rv):
+            with pytest.raises(ValueError, match="non-finite"):
+                f(bad)
+        with pytest.raises(ValueError, match="non-finite"):
+            quat.qmul(one, bad)
+        with pytest.raises(ValueError, match="non-finite"):
+            quat.qmul(bad, one)
+        for f in (quat.rotate, quat.rotate_inv):
+            with pytest.raises(ValueError, match="non-finite"):
+                f(bad, v)
+        for f in (quat.error_deg, quat.cayley_norm_deg, quat.error_cayley):
+            with pytest.raises(ValueError, match="q_true"):
+                f(one, bad)
+            with pytest.raises(ValueError, match="q_est"):
+                f(bad, one)
+    zero = np.zeros(4)
+    for f in (quat.Q, quat.log_rv):
+        with pytest.raises(ValueError, match="zero"):
+            f(zero)
+    with pytest.raises(ValueError, match="zero"):
+        quat.rotate(zero, v)
+    with pytest.raises(ValueError, match="zero"):
+        quat.error_deg(zero, one)
+    assert f64(quat.qmul(one, zero)).tolist() == [0.0] * 4          # zero is fine in the algebra
+    assert onp.abs(f64(quat.L(zero))).max() == 0.0
+    assert onp.abs(f64(quat.G(zero))).max() == 0.0

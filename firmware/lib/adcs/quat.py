@@ -46,6 +46,20 @@ def _check_len(a, n, name):
         raise ValueError("%s must have %d elements, got %d" % (name, n, len(a)))
 
 
+def _check_q(s, x, y, z, fn):
+    """ValueError unless [s, x, y, z] can be a rotation: not zero, no NaN/inf (cheap scalar test)."""
+    n2 = s * s + x * x + y * y + z * z
+    if not (n2 > 0.0) or n2 == _INF:      # also catches NaN
+        raise ValueError("%s: quaternion is zero or non-finite" % fn)
+
+
+def _check_finite4(s, x, y, z, fn):
+    """ValueError if the quaternion [s, x, y, z] holds a NaN/inf (zero is a valid quaternion here)."""
+    n2 = s * s + x * x + y * y + z * z
+    if n2 != n2 or n2 == _INF:
+        raise ValueError("%s: quaternion is non-finite" % fn)
+
+
 def _vec(out, n):
     if out is None:
         return np.zeros(n)
@@ -81,6 +95,7 @@ def L(q, out=None):
     x = q[1]
     y = q[2]
     z = q[3]
+    _check_finite4(s, x, y, z, "L")
     out[0, 0] = s
     out[0, 1] = -x
     out[0, 2] = -y
@@ -109,6 +124,7 @@ def R(q, out=None):
     x = q[1]
     y = q[2]
     z = q[3]
+    _check_finite4(s, x, y, z, "R")
     out[0, 0] = s
     out[0, 1] = -x
     out[0, 2] = -y
@@ -141,6 +157,7 @@ def Q(q, out=None):
     x = q[1]
     y = q[2]
     z = q[3]
+    _check_q(s, x, y, z, "Q")
     ss = s * s
     xx = x * x
     yy = y * y
@@ -177,6 +194,7 @@ def G(q, out=None):
     x = q[1]
     y = q[2]
     z = q[3]
+    _check_finite4(s, x, y, z, "G")
     out[0, 0] = -x
     out[0, 1] = -y
     out[0, 2] = -z
@@ -205,6 +223,8 @@ def qmul(p, q, out=None):
     f = q[1]
     g = q[2]
     h = q[3]
+    _check_finite4(a, b, c, d, "qmul (p)")
+    _check_finite4(e, f, g, h, "qmul (q)")
     out[0] = a * e - b * f - c * g - d * h
     out[1] = b * e + a * f - d * g + c * h
     out[2] = c * e + d * f + a * g - b * h
@@ -215,6 +235,7 @@ def qmul(p, q, out=None):
 def conj(q, out=None):
     """Conjugate ``[q_s, -q_v]`` (the inverse of a unit quaternion)."""
     _check_len(q, 4, "q")
+    _check_finite4(q[0], q[1], q[2], q[3], "conj")
     out = _vec(out, 4)
     out[0] = q[0]
     out[1] = -q[1]
@@ -250,6 +271,7 @@ def rotate(q, v, out=None):
     x = q[1]
     y = q[2]
     z = q[3]
+    _check_q(s, x, y, z, "rotate")
     a = v[0]
     b = v[1]
     c = v[2]
@@ -278,6 +300,7 @@ def rotate_inv(q, v, out=None):
     x = q[1]
     y = q[2]
     z = q[3]
+    _check_q(s, x, y, z, "rotate_inv")
     a = v[0]
     b = v[1]
     c = v[2]
@@ -362,6 +385,7 @@ def log_rv(q, out=None):
     vn = math.sqrt(x * x + y * y + z * z)
     if vn != vn or s != s:
         raise ValueError("log_rv: quaternion is non-finite")
+    _check_q(s, x, y, z, "log_rv")
     if vn < _SMALL_ANGLE_RAD * s:
         r = vn / s                     # 2 atan(r)/vn = (2/s)(1 - r^2/3 + O(r^4))
         k = (2.0 / s) * (1.0 - r * r / 3.0)
@@ -421,6 +445,8 @@ def _error_parts(q_est, q_true):
     f = q_true[1]
     g = q_true[2]
     h = q_true[3]
+    _check_q(a, b, c, d, "attitude error (q_est)")
+    _check_q(e, f, g, h, "attitude error (q_true)")
     s = a * e - b * f - c * g - d * h
     x = b * e + a * f - d * g + c * h
     y = c * e + d * f + a * g - b * h
