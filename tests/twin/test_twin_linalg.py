@@ -185,6 +185,20 @@ def test_eig_symmetric_unsorted_values_then_vectors():
     assert numpy.abs(V.T @ V - numpy.eye(5)).max() < 1e-3
 
 
+def test_eig_iteration_cap_counts_like_ulabs_do_while(monkeypatch):
+    """ulab's Jacobi loop is do { iterations--; ...; if converged break; rotate } while (iterations > 0)
+    and raises when 0 are left. A 2x2 needs one rotation, then one more pass to see convergence:
+    2 passes. With a cap of 2 it raises although converged; with 3 it succeeds."""
+    from ulab import _linalg
+    A = U([[2.0, 1.0], [1.0, 3.0]])
+    monkeypatch.setattr(_linalg, "JACOBI_MAX", 0.5)          # cap = 0.5 * 2 * 2 = 2 passes
+    with pytest.raises(ValueError, match="iterations did not converge"):
+        np.linalg.eig(A)
+    monkeypatch.setattr(_linalg, "JACOBI_MAX", 0.75)         # cap = 3 passes
+    vals, _ = np.linalg.eig(A)
+    assert numpy.allclose(numpy.sort(N(vals)), numpy.linalg.eigvalsh([[2.0, 1.0], [1.0, 3.0]]), atol=1e-6)
+
+
 def test_eig_rejects_asymmetric():
     with pytest.raises(ValueError, match="input matrix is asymmetric"):
         np.linalg.eig(U([[1.0, 2.0], [0.0, 1.0]]))

@@ -232,6 +232,10 @@ def eig(A):
                 off = _np.where(off > EPS, off, _f32(0.0))
                 k = int(_np.argmax(off))
                 if off[k] == 0:
+                    # ulab's do-while has already counted this pass: converging on the last allowed
+                    # iteration still returns 0 iterations left, i.e. "did not converge"
+                    if iters <= 0:
+                        raise ValueError("iterations did not converge")
                     break
                 P, Q = int(iu[0][k]), int(iu[1][k])
                 w = (M_[Q, Q] - M_[P, P]) / (_f32(2.0) * M_[P, Q])
