@@ -308,3 +308,32 @@ def test_non_finite_or_zero_quaternions_raise():
     assert f64(quat.qmul(one, zero)).tolist() == [0.0] * 4          # zero is fine in the algebra
     assert onp.abs(f64(quat.L(zero))).max() == 0.0
     assert onp.abs(f64(quat.G(zero))).max() == 0.0
+
+
+@SETTINGS
+@given(quats)
+def test_to_axis_angle_matches_scipy_and_inverts_from_axis_angle(q):
+    axis, angle = quat.to_axis_angle(u(q))
+    rv = scipy_rot(q).as_rotvec()                     # shortest rotation vector, |rv| <= pi
+    half_turn = onp.linalg.norm(rv) > math.pi - 1e-4  # at 180 deg, +axis and -axis are the same rotation
+    assert 0.0 <= angle <= math.pi + 1e-6
+    assert abs(angle - onp.linalg.norm(rv)) < 5 * TOL
+    if onp.linalg.norm(rv) > 1e-3:
+        ok = onp.allclose(f64(axis) * angle, rv, atol=5 * TOL)
+        assert ok or (half_turn and onp.allclose(-f64(axis) * angle, rv, atol=5 * TOL))
+    back = f64(quat.from_axis_angle(axis, angle))
+    assert min(onp.max(abs(back - q)), onp.max(abs(back + q))) < 4 * TOL
+    axis2, angle2 = quat.to_axis_angle(u(-q))         # double cover
+    assert abs(angle2 - angle) < 1e-6
+    assert onp.allclose(f64(axis2), f64(axis), atol=1e-6) or (half_turn and onp.allclose(
+        f64(axis2), -f64(axis), atol=1e-6))
+
+
+def test_to_axis_angle_identity_and_bad_input():
+    out = np.zeros(3)
+    axis, angle = quat.to_axis_angle(u([1.0, 0.0, 0.0, 0.0]), out)
+    assert axis is out and angle == 0.0 and f64(axis).tolist() == [1.0, 0.0, 0.0]
+    with pytest.raises(ValueError, match="zero or non-finite"):
+        quat.to_axis_angle(np.zeros(4))
+    with pytest.raises(ValueError, match="q must have 4"):
+        quat.to_axis_angle(np.zeros(3))

@@ -342,6 +342,37 @@ def from_axis_angle(axis, angle_rad, out=None):
     return out
 
 
+def to_axis_angle(q, axis_out=None):
+    """Inverse of :func:`from_axis_angle`: ``(axis, angle_rad)`` of the shortest rotation ``q``.
+
+    ``axis`` is a unit 3-vector (written into ``axis_out`` if given), ``0 <= angle_rad <= pi``;
+    for the identity (angle 0) the axis is ``[1, 0, 0]``. ``q`` and ``-q`` give the same result.
+    """
+    _check_len(q, 4, "q")
+    axis_out = _vec(axis_out, 3)
+    s = q[0]
+    x = q[1]
+    y = q[2]
+    z = q[3]
+    _check_q(s, x, y, z, "to_axis_angle")
+    if s < 0.0:                        # double cover: the short way round
+        s = -s
+        x = -x
+        y = -y
+        z = -z
+    vn = math.sqrt(x * x + y * y + z * z)
+    if not (vn > 0.0):
+        axis_out[0] = 1.0
+        axis_out[1] = 0.0
+        axis_out[2] = 0.0
+        return axis_out, 0.0
+    k = 1.0 / vn
+    axis_out[0] = k * x
+    axis_out[1] = k * y
+    axis_out[2] = k * z
+    return axis_out, 2.0 * math.atan2(vn, s)
+
+
 def _exp_into(px, py, pz, out):
     # exp of a full-angle rotation vector: [cos(t/2), sin(t/2)/t * phi]
     t2 = px * px + py * py + pz * pz
