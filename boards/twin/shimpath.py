@@ -253,18 +253,40 @@ def _under(path, roots):
     return False
 
 
+def _host_dirs():
+    """Where CPython itself and installed packages live (never flight code, even when a root such
+    as the repo folder contains the virtual environment)."""
+    import site
+    import sysconfig
+    dirs = {sys.prefix, sys.base_prefix, sys.exec_prefix}
+    for key in ("stdlib", "platstdlib", "purelib", "platlib"):
+        p = sysconfig.get_paths().get(key)
+        if p:
+            dirs.add(p)
+    try:
+        dirs.update(site.getsitepackages())
+    except AttributeError:
+        pass
+    return [os.path.abspath(d) for d in dirs if d]
+
+
 @contextlib.contextmanager
 def device_imports(roots):
     """Within the block, code whose file lies under one of ``roots`` (the script's folder,
     firmware/lib, the drive) may import only what the board has: a CircuitPython module
     (:data:`CIRCUITPY_MODULES`) or a module that itself lives under ``roots`` or the shim.
     Anything else raises ``ImportError`` naming the module, as on the device.  Imports made
-    by the shim and by the standard library are not affected (the shim is backed by numpy)."""
+    by the shim, the twin and the host Python (stdlib, site-packages) are never affected, even
+    when a root contains them (a script in the repo folder: the venv lives there too)."""
     import importlib.util
     roots = [os.path.abspath(r) for r in roots]
-    allowed_files = roots + [SHIM]
+    host = _host_dirs() + [os.path.join(REPO, "boards", "twin")]      # the shim and the twin itself
+    allowed = roots + [SHIM]
     real_import = _builtins.__import__
     verdict = {}
+
+    def _flight_file(f):
+        return _under(f, roots) and not _under(f, host)
 
     def _ok(top):
         if top in CIRCUITPY_MODULES:
@@ -277,14 +299,15 @@ def device_imports(roots):
                 spec = None
             if spec is not None:
                 locs = list(spec.submodule_search_locations or []) + ([spec.origin] if spec.origin else [])
-                ok = any(_under(loc, allowed_files) for loc in locs if loc and os.path.exists(loc))
+                ok = any(_under(loc, SHIM) or (_under(loc, allowed) and not _under(loc, host))
+                         for loc in locs if loc and os.path.exists(loc))
             verdict[top] = ok
         return verdict[top]
 
     def _import(name, globals=None, locals=None, fromlist=(), level=0):
         if level == 0 and globals is not None:
             f = globals.get("__file__")
-            if f and _under(f, roots) and not _ok(name.split(".")[0]):
+            if f and _flight_file(f) and not _ok(name.split(".")[0]):
                 raise ImportError("no module named '%s' on the board (CircuitPython 9.2/10, pycubed_v05 has "
                                   "no such module; the twin refuses it)" % name)
         return real_import(name, globals, locals, fromlist, level)

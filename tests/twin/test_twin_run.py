@@ -198,3 +198,29 @@ def test_twin_run_refuses_modules_the_board_lacks(tmp_path):
     assert p.stdout.split() == ["fallback", "7", "3.0"]
     p = twin_run(tmp_path, "import numpy\nprint(numpy.float64(1.5))\n", "--desktop-imports")
     assert p.returncode == 0 and p.stdout.strip() == "1.5", p.stderr
+
+
+GUARD_PROBE = r"""
+import os, sys
+from boards.twin import shimpath
+shimpath.activate()
+REPO = shimpath.REPO
+g = {"__file__": os.path.join(REPO, "flight_script.py"), "__name__": "flight_script"}
+with shimpath.device_imports([REPO]):        # a root that contains the shim and the venv
+    exec("from ulab import numpy as np\nimport adcs.quat\nprint(np.sum(np.ones(4)))", g)
+    try:
+        exec("import numpy", g)
+    except ImportError as e:
+        print("refused", "numpy" in str(e))
+import numpy
+print("after", numpy.__name__)
+"""
+
+
+def test_import_guard_with_the_repo_as_root_leaves_shim_and_venv_alone():
+    """A script in the repo folder: the shim (backed by numpy) and site-packages live under that
+    root too, but only flight code is restricted."""
+    p = subprocess.run([sys.executable, "-c", GUARD_PROBE], cwd=REPO, capture_output=True, text=True,
+                       timeout=60, env=dict(os.environ, PYTHONPATH=REPO))
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["4.0", "refused", "True", "after", "numpy"]
