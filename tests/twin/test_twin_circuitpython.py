@@ -244,3 +244,21 @@ def test_circuitpy_drive_maps_device_paths_only(tmp_path):
     assert (root / "sd" / "log.txt").read_text() == "x"
     assert not os.path.exists("/adcs_config.bak") and not os.path.exists("/sd/log.txt")
     assert open is __builtins__["open"] if isinstance(__builtins__, dict) else open is __builtins__.open
+
+
+def test_shim_names_shadow_nothing_installed():
+    """The shim is at the front of sys.path for flight code (and stays there for the rest of a test
+    session): none of its top-level names may hide a real module of the host Python or the venv."""
+    import importlib.machinery
+    import os
+    import sys
+    names = sorted({n[:-3] if n.endswith(".py") else n for n in os.listdir(shimpath.SHIM)
+                    if not n.startswith(("_", ".")) and (n.endswith(".py") or
+                                                        os.path.isdir(os.path.join(shimpath.SHIM, n)))})
+    assert {"ulab", "board", "busio", "microcontroller", "supervisor"} <= set(names)
+    others = [p for p in sys.path if os.path.abspath(p or ".") != shimpath.SHIM]
+    hidden = {n: importlib.machinery.PathFinder.find_spec(n, others).origin for n in names
+              if importlib.machinery.PathFinder.find_spec(n, others) is not None}
+    assert not hidden, hidden
+    for n in names:
+        assert n not in sys.builtin_module_names, n
