@@ -65,6 +65,8 @@ def add_arguments(p):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="extra flight-config override (repeatable), e.g. --set diodecal_max_s=3600")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
+    p.add_argument("--summarize", action="store_true",
+                   help="fly nothing: rebuild the tables from OUT/runs_partial.jsonl (an interrupted Monte Carlo)")
 
 
 # ------------------------------------------------------------------------------ one run
@@ -355,6 +357,8 @@ def run(args):
     except ValueError as e:
         print("montecarlo: %s" % e, file=sys.stderr)
         return 2
+    if getattr(args, "summarize", False):
+        return _summarize_partial(args)
     workers = args.workers or os.cpu_count() or 1
     workers = max(1, min(workers, args.runs))
     os.makedirs(args.out, exist_ok=True)
@@ -392,15 +396,35 @@ def run(args):
                 bar.set_postfix(failed=sum(1 for x in results if not x["ok"]))
                 bar.update(1)
     results.sort(key=lambda r: r["run"])
+    return _write_outputs(args, results, {"workers": workers, "extra_config": extra,
+                                          "wall_total_s": time.perf_counter() - t0, "git": git_state}, plot_dir)
+
+
+def _summarize_partial(args):
+    path = os.path.join(args.out, "runs_partial.jsonl")
+    if not os.path.exists(path):
+        print("montecarlo: %s does not exist (nothing to summarize)" % path, file=sys.stderr)
+        return 2
+    with open(path) as f:
+        results = [json.loads(line) for line in f if line.strip()]
+    if not results:
+        print("montecarlo: %s holds no runs" % path, file=sys.stderr)
+        return 2
+    results.sort(key=lambda r: r["run"])
+    print("summarizing %d finished runs from %s (--runs says %d)" % (len(results), path, args.runs))
+    return _write_outputs(args, results, {"partial": True, "runs_requested": args.runs, "git": _git_state()}, None)
+
+
+def _write_outputs(args, results, extra_meta, plot_dir):
     tab, lines = tables(results, args)
     text = "\n".join(lines)
     print(text)
     meta = {"command": "adcs " + " ".join(sys.argv[1:]) if sys.argv and "adcs" in sys.argv[0] else None,
-            "runs": args.runs, "orbits": args.orbits, "profile": args.profile, "filter": args.filter,
+            "runs": len(results), "orbits": args.orbits, "profile": args.profile, "filter": args.filter,
             "seed": args.seed, "scenario": args.scenario, "epoch": args.epoch, "duration_s": args.duration_s,
-            "cycle_ms": args.cycle_ms, "workers": workers, "extra_config": extra,
-            "wall_total_s": time.perf_counter() - t0, "git": git_state, "n_ok": sum(1 for r in results if r["ok"]),
+            "cycle_ms": args.cycle_ms, "n_ok": sum(1 for r in results if r["ok"]),
             "n_failed": sum(1 for r in results if not r["ok"])}
+    meta.update(extra_meta)
     with open(os.path.join(args.out, "table.json"), "w") as f:
         json.dump(_jsonable({"meta": meta, "table": tab}), f, indent=2)
     with open(os.path.join(args.out, "table.txt"), "w") as f:

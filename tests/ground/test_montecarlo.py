@@ -83,3 +83,16 @@ def test_bad_arguments():
     with pytest.raises(SystemExit):
         cli.main(["montecarlo", "--runs", "1", "--out", "x", "--filter", "bogus"])
     assert cli.main(["montecarlo", "--runs", "0", "--out", "/tmp/unused_mc"]) == 2
+
+
+def test_summarize_partial_reproduces_table(tiny_run, tmp_path):
+    """--summarize rebuilds the same table from runs_partial.jsonl (an interrupted Monte Carlo)."""
+    import shutil
+
+    _, out = tiny_run
+    shutil.copy(os.path.join(out, "runs_partial.jsonl"), tmp_path)
+    assert cli.main(["montecarlo", "--out", str(tmp_path), "--summarize", "--seed", "7"] + TINY[:2]) == 0
+    a = json.load(open(os.path.join(out, "table.json")))["table"]
+    b = json.load(open(os.path.join(tmp_path, "table.json")))["table"]
+    assert a["thesis"] == b["thesis"] and a["honest"] == b["honest"]
+    assert cli.main(["montecarlo", "--out", str(tmp_path / "empty"), "--summarize"]) == 2
