@@ -323,3 +323,40 @@ def test_twin_runs_at_the_thesis_5hz_rate():
     # measurement instants: tick + settle, on the 0.1-s integrator grid (50 ms rounds up to 100 ms)
     np.testing.assert_allclose(np.diff(a["t_s"]), 0.2, atol=1e-9)
     assert r["adcs"].board.n_reads["mag"] == 200
+
+
+def test_mekf_noise_figures_from_the_flight_config():
+    # V_mag's reference-field term against an independent numpy Monte Carlo: a dipole
+    # field at 420 km, |latitude| < 52 deg, 20 km per-axis position error, per-axis RMS
+    # field change as a fraction of |B|
+    rng = np.random.default_rng(3)
+    m = np.array([0.0, 0.0, -1.0])
+
+    def dipole(r):
+        rn = np.linalg.norm(r, axis=-1, keepdims=True)
+        rh = r / rn
+        return (3.0 * np.sum(m * rh, -1, keepdims=True) * rh - m) / rn ** 3
+
+    uv = rng.standard_normal((20000, 3))
+    uv /= np.linalg.norm(uv, axis=1, keepdims=True)
+    uv = uv[np.abs(uv[:, 2]) < math.sin(math.radians(52.0))]
+    r = (6378.137 + 420.0) * uv
+    b0 = dipole(r)
+    db = dipole(r + 20.0 * rng.standard_normal(r.shape)) - b0
+    frac_ref = math.sqrt(np.mean(np.sum(db ** 2, 1) / np.sum(b0 ** 2, 1)) / 3.0)
+    a = make(ScriptedBoard(), orbit_alt_km=420.0, mekf_pos_sigma_km=20.0, mekf_mag_ref_frac=0.0,
+             mekf_gyro_noise_rad_s=2.73e-4, mekf_gyro_walk_rad_s_rts=1.45e-5, mekf_att_noise_rad_rts=2e-5,
+             mekf_mag_noise_uT=0.3, mekf_diode_noise=0.01, mekf_diode_resid=0.02,
+             mekf_diode_cal_consider=True)
+    mc = a.mekf_config("diode-cal")
+    assert abs(mc["sigma_mag_frac"] - frac_ref) < 0.1 * frac_ref
+    assert mc["gyro_noise_rad_s"] == 2.73e-4 and mc["q_bias_rad_s_rts"] == 1.45e-5
+    assert mc["q_att_rad_rts"] == 2e-5 and mc["sigma_mag_uT"] == 0.3 and mc["consider_diode_cal"] is True
+    assert abs(mc["sigma_diode"] - math.hypot(0.01, 0.02)) < 1e-12
+    a2 = make(ScriptedBoard(), mekf_pos_sigma_km=20.0, mekf_mag_ref_frac=0.004)
+    assert abs(a2.mekf_config("mekf")["sigma_mag_frac"] - math.hypot(frac_ref, 0.004)) < 0.1 * frac_ref
+    from adcs import mekf
+    f = mekf.MEKF(mc)                     # every key is an MEKF key with a valid value
+    assert f.n == 24 and f.cfg["sigma_mag_frac"] == mc["sigma_mag_frac"]
+    bad = config.Config({"mekf_gyro_noise_rad_s": -1.0})
+    assert any("mekf_gyro_noise_rad_s" in e for e in bad.errors)

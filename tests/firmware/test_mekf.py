@@ -638,3 +638,77 @@ def test_overconfident_noise_model_inflates_instead_of_rejecting():
     infl, rej, err = res[9.0]
     assert infl > 5 and rej <= 2 and err < 3.0
     assert res[1.0][0] == 0 and res[1.0][1] >= infl      # the plain gate rejects them all
+
+
+def test_held_gyro_sample_noise_and_field_reference_error_enter_W_and_V():
+    # W_att = q_att^2 dt + (sigma_g dt)^2 (one gyro sample held over the step) and
+    # V_mag = sigma_mag^2 + (frac |B_N|)^2 per axis, against a float64 textbook EKF
+    cfg = {"mode": "mekf", "q_att_rad_rts": 1e-4, "gyro_noise_rad_s": 3e-4,
+           "q_bias_rad_s_rts": 2e-5, "sigma_mag_uT": 0.3, "sigma_mag_frac": 0.01}
+    f = mekf.MEKF(cfg)
+    f.set_attitude(u(R2q(Rotation.from_rotvec([0.3, -0.2, 0.5]))))
+    rng = onp.random.default_rng(11)
+    Fr = onp.triu(0.02 * rng.normal(size=(6, 6))) + onp.diag(0.05 + 0.1 * rng.random(6))
+    f.F[:, :] = u(Fr.ravel()).reshape((6, 6))
+    D = f64(f.D)[:6]
+    P = onp.diag(D) @ Fr.T @ Fr @ onp.diag(D)
+    gyro = onp.array([0.01, -0.02, 0.005])
+    dt = 2.0
+    A_ = f64(f.dynamics_jacobian(u(gyro), dt))
+    W = onp.diag([1e-4 ** 2 * dt + (3e-4 * dt) ** 2] * 3 + [2e-5 ** 2 * dt] * 3)
+    P_pred = A_ @ P @ A_.T + W
+    assert f.predict(u(gyro), dt)
+    Fp = f64(f.F)
+    Pf = onp.diag(D) @ Fp.T @ Fp @ onp.diag(D)
+    assert onp.allclose(Pf, P_pred, rtol=1e-4, atol=1e-12)
+    # without the held-sample term the attitude block would be visibly smaller
+    assert Pf[0, 0] > (A_ @ P @ A_.T)[0, 0] + 1e-4 ** 2 * dt + 0.9 * (3e-4 * dt) ** 2
+    BN = onp.array([20.0, -30.0, 25.0])
+    hm, Hm, _, _, _ = f.measurement_model(u(BN), u([1.0, 0.0, 0.0]), 0.0, None)
+    mag = f64(hm) + onp.array([0.5, -0.4, 0.3])
+    Hm64 = f64(Hm)
+    Vm = onp.eye(3) * (0.3 ** 2 + (0.01 * onp.linalg.norm(BN)) ** 2)
+    S = Hm64 @ Pf @ Hm64.T + Vm
+    K = Pf @ Hm64.T @ onp.linalg.inv(S)
+    I_KH = onp.eye(6) - K @ Hm64
+    P1 = I_KH @ Pf @ I_KH.T + K @ Vm @ K.T
+    assert f.update(u(mag), None, u(BN), None, 0.0) == mekf.UPD_OK
+    inn = mag - f64(hm)
+    assert abs(f.last_chi2_mag - inn @ onp.linalg.solve(S, inn)) < 1e-3 * max(1.0, f.last_chi2_mag)
+    F1 = f64(f.F)
+    P1f = onp.diag(D) @ F1.T @ F1 @ onp.diag(D)
+    assert onp.allclose(P1f, P1, rtol=2e-3, atol=1e-12)
+    with pytest.raises(ValueError, match="gyro_noise_rad_s"):
+        mekf.MEKF({"gyro_noise_rad_s": -1e-4})
+    with pytest.raises(ValueError, match="sigma_mag_frac"):
+        mekf.MEKF({"sigma_mag_frac": float("nan")})
+
+
+def test_dropped_diode_calibration_becomes_diode_measurement_noise():
+    # diode-cal -> mekf: each diode row's variance gains sC^2 + salpha^2 + seps^2 of the
+    # calibration states no longer estimated (checked through the diode block's chi2)
+    f = mekf.MEKF({"mode": "diode-cal", "sigma_diode": 0.01, "consider_diode_cal": True})
+    f.set_attitude(u([1.0, 0.0, 0.0, 0.0]))
+    n = f.n
+    sig = onp.full(n, 0.5)
+    sig[6:] = onp.linspace(0.05, 0.3, n - 6)             # normalised calibration sigmas
+    f.F[:, :] = u(onp.diag(sig).ravel()).reshape((n, n))
+    D = f64(f.D)[:n]
+    s_phys = sig * D
+    f.set_mode("mekf", reset="none")
+    want = s_phys[6:12] ** 2 + s_phys[12:18] ** 2 + s_phys[18:24] ** 2
+    assert onp.allclose(f64(f.diode_var_cal), want, rtol=1e-5)
+    s = onp.array([0.6, 0.5, 0.62])
+    s /= onp.linalg.norm(s)
+    _, _, hs, Hs, rows = f.measurement_model(u([20.0, -30.0, 25.0]), u(s), 1.0, None)
+    cur = onp.zeros(6)
+    inn = 0.02 * onp.arange(1, len(rows) + 1)
+    cur[rows] = f64(hs) + inn
+    Fm = f64(f.F)
+    P = onp.diag(f64(f.D)[:6]) @ Fm.T @ Fm @ onp.diag(f64(f.D)[:6])
+    H = f64(Hs)
+    S = H @ P @ H.T + onp.diag(0.01 ** 2 + want[rows])
+    assert f.update(None, u(cur), u([20.0, -30.0, 25.0]), u(s), 1.0) == mekf.UPD_OK
+    assert abs(f.last_chi2_sun - inn @ onp.linalg.solve(S, inn)) < 1e-3 * max(1.0, f.last_chi2_sun)
+    f.set_mode("diode-cal", reset="none")                # estimated again: no extra noise
+    assert float(onp.max(f64(f.diode_var_cal))) == 0.0

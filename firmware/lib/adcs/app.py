@@ -719,14 +719,38 @@ class ADCS:
             return
         self.est_ready = False
         gc.collect()
-        s0 = float(self.cfg.mekf_sigma0_att_deg) * D2R
-        est = self._try(lambda: mm.MEKF({"mode": kind, "sigma0_att_rad": s0}), "mekf init")
+        mc = self.mekf_config(kind)
+        est = self._try(lambda: mm.MEKF(mc), "mekf init")
         if est is None:
             self.est_kind = None
             return
         self.est = est
         self.est_kind = kind
         self._est_load_calibration()
+
+    def mekf_config(self, kind):
+        """MEKF config dict (adcs.mekf keys) of estimator ``kind`` from the flight
+        config's sensor noise figures: W from the gyro (one sample held per cycle:
+        sigma dt per step, plus the model-error density) and the bias random walk;
+        V_mag = magnetometer noise (+) reference-field error, per axis, as a
+        fraction of |B|: a position error sigma_r moves a dipole field by
+        ~2.3 |B| sigma_r / r per axis (|grad B| ~ 3 |B| / r, averaged over
+        direction and latitude), (+) the configured residual; V_diode = noise
+        (+) albedo residual.  ((+) = root sum of squares.)"""
+        cfg = self.cfg
+        r_km = 6378.137 + float(cfg.orbit_alt_km)
+        fp = 2.3 * float(cfg.mekf_pos_sigma_km) / r_km
+        fr = float(cfg.mekf_mag_ref_frac)
+        dn = float(cfg.mekf_diode_noise)
+        dr = float(cfg.mekf_diode_resid)
+        return {"mode": kind, "sigma0_att_rad": float(cfg.mekf_sigma0_att_deg) * D2R,
+                "q_att_rad_rts": float(cfg.mekf_att_noise_rad_rts),
+                "gyro_noise_rad_s": float(cfg.mekf_gyro_noise_rad_s),
+                "q_bias_rad_s_rts": float(cfg.mekf_gyro_walk_rad_s_rts),
+                "sigma_mag_uT": float(cfg.mekf_mag_noise_uT),
+                "sigma_mag_frac": math.sqrt(fp * fp + fr * fr),
+                "sigma_diode": math.sqrt(dn * dn + dr * dr),
+                "consider_diode_cal": bool(cfg.mekf_diode_cal_consider)}
 
     def _est_load_calibration(self):
         """Hand the magnetometer calibration and the current diode parameters

@@ -43,6 +43,16 @@ adcs.sqrkf's Householder ``qr_r``, which has no absolute threshold, and its
 update whitens the rows so the only triangular solve is on a factor with
 diagonal >= 1.
 
+NOISE MODEL (derive it from the sensors, see adcs.app ADCS.mekf_config):
+attitude ``sqrt(W) = sqrt(q_att^2 dt + (gyro_noise dt)^2)`` per step (the
+flight reads ONE gyro sample per cycle and holds it over dt, so its white
+noise enters as sigma dt, not as a density); bias ``q_bias sqrt(dt)`` (the
+bias random-walk density); magnetometer rows ``sigma^2 = sigma_mag^2 +
+(sigma_mag_frac |B_N|)^2`` (the IGRF reference at a noisy position fix and
+calibration residuals scale with the field); diode rows ``sigma_diode^2`` plus,
+after a diode-cal -> mekf switch with ``consider_diode_cal``, the dropped
+calibration states' variance ``sC_j^2 + salpha_j^2 + seps_j^2``.
+
 Square-root steps (adcs.sqrkf.SqrtKF): predict ``F- = qr_r([F A^T; sqrt W])``
 (Algorithm 1 line 5) with ``A`` of Eqs. 5.12/5.33 in normalised units and the
 diagonal ``sqrt W = density * sqrt(dt) / D``; update = square-root Joseph form
@@ -121,9 +131,20 @@ DEFAULTS = {
     "q_s_rts": 1e-5 / _RTS02,
     "q_zeta_rad_rts": 0.01 * _DEG / _RTS02,
     "q_bmag_uT_rts": 1e-5 / _RTS02,
+    # gyro white noise per SAMPLE (rad/s, 1-sigma) when one sample is held over the
+    # whole step (the flight reads one gyro sample per cycle): attitude noise
+    # sqrt(W) = sigma * dt per step, added to q_att_rad_rts^2 dt (0 = off)
+    "gyro_noise_rad_s": 0.0,
     # measurement noise (thesis Table 5.3: 0.3 uT, 0.01)
     "sigma_mag_uT": 0.3,
     "sigma_diode": 0.01,
+    # reference-field error per component as a fraction of |B_N| (IGRF at a noisy
+    # position: ~2.3 sigma_r / r for a dipole; calibration residual), added to
+    # sigma_mag_uT in quadrature: sigma^2 = sigma_mag_uT^2 + (sigma_mag_frac |B_N|)^2
+    "sigma_mag_frac": 0.0,
+    # on a switch that drops the diode calibration states (diode-cal -> mekf), add
+    # their remaining variance to the diode rows (see set_mode)
+    "consider_diode_cal": False,
     # eclipse / dark-diode handling
     "lit_min": 0.9,          # skip all diode rows when lit_fraction is below this
     "dark_margin": 0.02,     # drop a diode row when predicted n^T s_B <= this
@@ -233,10 +254,13 @@ class MEKF:
                     raise ValueError("MEKF config: unknown key %r" % (k,))
                 cfg[k] = config[k]
         for k in cfg:
-            if k.startswith("sigma0_") or k.startswith("sigma_"):
+            if k == "sigma_mag_frac":
+                if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
+                    raise ValueError("MEKF config: sigma_mag_frac must be >= 0")
+            elif k.startswith("sigma0_") or k.startswith("sigma_"):
                 if not (_finite(float(cfg[k])) and float(cfg[k]) > 0.0):
                     raise ValueError("MEKF config: %s must be a positive number" % k)
-            elif k.startswith("q_"):
+            elif k.startswith("q_") or k in ("gyro_noise_rad_s", "sigma_mag_frac"):
                 if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
                     raise ValueError("MEKF config: %s must be >= 0" % k)
         self.cfg = cfg
@@ -274,6 +298,7 @@ class MEKF:
                 wd[i] = w
         self.D = D
         self._wd = wd
+        self._wg = float(cfg["gyro_noise_rad_s"]) / float(cfg["sigma0_att_rad"])
         # physical state
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.bias_rad_s = np.zeros(3)
@@ -312,6 +337,9 @@ class MEKF:
         self._h = np.zeros(3 + N)        # predicted
         self._sig = np.zeros(3 + N)      # noise sigma, physical
         self._scale = np.zeros(3 + N)    # row normalisation (|B_N| for mag rows, 1 for diodes)
+        # per-diode signal variance from calibration states no longer estimated
+        # (set when a mode switch drops C, alpha, eps; see set_mode)
+        self.diode_var_cal = np.zeros(N)
         self.mode = None
         self.n = 0
         self.F = None
@@ -331,6 +359,18 @@ class MEKF:
         n = n_states(mode, self.N)
         if reset not in ("attitude", "attitude+bias", "all", "none"):
             raise ValueError("set_mode: reset must be 'attitude', 'attitude+bias', 'all' or 'none'")
+        if self.F is not None and self.n > 6 and n <= 6 and self.cfg["consider_diode_cal"]:
+            # dropping the diode calibration: its remaining uncertainty becomes
+            # measurement noise of the diode rows ("consider" variance; |dh/dC|,
+            # |dh/dalpha|, |dh/deps| <= 1): var_j = sC_j^2 + salpha_j^2 + seps_j^2
+            sg = self.sigma()
+            for j in range(self.N):
+                self.diode_var_cal[j] = (sg[self.i_C + j] * sg[self.i_C + j]
+                                         + sg[self.i_alpha + j] * sg[self.i_alpha + j]
+                                         + sg[self.i_eps + j] * sg[self.i_eps + j])
+            sg = None
+        elif n > 6:
+            self.diode_var_cal[:] = 0.0
         Fn = np.eye(n)
         if self.F is not None:
             k = min(n, self.n)
@@ -613,6 +653,10 @@ class MEKF:
         wd = self._wd
         for i in range(n):
             sw[i] = wd[i] * rdt                  # sqrt(W): density * sqrt(dt)
+        wg = self._wg * dt                       # held gyro sample: sigma * dt per step
+        if wg > 0.0:
+            for i in range(3):
+                sw[i] = math.sqrt(sw[i] * sw[i] + wg * wg)
         # in place: SqrtKF.predict reads F and A first and writes F only at the end
         self._kf.predict(self.F, A, sw, out=self.F)
 
@@ -693,6 +737,8 @@ class MEKF:
         sy = s[1] / sn
         sz = s[2] / sn
         margin = float(self.cfg["dark_margin"])
+        sd2 = float(self.cfg["sigma_diode"])
+        sd2 = sd2 * sd2
         cal = n > 6
         m = r0
         for j in range(N):
@@ -704,6 +750,7 @@ class MEKF:
                 continue
             Cj = self.C[j]
             aj = 0.0 if albedo is None else albedo[j]
+            self._sig[m] = math.sqrt(sd2 + self.diode_var_cal[j])
             H[m, :] = 0.0
             self._y[m] = sun[j]
             self._h[m] = Cj * (lit * cos_j + aj)                   # Eq. 5.15 (clipped)
@@ -844,6 +891,9 @@ class MEKF:
             Bn = self._mag_rows(mag_uT, B_eci_uT)
             if Bn > 1.0:                 # < 1 uT: no usable field
                 sig = float(self.cfg["sigma_mag_uT"])
+                fr = float(self.cfg["sigma_mag_frac"]) * Bn
+                if fr > 0.0:
+                    sig = math.sqrt(sig * sig + fr * fr)
                 for r in range(3):
                     self._scale[r] = Bn
                     self._sig[r] = sig
@@ -852,11 +902,9 @@ class MEKF:
                 self.rejected["nonfinite_input"] += 1
         ms = 0
         if sun_ok:
-            ms = self._sun_rows(sun, s_eci_unit, lit, albedo, mm)
-            sig = float(self.cfg["sigma_diode"])
+            ms = self._sun_rows(sun, s_eci_unit, lit, albedo, mm)   # (sets their _sig)
             for r in range(mm, mm + ms):
                 self._scale[r] = 1.0
-                self._sig[r] = sig
         m = mm + ms
         if m == 0:
             return 0
