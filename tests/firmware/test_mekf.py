@@ -598,7 +598,8 @@ def test_real_memory_errors_from_the_heap_limit_keep_a_valid_filter():
 
 def test_noise_profiles():
     f = mekf.MEKF(mekf.profile("thesis-effective", mode="diode-cal"))
-    assert f.n == 24 and f.cfg["sigma_mag_uT"] == 0.4 and f.cfg["q_bias_rad_s_rts"] == 3.4e-6
+    assert f.n == 24 and f.cfg["gyro_noise_rad_s"] == 5.46e-5 and f.cfg["q_bias_rad_s_rts"] == 3.4e-6
+    assert mekf.MEKF(mekf.profile("thesis-stated-derived")).cfg["gyro_noise_rad_s"] == 2.73e-4
     assert mekf.MEKF(mekf.profile("thesis-stated")).cfg["sigma_diode"] == 0.01
     with pytest.raises(ValueError, match="unknown MEKF noise profile"):
         mekf.profile("thesis")

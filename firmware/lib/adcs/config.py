@@ -58,17 +58,22 @@ SPEC = {
     "fine_max_s": (10800, int, 10, 10000000, "time cap of FINE_DETUMBLE"),
     # --- MEKF (attitude + bias) ---------------------------------------------
     "mekf_sigma0_att_deg": (8.0, float, 0.1, 180.0, "MEKF initial attitude sigma at a TRIAD (re)start (thesis 8 deg)"),
-    # sensor noise figures the filter's W and V are derived from (datasheet / characterisation values;
-    # the defaults are the thesis W of Eq. 5.29 as densities and V of Table 5.3)
-    "mekf_att_noise_rad_rts": (1.1180340e-3, float, 0.0, 1.0, "attitude process-noise density (rad/sqrt(s)) on top of the gyro noise: model error floor (thesis Eq. 5.29: 5e-4 per 0.2 s step)"),
-    "mekf_gyro_noise_rad_s": (0.0, float, 0.0, 1.0, "gyro white noise per sample (rad/s, 1 sigma); one sample held per cycle gives sigma*dt of attitude noise per step"),
-    "mekf_gyro_walk_rad_s_rts": (1.1180340e-4, float, 0.0, 1.0, "gyro-bias random-walk density (rad/s/sqrt(s)) (thesis Eq. 5.29: 5e-5 per 0.2 s step)"),
+    # sensor noise figures the filter's W and V are derived from (adcs.app ADCS.mekf_config): datasheet /
+    # characterisation values.  Defaults: thesis Table 5.3 (gyro 2.73e-4 rad/s, bias walk 1.45e-5, 0.3 uT,
+    # 20 km, diodes 0.01).  The thesis-as-run sensors ("thesis-effective") are mekf_gyro_noise_rad_s=5.46e-5,
+    # mekf_gyro_walk_rad_s_rts=3.4e-6, mekf_mag_noise_uT=0.01.  The previous filter (thesis Eq. 5.29 W,
+    # independent of the sensors) is mekf_att_noise_rad_rts=1.118034e-3, mekf_gyro_noise_rad_s=0,
+    # mekf_gyro_walk_rad_s_rts=1.118034e-4, mekf_pos_sigma_km=0, mekf_mag_ref_frac=0, mekf_diode_resid=0,
+    # mekf_diode_cal_consider=false.
+    "mekf_att_noise_rad_rts": (2.0e-5, float, 0.0, 1.0, "attitude process-noise density (rad/sqrt(s)) on top of the gyro noise: model-error floor (thesis Eq. 5.29 was 5e-4 per 0.2 s step = 1.118e-3)"),
+    "mekf_gyro_noise_rad_s": (2.73e-4, float, 0.0, 1.0, "gyro white noise per sample (rad/s, 1 sigma); one sample held per cycle gives sigma*dt of attitude noise per step"),
+    "mekf_gyro_walk_rad_s_rts": (1.45e-5, float, 0.0, 1.0, "gyro-bias random-walk density (rad/s/sqrt(s); thesis Table 5.3; Eq. 5.29 W was 1.118e-4)"),
     "mekf_mag_noise_uT": (0.3, float, 1e-6, 100.0, "magnetometer white noise per axis (uT, 1 sigma; thesis Table 5.3)"),
-    "mekf_pos_sigma_km": (0.0, float, 0.0, 1000.0, "position-fix error per axis (km, 1 sigma): IGRF reference error 2.3 sigma_r / r of |B| per axis"),
-    "mekf_mag_ref_frac": (0.0, float, 0.0, 0.5, "further field-reference error per axis as a fraction of |B| (calibration residual, IGRF truncation)"),
+    "mekf_pos_sigma_km": (20.0, float, 0.0, 1000.0, "position-fix error per axis (km, 1 sigma): IGRF reference error 2.3 sigma_r / r of |B| per axis"),
+    "mekf_mag_ref_frac": (0.003, float, 0.0, 0.5, "further field-reference error per axis as a fraction of |B| (magnetometer calibration residual, IGRF truncation; ~0.2-0.3 % measured on the twin)"),
     "mekf_diode_noise": (0.01, float, 1e-6, 10.0, "diode signal white noise (AM0 units, 1 sigma; thesis Table 5.3)"),
-    "mekf_diode_cal_consider": (False, bool, None, None, "after DIODE_CAL, add the diode calibration's remaining variance (sC^2 + salpha^2 + seps^2) to the MEKF diode noise"),
-    "mekf_diode_resid": (0.0, float, 0.0, 10.0, "unmodelled diode signal (albedo model error, AM0 units, 1 sigma) added to mekf_diode_noise in quadrature"),
+    "mekf_diode_cal_consider": (True, bool, None, None, "after DIODE_CAL, add the diode calibration's remaining variance (sC^2 + salpha^2 + seps^2) to the MEKF diode noise"),
+    "mekf_diode_resid": (0.02, float, 0.0, 10.0, "unmodelled diode signal (albedo-model and calibration error, AM0 units, 1 sigma; ~0.01-0.03 on the twin) added to mekf_diode_noise in quadrature"),
     "mekf_sigma_att_deg": (2.0, float, 0.0, 180.0, "leave MEKF for POINTING when the attitude sigma is below this"),
     "mekf_sigma_bias_deg_s": (0.05, float, 0.0, 100.0, "... and the gyro-bias sigma is below this"),
     "mekf_min_s": (300, int, 0, 10000000, "minimum time in MEKF before POINTING"),

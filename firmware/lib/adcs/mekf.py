@@ -166,12 +166,19 @@ DEFAULTS = {
 PROFILES = {
     # thesis Table 5.3 (specification sheets) with W of Eq. 5.29 as densities: the defaults
     "thesis-stated": {"sigma_mag_uT": 0.3, "sigma_diode": 0.01},
-    # what the thesis simulator produced: magnetometer noise ~0, but its 20 km position
-    # error puts ~0.9 % of |B| (~0.4 uT) into the on-board IGRF reference; gyro 2.44e-5
-    # rad/s at 5 Hz (~1.1e-5 rad/sqrt(s): 1e-4 kept as a floor for model error), bias
-    # walk ~3.4e-6 rad/s/sqrt(s); diodes 0.01
-    "thesis-effective": {"sigma_mag_uT": 0.4, "sigma_diode": 0.01,
-                         "q_att_rad_rts": 1e-4, "q_bias_rad_s_rts": 3.4e-6},
+    # the same sensors with W and V derived from them as the flight does it (adcs.app
+    # ADCS.mekf_config with the flight-config defaults): one held gyro sample of
+    # 2.73e-4 rad/s per cycle, bias walk 1.45e-5, 20 km position fix (0.68 % of |B|)
+    # (+) 0.3 % calibration residual, diodes 0.01 (+) 0.02 albedo/calibration residual
+    "thesis-stated-derived": {"sigma_mag_uT": 0.3, "sigma_mag_frac": 0.0074, "gyro_noise_rad_s": 2.73e-4,
+                              "q_att_rad_rts": 2e-5, "q_bias_rad_s_rts": 1.45e-5,
+                              "sigma_diode": 0.0224, "consider_diode_cal": True},
+    # what the thesis simulator produced: magnetometer noise ~0, gyro 5.46e-5 rad/s per
+    # sample, bias walk 3.4e-6 rad/s/sqrt(s); the 20 km position error puts 0.68 % of |B|
+    # per axis into the on-board IGRF reference; diodes 0.01 (+) 0.02 residual
+    "thesis-effective": {"sigma_mag_uT": 0.01, "sigma_mag_frac": 0.0074, "gyro_noise_rad_s": 5.46e-5,
+                         "q_att_rad_rts": 2e-5, "q_bias_rad_s_rts": 3.4e-6,
+                         "sigma_diode": 0.0224, "consider_diode_cal": True},
     # the V the thesis code ran with: "8 deg" = 0.1396 applied to uT residuals; diodes 0.05
     "thesis-code": {"sigma_mag_uT": 0.1396, "sigma_diode": 0.05},
 }
