@@ -76,8 +76,22 @@ def run_seed(master, i):
     return int(np.random.SeedSequence([int(master), int(i)]).generate_state(1)[0])
 
 
-def flight_config(filt, cycle_ms=1000, magcal_samples=None, extra=None):
-    """The flight-config overrides of the thesis setup for filter `filt`."""
+# The sensor noise figures the flight filter is configured with, per profile: the
+# flight cannot sense the simulator's profile, so, as an engineer would from the
+# datasheets, the drive's config carries them.  thesis-stated = the flight
+# defaults (Table 5.3); thesis-effective = what the thesis code actually used
+# (thesis-reference-code.md 3.4: gyro 5.46e-5 rad/s, bias walk ~3.4e-6 rad/s/rt s,
+# magnetometer effectively noiseless).
+PROFILE_FLIGHT_NOISE = {
+    "thesis-stated": {},
+    "thesis-effective": {"mekf_gyro_noise_rad_s": 5.46e-5, "mekf_gyro_walk_rad_s_rts": 3.4e-6,
+                         "mekf_mag_noise_uT": 0.01},
+}
+
+
+def flight_config(filt, cycle_ms=1000, magcal_samples=None, extra=None, profile=None):
+    """The flight-config overrides of the thesis setup for filter `filt` (and the
+    sensor noise figures of `profile`, see PROFILE_FLIGHT_NOISE)."""
     from boards.twin import shimpath
 
     shimpath.activate()
@@ -97,6 +111,7 @@ def flight_config(filt, cycle_ms=1000, magcal_samples=None, extra=None):
         cfg["start_mode"] = "DIODE_CAL"
     else:
         raise ValueError("unknown filter %r (expected %s)" % (filt, ", ".join(FILTERS)))
+    cfg.update(PROFILE_FLIGHT_NOISE.get(profile, {}))
     for k, v in (extra or {}).items():
         cfg[k] = v
     errs = fconfig.Config(cfg).errors
@@ -191,7 +206,8 @@ def one_run(job):
         from boards.twin.mission import run_mission
         from ground import metrics as M
 
-        cfg = flight_config(job["filter"], job["cycle_ms"], job.get("magcal_samples"), job.get("extra"))
+        cfg = flight_config(job["filter"], job["cycle_ms"], job.get("magcal_samples"), job.get("extra"),
+                            profile=job["profile"])
         res = run_mission(job["scenario"], seed=job["seed"], duration_s=job.get("duration_s"),
                           orbits=job["orbits"], config=cfg,
                           sim_overrides={"sensors.profile": job["profile"], "epoch.utc": job["epoch"]})

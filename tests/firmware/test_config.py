@@ -120,3 +120,11 @@ def test_shipped_drive_config_is_valid():
     path = os.path.join(here, "..", "..", "firmware", "adcs_config.json")
     cfg = config.load(path)
     assert cfg.source is not None and cfg.errors == []
+
+
+def test_calibrating_filter_choice():
+    assert config.Config({}).diodecal_filter == "diode-cal"
+    assert config.Config({"diodecal_filter": "simultaneous"}).diodecal_filter == "simultaneous"
+    c = config.Config({"diodecal_filter": "kalman"})
+    assert c.diodecal_filter == "diode-cal"                     # bad value keeps the default
+    assert any("diodecal_filter" in e for e in c.errors)        # and the error names the key

@@ -579,7 +579,7 @@ class ADCS:
         if mode == MAG_CAL:
             self._magcal_last_ns = None
         elif mode == DIODE_CAL:
-            self._est_new("diode-cal")
+            self._est_new(cfg.diodecal_filter)      # 'diode-cal' or 'simultaneous' (thesis 5.2)
         elif mode in (FINE_DETUMBLE, MEKF):
             self._est_new("mekf")
         elif mode == POINTING:
@@ -840,12 +840,30 @@ class ADCS:
         if ss is not None and self.C_est is not None:
             ss.normals(self.alpha_est, self.eps_est, self.normals)
         self.diodecal_done = self.est_ready
+        est = self.est
+        if self.diodecal_done and est is not None and est.mode == "simultaneous" and self.magcal is not None:
+            # thesis 5.2: the filter calibrated the magnetometer too; adopt it
+            p = [est.mag_s[0], est.mag_s[1], est.mag_s[2], est.mag_zeta[0], est.mag_zeta[1],
+                 est.mag_zeta[2], est.mag_bias_uT[0], est.mag_bias_uT[1], est.mag_bias_uT[2]]
+            self._try(lambda: self._apply_mag_params(p), "adopt simultaneous magcal")
+            self.event(_EV_MAG_OK, "magnetometer calibrated by the simultaneous filter")
         if self.diodecal_done:
             self._save_cal()
         cm = sum(self.C_est[j] for j in range(6)) / 6.0 if self.C_est is not None else 0.0
         self.event(_EV_DIODE, "diodes calibrated (%s): mean C %.3f, sigma att %.2f deg"
                    % (why, cm, self.sigma_att_deg))
         self.set_mode(FINE_DETUMBLE, "diode calibration %s" % why.split(":")[0])
+
+    def _apply_mag_params(self, p):
+        """Make [a, b, c, rho, lam, phi, x0, y0, z0] the active magnetometer
+        calibration (T of Eq. 3.11, bias in uT)."""
+        a, b, c, rho, lam, phi = p[0], p[1], p[2], p[3], p[4], p[5]
+        cl = math.cos(lam)
+        T = np.array([[a, 0.0, 0.0], [b * math.sin(rho), b * math.cos(rho), 0.0],
+                      [c * math.sin(lam), c * math.sin(phi) * cl, c * math.cos(phi) * cl]])  # Eq. 3.11
+        self.magcal.set_calibration(T, (p[6], p[7], p[8]))
+        self.mag_params = [float(x) for x in p]
+        self.magcal_done = True
 
     # -- calibration store ----------------------------------------------------------
     def _save_cal(self):
@@ -897,13 +915,7 @@ class ADCS:
         try:
             p = d.get("mag_params")
             if p is not None and len(p) == 9 and self.magcal is not None:
-                a, b, c, rho, lam, phi = p[0], p[1], p[2], p[3], p[4], p[5]
-                cl = math.cos(lam)
-                T = np.array([[a, 0.0, 0.0], [b * math.sin(rho), b * math.cos(rho), 0.0],
-                              [c * math.sin(lam), c * math.sin(phi) * cl, c * math.cos(phi) * cl]])  # Eq. 3.11
-                self.magcal.set_calibration(T, (p[6], p[7], p[8]))
-                self.mag_params = [float(x) for x in p]
-                self.magcal_done = True
+                self._apply_mag_params(p)
             C = d.get("diode_C")
             if C is not None and self.C_est is not None and len(C) == 6:
                 for j in range(6):

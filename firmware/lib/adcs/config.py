@@ -93,9 +93,13 @@ SPEC = {
     "fault_limit": (5, int, 1, 1000, "consecutive faulted cycles before SAFE"),
     "safe_hold_s": (600, int, 1, 10000000, "time in SAFE before retrying DETUMBLE"),
     "start_mode": ("DETUMBLE", str, None, None, "mode at boot (DETUMBLE, MAG_CAL, DIODE_CAL, FINE_DETUMBLE, MEKF)"),
+    "diodecal_filter": ("diode-cal", str, None, None,
+                        "calibrating filter in DIODE_CAL: 'diode-cal' (24 states, after batch magcal) or "
+                        "'simultaneous' (33 states, thesis 5.2: also estimates the magnetometer s, zeta, beta_B)"),
 }
 
 START_MODES = ("DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING", "SAFE")
+CAL_FILTERS = ("diode-cal", "simultaneous")
 
 DEFAULT_PATHS = ("/adcs_config.json", "/adcs_config.txt")
 
@@ -181,6 +185,8 @@ def validate(key, value):
         v = value.strip()
         if key == "start_mode" and v not in START_MODES:
             raise ConfigError("config: key 'start_mode' must be one of %s, got %r" % (", ".join(START_MODES), v))
+        if key == "diodecal_filter" and v not in CAL_FILTERS:
+            raise ConfigError("config: key 'diodecal_filter' must be one of %s, got %r" % (", ".join(CAL_FILTERS), v))
         return v
     # numbers
     if isinstance(value, bool):
