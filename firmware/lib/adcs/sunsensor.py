@@ -203,35 +203,16 @@ def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
         raise ValueError("sun_vector: currents, C and normals differ in length")
     if out is None:
         out = np.zeros(3)
-    a00 = a01 = a02 = a11 = a12 = a22 = 0.0
-    b0 = b1 = b2 = 0.0
-    k = 0
     for j in range(n):
         cj = C[j]
         ij = currents[j]
         if ij != ij or cj != cj or not (abs(cj) > 1e-6) or ij > 1e30 or ij < -1e30:
             return None
-        v = ij / cj
-        if albedo is not None:
-            v -= albedo[j]
-        if v > threshold:
-            x = nrm[j, 0]
-            y = nrm[j, 1]
-            z = nrm[j, 2]
-            a00 += x * x
-            a01 += x * y
-            a02 += x * z
-            a11 += y * y
-            a12 += y * z
-            a22 += z * z
-            b0 += x * v
-            b1 += y * v
-            b2 += z * v
-            k += 1
+    A, k = _lit_fit(currents, C, nrm, albedo, threshold, -1)
     if k == 0:
         return None
     if k >= 3:
-        x = _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2)
+        x = _solve3(A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8])
         if x is not None and k >= 4 and _worst_resid(currents, C, nrm, albedo, threshold, -1, x) > resid_max:
             # an outlier (stuck / shadowed diode): leave each lit diode out in turn and
             # keep the fit that is most self-consistent: its own worst residual plus
