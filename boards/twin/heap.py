@@ -206,3 +206,30 @@ class Measurement:
 def measure():
     """Context manager: ``with heap.measure() as m: ...``; then ``m.peak_bytes``, ``m.live_bytes``."""
     return Measurement()
+
+
+def count_ulab_calls(fn):
+    """Run ``fn()`` and count its entries into the ulab shim from outside it: one per
+    device ulab call (function, operator, index or view), a proxy for the device cost
+    (~40 us per small call on a SAMD51, ulab-on-circuitpython.md 6.4). The
+    accountant's ``__del__`` hooks are not counted (the device has no such call).
+    Returns ``(calls, fn())``."""
+    import sys
+
+    from boards.twin.shimpath import SHIM
+
+    cnt = [0]
+
+    def prof(frame, event, arg):
+        if event == "call" and frame.f_code.co_filename.startswith(SHIM) and \
+                frame.f_code.co_name != "__del__":
+            back = frame.f_back
+            if back is not None and not back.f_code.co_filename.startswith(SHIM):
+                cnt[0] += 1
+
+    sys.setprofile(prof)
+    try:
+        out = fn()
+    finally:
+        sys.setprofile(None)
+    return cnt[0], out

@@ -29,31 +29,6 @@ TITLE = "on-board environment models (IGRF, frames, Sun, orbit, albedo)"
 DEGREES = (13, 10, 8, 5)
 
 
-def _ulab_calls(fn):
-    """ulab entry points called from flight code during fn() (shim functions whose caller is not
-    the shim itself): a proxy for the device cost, ~40 us per small ulab call on a SAMD51
-    (ulab-on-circuitpython.md section 6.4) besides the interpreter's own work."""
-    import sys
-
-    from boards.twin import shimpath
-
-    shim = shimpath.SHIM
-    n = [0]
-
-    def prof(frame, event, arg):
-        if event == "call" and frame.f_code.co_filename.startswith(shim):
-            back = frame.f_back
-            if back is not None and not back.f_code.co_filename.startswith(shim):
-                n[0] += 1
-
-    sys.setprofile(prof)
-    try:
-        fn()
-    finally:
-        sys.setprofile(None)
-    return n[0]
-
-
 def _time_us(fn, repeat):
     fn()
     t0 = time.perf_counter()
@@ -91,7 +66,7 @@ def _igrf(np, heap, F, repeat, rng):
         with heap.measure() as mc:
             m.field_eci(r_eci, t0 + 10 ** 9, out)
         us = _time_us(lambda: m.field_eci(r_eci, t0, out), repeat)
-        nc = _ulab_calls(lambda: m.field_eci(r_eci, t0 + 2 * 10 ** 9, out))
+        nc = heap.count_ulab_calls(lambda: m.field_eci(r_eci, t0 + 2 * 10 ** 9, out))[0]
         e_same = []
         e_full = []
         for k, (when, t, r, th, ph) in enumerate(pts):
@@ -238,7 +213,7 @@ def _orbit(np, heap, F, repeat, rng):
         o.step(10.0)
     print("  state+work live %d B; one step: peak %d B, left %d B; %.0f us/step (desktop); %d ulab calls/step"
           % (mb.live_bytes, mc.peak_bytes, mc.live_bytes, _time_us(lambda: o.step(10.0), repeat),
-             _ulab_calls(lambda: o.step(10.0))))
+             heap.count_ulab_calls(lambda: o.step(10.0))[0]))
 
 
 def _albedo(np, heap, F, repeat, rng):
@@ -327,7 +302,7 @@ def _albedo(np, heap, F, repeat, rng):
             ss = "%8.4f %7.4f %7.4f" % (onp.abs(es).mean(), math.sqrt((es ** 2).mean()), onp.abs(es).max())
         else:
             ss = "     n/a"
-        nc = _ulab_calls(lambda: alb.diode_albedo(N, nad, sv, 6871.0, out, pole))
+        nc = heap.count_ulab_calls(lambda: alb.diode_albedo(N, nad, sv, 6871.0, out, pole))[0]
         print("  %-12s | %24.5f %8.5f | %28s | %7.0f | %6d | %d" % (name, ef.mean(), ef.max(), ss, us, mc.peak_bytes, nc))
 
 

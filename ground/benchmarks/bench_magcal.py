@@ -142,31 +142,6 @@ def _paths():
     shimpath.activate()
 
 
-def count_ulab_calls(fn):
-    """Entries into the ulab shim from outside it (one per device ulab call, incl. indexing)."""
-    import os
-    import sys
-
-    import ulab
-
-    shim_dir = os.path.dirname(os.path.dirname(os.path.abspath(ulab.__file__)))
-    cnt = [0]
-
-    def prof(frame, event, arg):
-        if event == "call" and frame.f_code.co_filename.startswith(shim_dir) and \
-                frame.f_code.co_name != "__del__":
-            back = frame.f_back
-            if back is not None and not back.f_code.co_filename.startswith(shim_dir):
-                cnt[0] += 1
-
-    sys.setprofile(prof)
-    try:
-        out = fn()
-    finally:
-        sys.setprofile(None)
-    return cnt[0], out
-
-
 US_PER_ULAB_CALL = 40.0   # ~40 us per small ulab call incl. interpreter, SAMD51 (ulab-on-circuitpython.md 6.4)
 
 
@@ -186,7 +161,7 @@ def run(args):
         res = cal.solve()
     dt = (time.perf_counter() - t0) / repeat
     print("   desktop time per solve: %.1f ms (%d Gauss-Newton iterations)" % (dt * 1e3, res.iterations))
-    calls, res = count_ulab_calls(cal.solve)
+    calls, res = heap.count_ulab_calls(cal.solve)
     print("   ulab calls per solve: %d -> roughly %.1f s on the SAMD51 at ~%d us per call (estimate, not a timing)"
           % (calls, calls * US_PER_ULAB_CALL * 1e-6, US_PER_ULAB_CALL))
     for label, kw in (("thesis-stated (0.3 uT noise, exact position)", dict(noise_uT=0.3)),

@@ -177,27 +177,6 @@ def instr_estimate(dot, elt, calls, per_call, giv=0):
         calls * per_call
 
 
-def count_ulab_calls(fn, shim_dir):
-    """Entries into the ulab shim from outside it (one per device ulab call, index or view).
-
-    The accountant's ``__del__`` hooks are not counted (the device has no such call)."""
-    cnt = [0]
-
-    def prof(frame, event, arg):
-        if event == "call" and frame.f_code.co_filename.startswith(shim_dir) and \
-                frame.f_code.co_name != "__del__":
-            back = frame.f_back
-            if back is not None and not back.f_code.co_filename.startswith(shim_dir):
-                cnt[0] += 1
-
-    sys.setprofile(prof)
-    try:
-        fn()
-    finally:
-        sys.setprofile(None)
-    return cnt[0]
-
-
 # ---------------------------------------------------------------- run
 
 def _measure_ours(np, heap, shim_dir, P0, A, meas64, batched, repeat):
@@ -237,7 +216,7 @@ def _measure_ours(np, heap, shim_dir, P0, A, meas64, batched, repeat):
     for i in range(repeat):
         step(i % 10)
     t = (time.perf_counter() - t0) / repeat
-    calls = count_ulab_calls(lambda: step(0), shim_dir)
+    calls = heap.count_ulab_calls(lambda: step(0))[0]
     return dict(ws=setup.live_bytes + first.live_bytes, kfws=kf.workspace_bytes(), peak=st.peak_bytes,
                 largest=st.largest_bytes, live=st.live_bytes, t=t, err=err, calls=calls)
 
@@ -279,8 +258,8 @@ def run(args):
     for i in range(nrep):
         naive_step(np, S2, Au, GQ, measu[i % 10])
     t_naive = (time.perf_counter() - t0) / nrep
-    calls_naive = count_ulab_calls(lambda: naive_step(np, S2, Au, GQ, measu[0]), shimpath.SHIM)
-    calls_q = count_ulab_calls(lambda: naive_step(np, S2, Au, GQ, measu[0][1:]), shimpath.SHIM)
+    calls_naive = heap.count_ulab_calls(lambda: naive_step(np, S2, Au, GQ, measu[0]))[0]
+    calls_q = heap.count_ulab_calls(lambda: naive_step(np, S2, Au, GQ, measu[0][1:]))[0]
 
     cs = ours_counts(N, (3, 6), r=3)
     cb = ours_counts(N, (9,), r=3)
