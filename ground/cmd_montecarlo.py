@@ -38,7 +38,8 @@ FILTER_KEYS = ("diodecal_filter", "cal_filter", "filter_mode", "mekf_mode")
 
 PER_RUN_KEYS = (
     "field_initial_deg", "field_final_deg", "field_n", "sun_initial_deg", "sun_final_deg", "sun_n",
-    "sun_truecal_deg",
+    "sun_truecal_deg", "sun_albrm_initial_deg", "sun_albrm_final_deg", "sun_albrm_truecal_deg", "sun_albrm_n",
+    "sun_att_rms_sun_deg", "sun_att_rms_ecl_deg",
     "att_initial_deg", "att_initial_exact_deg", "att_final_deg", "att_final_exact_deg", "att_final_cayley",
     "att_final_t_s", "field_rms_sun_deg", "field_rms_ecl_deg", "sun_rms_sun_deg", "sun_valid_frac_sun",
     "att_rms_sun_deg", "att_rms_ecl_deg", "att_rms_all_deg", "att_ready_frac", "n_sun", "n_ecl",
@@ -143,6 +144,7 @@ def build_record(res):
            "mag_raw_uT": a["mag_raw"], "B_body_true_uT": a["B_body_true"], "mag_body_uT": a["mag_body"],
            "sun_meas": a["sun_raw"], "sun_body_true": a["sun_body_true"], "lit_fraction": a["lit_true"],
            "sun_body_est": a["sun_body_est"], "sun_valid": a["sun_valid"] > 0.5,
+           "albedo_est": a["albedo_est"], "sun_eci_model": a["sun_eci_model"],
            "q_est": a["q_est"], "q_true": a["q_true"], "est_ready": a["est_ready"] > 0.5,
            "bias_est_rad_s": a["bias_est"], "bias_true_rad_s": a["bias_true"],
            "diode_C0": np.ones(6), "diode_alpha0": M.NOMINAL_ALPHA.copy(), "diode_eps0": M.NOMINAL_EPS.copy(),
@@ -256,6 +258,7 @@ def tables(per_run, args):
     rows = [
         ("Magnetic field vector", "field", g("field_initial_deg"), g("field_final_deg")),
         ("Sun vector", "sun", g("sun_initial_deg"), g("sun_final_deg")),
+        ("Sun, I~>0.05, albedo removed", "sun", g("sun_albrm_initial_deg"), g("sun_albrm_final_deg")),
         ("Attitude rad2deg(2|g|)", "attitude", g("att_initial_deg"), g("att_final_deg")),
         ("Attitude 2 atan|g| (exact)", "attitude", g("att_initial_exact_deg"), g("att_final_exact_deg")),
     ]
@@ -268,9 +271,11 @@ def tables(per_run, args):
                             "target_final_mean": M.ISSUE_TARGET[key],
                             "meets_target": bool(fin[2] and fin[0] <= M.ISSUE_TARGET[key])})
     honest_rows = []
-    for name, ksun, kecl in (("Magnetic field vector", "field_rms_sun_deg", "field_rms_ecl_deg"),
-                             ("Sun vector (flight)", "sun_rms_sun_deg", None),
-                             ("Attitude (exact angle)", "att_rms_sun_deg", "att_rms_ecl_deg")):
+    HONEST = (("Magnetic field vector", "field_rms_sun_deg", "field_rms_ecl_deg"),
+              ("Sun vector (flight diodes)", "sun_rms_sun_deg", None),
+              ("Sun from attitude Q^T s_N", "sun_att_rms_sun_deg", "sun_att_rms_ecl_deg"),
+              ("Attitude (exact angle)", "att_rms_sun_deg", "att_rms_ecl_deg"))
+    for name, ksun, kecl in HONEST:
         a, b = g(ksun), (g(kecl) if kecl else z)
         honest_rows.append({"row": name, "sunlit": {"mean": a[0], "std": a[1], "n": a[2]},
                             "eclipse": {"mean": b[0], "std": b[1], "n": b[2]}})
@@ -288,15 +293,18 @@ def tables(per_run, args):
     if tc[2]:
         lines.append("%-28s %-16s %-16s (diagnostic: sun metric with the TRUE diode parameters = noise + "
                      "unremoved-albedo floor)" % ("Sun vector, true diodes", "", _fmt(tc)))
+    tc = g("sun_albrm_truecal_deg")
+    if tc[2]:
+        lines.append("%-28s %-16s %-16s (diagnostic: albedo removed, TRUE diode parameters = noise + on-board "
+                     "albedo-model floor)" % ("  ... true diodes", "", _fmt(tc)))
     lines.append("(degrees; field over MAG_CAL with raw vs final calibration; sun over the whole run with "
-                 "|I|>0.1, nominal vs final diodes, no albedo removal; attitude: TRIAD init -> mean of the last "
+                 "|I|>0.1, nominal vs final diodes, I~ > 0 and no albedo removal (as the thesis), and I~ > 0.05 "
+                 "with the flight's on-board albedo removed where the estimator ran; attitude: TRIAD init -> mean of the last "
                  "10 DIODE_CAL cycles)")
     lines.append("")
     lines.append("Honest version: RMS over the final orbit (deg), mean (sd) over runs")
     lines.append("%-28s %-16s %-16s" % ("", "sunlit", "eclipse"))
-    for r, (name, ksun, kecl) in zip(honest_rows, (("", "field_rms_sun_deg", "field_rms_ecl_deg"),
-                                                   ("", "sun_rms_sun_deg", None),
-                                                   ("", "att_rms_sun_deg", "att_rms_ecl_deg"))):
+    for r, (name, ksun, kecl) in zip(honest_rows, HONEST):
         lines.append("%-28s %-16s %-16s" % (r["row"], _fmt(g(ksun)), _fmt(g(kecl)) if kecl else "n/a (no Sun)"))
     walls = [r["wall_s"] for r in per_run]
     lines.append("")

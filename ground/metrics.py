@@ -17,6 +17,14 @@ Two families of figures are computed from one run's per-cycle record:
                       nominal (initial) and with the final diode parameters. LS as the thesis
                       code: I~/C, keep diodes with I~ > 0, s = (N^T N)^-1 N^T I~, normalise; all
                       six diodes when the lit set is singular. No albedo removal.
+  sun, I~>0.05,       not a thesis row: the same, keeping the diodes with I~/C - a > 0.05 (the
+  albedo removed      flight's lit threshold) and with the flight's on-board albedo a_j (at its
+                      attitude estimate, record key ``albedo_est``) removed, on the cycles where
+                      the flight had it (the estimator initialised). Why: the thesis's I~ > 0 rule
+                      was harmless only because its diode model was unclipped (a dark diode read
+                      -n^T s < 0); with the physical clip a dark diode reads 0 + noise, and each
+                      time the noise is positive it joins the fit as "n^T s = 0" and drags the
+                      vector (~10 deg mean at sigma 0.01, even with true parameters and albedo)
   attitude (deg)      *final*: the mean over the last 10 cycles of the diode-calibration phase
                       (mode DIODE_CAL, the instant the thesis run stopped) of rad2deg(2 ||g||),
                       g the Cayley map of the error quaternion (the HEAD conversion); also the
@@ -29,8 +37,10 @@ Two families of figures are computed from one run's per-cycle record:
   the run), split into sunlit (true lit_fraction >= 0.99) and eclipse
   (lit_fraction <= 0.01) cycles, for the field the flight used (its own
   calibrated reading ``mag_body_uT``), the Sun vector the flight used
-  (``sun_body_est`` where ``sun_valid``; undefined in eclipse) and the attitude
-  (exact angle, wherever the estimate was ready).
+  (``sun_body_est`` where ``sun_valid``, albedo removed once the estimator runs;
+  undefined in eclipse), the Sun direction the attitude estimate implies
+  (Q(q^)^T s_N with the flight's own Sun model ``sun_eci_model``; defined in
+  eclipse too) and the attitude (exact angle, wherever the estimate was ready).
 
 The record (a dict; arrays are numpy, n = number of cycles, units in names)::
 
@@ -51,6 +61,8 @@ The record (a dict; arrays are numpy, n = number of cycles, units in names)::
   optional (used when present):
     mag_body_uT       (n,3)   the flight's calibrated reading (honest field)
     sun_body_est      (n,3), sun_valid (n,)   the flight's diode Sun vector (honest sun)
+    albedo_est        (n,6)   on-board albedo the flight removed (NaN where it did not)
+    sun_eci_model     (n,3)   the flight's satellite->Sun unit vector model, inertial
     bias_est_rad_s, bias_true_rad_s (n,3); sigma (n,k) per-state 1-sigma (att rad, bias rad/s, ...)
     diode_C_true, diode_alpha_true, diode_eps_true (6,)  truth: gives the diagnostic sun_truecal_deg
     orbit_period_s    float   (default 5578 s)
@@ -68,6 +80,7 @@ SUN_NORM_MIN = 0.1        # thesis code: ||I~|| > 0.1
 LIT_SUN = 0.99
 LIT_ECL = 0.01
 N_LAST = 10               # thesis: last 10 samples of the run
+LIT_THRESHOLD = 0.05      # the flight's lit threshold (firmware sunsensor.LIT_THRESHOLD)
 
 NOMINAL_ALPHA = np.array([0.0, np.pi, np.pi / 2, -np.pi / 2, 0.0, np.pi])
 NOMINAL_EPS = np.array([-np.pi / 4, np.pi / 4, 0.0, 0.0, np.pi / 4, -np.pi / 4])
@@ -113,15 +126,20 @@ def correct_mag(raw, T, bias):
     return np.linalg.solve(np.asarray(T, float), (raw - np.asarray(bias, float)).T).T
 
 
-def ls_sun_vector(I, C, alpha, eps):
+def ls_sun_vector(I, C, alpha, eps, albedo=None, threshold=0.0):
     """The thesis code's least-squares diode Sun vector for rows I (n,6) -> (n,3) unit (NaN if none).
 
     I/C, keep the diodes with I > 0, s = (N^T N)^-1 N^T I, normalise; if the lit set
-    is singular (fewer than 3 independent normals), use all six diodes."""
+    is singular (fewer than 3 independent normals), use all six diodes.
+    ``albedo`` (n,6), optional: subtracted after the division (I/C - a), the
+    flight's albedo removal (sunsensor.sun_vector step 1). ``threshold``: keep the
+    diodes with I > threshold (the thesis code: 0)."""
     I = np.atleast_2d(np.asarray(I, float)) / np.asarray(C, float)[None, :]
+    if albedo is not None:
+        I = I - np.atleast_2d(np.asarray(albedo, float))
     N = diode_normals(alpha, eps)
     out = np.full((I.shape[0], 3), np.nan)
-    lit = I > 0.0
+    lit = I > threshold
     for k in range(I.shape[0]):
         m = lit[k]
         Nm = N[m]
@@ -227,6 +245,29 @@ def thesis_metrics(rec):
     if sel.any() and all(k in rec for k in ("diode_C_true", "diode_alpha_true", "diode_eps_true")):
         s2 = ls_sun_vector(I[sel], rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"])
         out["sun_truecal_deg"] = _ms(angle_deg(s2, st))
+    # not a thesis row: the same metric with the flight's lit threshold (I~ > 0.05 instead of
+    # I~ > 0: with clipped diodes, a dark diode whose noise is positive joins the fit as
+    # n^T s = 0 and drags s; see the module docstring) and its on-board albedo (at its
+    # attitude estimate) removed, on the cycles where the flight had it (record key albedo_est)
+    out.update(sun_albrm_initial_deg=float("nan"), sun_albrm_final_deg=float("nan"),
+               sun_albrm_truecal_deg=float("nan"), sun_albrm_n=0)
+    if "albedo_est" in rec:
+        A = np.asarray(rec["albedo_est"], float)
+        sa = sel & np.all(np.isfinite(A), axis=1)
+        if sa.any():
+            Ia, Aa = I[sa], A[sa]
+            sta = np.asarray(rec["sun_body_true"], float)[sa]
+            out["sun_albrm_n"] = int(sa.sum())
+            th = LIT_THRESHOLD
+            out["sun_albrm_initial_deg"] = _ms(angle_deg(
+                ls_sun_vector(Ia, rec["diode_C0"], rec["diode_alpha0"], rec["diode_eps0"], Aa, th), sta))
+            out["sun_albrm_final_deg"] = _ms(angle_deg(
+                ls_sun_vector(Ia, rec["diode_C_final"], rec["diode_alpha_final"], rec["diode_eps_final"], Aa, th),
+                sta))
+            if all(k in rec for k in ("diode_C_true", "diode_alpha_true", "diode_eps_true")):
+                out["sun_albrm_truecal_deg"] = _ms(angle_deg(
+                    ls_sun_vector(Ia, rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"], Aa, th),
+                    sta))
     # --- attitude
     ready = np.asarray(rec["est_ready"], bool)
     dc = np.nonzero((mode == "DIODE_CAL") & ready)[0]
@@ -276,6 +317,17 @@ def honest_metrics(rec):
         out["field_rms_%s_deg" % g] = _rms(ef[m])
         out["att_rms_%s_deg" % g] = _rms(ea[m])
         out["n_%s" % g] = int(m.sum())
+    # the Sun direction the attitude estimate implies, Q(q^)^T s_N (flight's own Sun model):
+    # what pointing uses; defined in eclipse too
+    if "sun_eci_model" in rec and ready.any():
+        sN = np.asarray(rec["sun_eci_model"], float)
+        ok = ready & (np.linalg.norm(sN, axis=1) > 0.5)
+        eq = np.full(n, np.nan)
+        if ok.any():
+            sB = _rot(np.asarray(rec["q_est"], float)[ok]).inv().apply(sN[ok])
+            eq[ok] = angle_deg(sB, np.asarray(rec["sun_body_true"], float)[ok])
+        for g, m in groups.items():
+            out["sun_att_rms_%s_deg" % g] = _rms(eq[m])
     out["sun_rms_sun_deg"] = _rms(es[groups["sun"]])
     out["sun_valid_frac_sun"] = float(np.mean(np.isfinite(es[groups["sun"]]))) if groups["sun"].any() else float("nan")
     out["att_rms_all_deg"] = _rms(ea[last])

@@ -103,6 +103,9 @@ FIELDS = {
     "mag_raw": (3,), "mag_body": (3,), "B_body_true": (3,), "sun_raw": (6,), "sun_body_est": (3,),
     "sun_body_true": (3,), "dipole_cmd": (3,), "dipole_true": (3,), "C_est": (6,), "alpha_est": (6,),
     "eps_est": (6,), "albedo_true": (6,), "pointing_err_deg": (),
+    # the on-board albedo model at the estimated attitude when the flight removed it from the
+    # diode Sun vector (NaN otherwise), and the flight's satellite->Sun unit vector model, ECI
+    "albedo_est": (6,), "sun_eci_model": (3,),
     # MEKF 1-sigma per state in physical units (NaN-padded to the 33-state order: att 3, bias 3,
     # C 6, alpha 6, eps 6, s 3, zeta 3, beta_B 3), and the simultaneous filter's magnetometer
     # estimates (NaN when not estimated); read desktop-side from est.F/est.D (no device heap)
@@ -167,6 +170,8 @@ class Recorder:
         d["dipole_cmd"][i] = _arr(adcs.dipole)
         d["dipole_true"][i] = tr.dipole_Am2
         d["albedo_true"][i] = tr.albedo
+        d["albedo_est"][i] = _arr(adcs.sun_albedo) if getattr(adcs, "sun_albedo_removed", False) else np.nan
+        d["sun_eci_model"][i] = _arr(adcs.s_eci)
         d["pointing_err_deg"][i] = adcs.pointing_err_deg if adcs.mode == 6 else np.nan
         if adcs.C_est is not None:
             d["C_est"][i] = _arr(adcs.C_est)

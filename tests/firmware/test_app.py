@@ -301,6 +301,37 @@ def test_twin_records_are_consistent(short_mission):
     assert mc.any() and np.all(a["dipole_cmd"][mc] == 0.0)
 
 
+def test_twin_diode_sun_vector_has_albedo_removed():
+    """Once the estimator runs, the flight's diode Sun vector is computed with the on-board
+    albedo (at the attitude estimate) removed, I/C - a: it matches a desktop least squares
+    with that albedo removed, not the one without."""
+    from boards.twin.mission import run_mission
+    from ground import metrics as M
+
+    # the Monte Carlo's setup (epoch 2021-01-01: day side first), straight into DIODE_CAL
+    r = run_mission("pycubed_1u", seed=5, duration_s=900,
+                    config={"start_mode": "DIODE_CAL", "status_every": 0},
+                    sim_overrides={"epoch.utc": "2021-01-01T00:00:00"})
+    a = r["arrays"]
+    ready = a["est_ready"] > 0.5
+    removed = np.all(np.isfinite(a["albedo_est"]), axis=1)
+    assert not removed[~ready].any()                       # no attitude yet: no albedo term
+    amax = np.max(np.where(removed[:, None], a["albedo_est"], 0.0), axis=1)
+    sel = np.nonzero(removed & (a["sun_valid"] > 0.5) & (amax > 0.005))[0]
+    sel = sel[sel > 0]
+    assert len(sel) > 15
+    assert np.all(a["albedo_est"][sel] >= 0.0)
+    d_with, d_without = [], []
+    for i in sel:     # the parameters the flight used that cycle: the previous cycle's estimate
+        C, al, ep = a["C_est"][i - 1], a["alpha_est"][i - 1], a["eps_est"][i - 1]
+        I = a["sun_raw"][i][None]
+        w = M.ls_sun_vector(I, C, al, ep, a["albedo_est"][i][None], threshold=0.05)
+        wo = M.ls_sun_vector(I, C, al, ep, None, threshold=0.05)
+        d_with.append(M.angle_deg(a["sun_body_est"][i][None], w)[0])
+        d_without.append(M.angle_deg(a["sun_body_est"][i][None], wo)[0])
+    assert np.median(d_with) < 0.05 < np.median(d_without)
+
+
 @pytest.mark.slow
 def test_twin_detumble_reduces_rate():
     from boards.twin.mission import run_mission

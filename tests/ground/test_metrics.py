@@ -193,3 +193,55 @@ def test_plots_from_synthetic_record(tmp_path):
             assert f.read(4) == b"\x89PNG"
     del rec["mag_s_est"]                      # not the simultaneous filter: no Figs. 5.7-5.9
     assert len(plots.all_plots(rec, truth, str(tmp_path / "b"))) == 3
+
+
+def test_thesis_lit_rule_artifact_and_threshold_fix():
+    """With clipped diodes, the thesis's I > 0 rule lets a dark diode whose noise is positive
+    into the fit as "n^T s = 0": the vector is dragged even with exact parameters. The
+    flight's lit threshold (0.05, well above the noise) removes that; the albedo, when given,
+    is subtracted after the division by C."""
+    rng = np.random.default_rng(3)
+    N = M.diode_normals(M.NOMINAL_ALPHA, M.NOMINAL_EPS)
+    s = rng.standard_normal((2000, 3))
+    s /= np.linalg.norm(s, axis=1)[:, None]
+    alb = np.abs(0.03 * rng.standard_normal((2000, 6)))
+    C = np.array([1.1, 0.9, 1.0, 1.05, 0.95, 1.0])
+    I = C * (np.maximum(0.0, s @ N.T) + alb) + 0.01 * rng.standard_normal((2000, 6))
+    e_thesis = M.angle_deg(M.ls_sun_vector(I, C, M.NOMINAL_ALPHA, M.NOMINAL_EPS, alb), s)
+    e_flight = M.angle_deg(M.ls_sun_vector(I, C, M.NOMINAL_ALPHA, M.NOMINAL_EPS, alb, threshold=0.05), s)
+    e_noalb = M.angle_deg(M.ls_sun_vector(I, C, M.NOMINAL_ALPHA, M.NOMINAL_EPS, None, threshold=0.05), s)
+    assert np.mean(e_thesis) > 5.0                 # the artifact: several degrees at sigma 0.01
+    assert np.mean(e_flight) < 1.5                 # noise-limited
+    assert np.mean(e_noalb) > np.mean(e_flight) + 0.5   # albedo left in biases the vector
+
+
+def test_albedo_removed_row_and_attitude_sun():
+    rec = synthetic()
+    n = len(rec["t_s"])
+    d = M.thesis_metrics(rec)
+    assert np.isnan(d["sun_albrm_final_deg"]) and d["sun_albrm_n"] == 0   # no albedo_est: no row
+    A = np.full((n, 6), np.nan)
+    A[300:] = 0.0                                  # the flight removed a (zero) albedo after MAG_CAL
+    rec["albedo_est"] = A
+    d = M.thesis_metrics(rec)
+    lit = rec["lit_fraction"] > 0
+    assert d["sun_albrm_n"] == int(lit[300:].sum())
+    assert d["sun_albrm_initial_deg"] == pytest.approx(6.0, abs=1e-6)   # nominal vs rotated normals
+    assert d["sun_albrm_final_deg"] == pytest.approx(0.0, abs=1e-6)
+    # Sun from the attitude estimate: q_est is 1 deg off in MEKF; s_N chosen along the body x axis
+    # of the truth rotated to inertial, perpendicular to the error axis -> exactly 1 deg
+    from scipy.spatial.transform import Rotation as R
+
+    qt = rec["q_true"]
+    rt = R.from_quat(qt[:, [1, 2, 3, 0]])
+    ev = M.attitude_error_vector(rec["q_est"], qt)
+    # a body direction perpendicular to each row's error axis
+    perp = np.cross(ev, [0.0, 0.0, 1.0])
+    bad = np.linalg.norm(perp, axis=1) < 1e-9
+    perp[bad] = np.cross(ev[bad], [1.0, 0.0, 0.0])
+    perp /= np.linalg.norm(perp, axis=1)[:, None]
+    rec["sun_body_true"] = perp
+    rec["sun_eci_model"] = rt.apply(perp)
+    h = M.honest_metrics(rec)
+    assert h["sun_att_rms_sun_deg"] == pytest.approx(1.0, rel=1e-6)
+    assert h["sun_att_rms_ecl_deg"] == pytest.approx(1.0, rel=1e-6)

@@ -151,6 +151,8 @@ class ADCS:
         self.lit_model = True
         self.in_sun = False
         self.sun_valid = False
+        self.sun_albedo_removed = False  # sun_body had the on-board albedo removed ...
+        self.sun_albedo = np.zeros(6)    # ... this one (AM0 units per diode)
         self.rate_deg_s = 0.0
         self.mag_rate_deg_s = 360.0      # |d b^/dt| of the calibrated field direction (bias-free rate bound)
         self._bhat_prev = None
@@ -504,7 +506,18 @@ class ADCS:
             self.in_sun = mag > float(self.cfg.sun_off)
         else:
             self.in_sun = mag > float(self.cfg.sun_on)
-        r = ss.sun_vector(self.sun_raw, C, self.normals, out=self.sun_body)
+        # Earth albedo removed (I~_j / C_j - a_j, sunsensor.sun_vector) once the
+        # attitude is known: a_j from the on-board model at the last estimate.
+        # Before that (TRIAD), and without the model, the raw least squares.
+        alb = None
+        est = self.est
+        if self.albedo is not None and est is not None and est.initialized and self._models():
+            alb = self._albedo_now()
+            sa = self.sun_albedo
+            for j in range(6):
+                sa[j] = alb[j]              # kept for telemetry/the record: _alb is reused
+        self.sun_albedo_removed = alb is not None
+        r = ss.sun_vector(self.sun_raw, C, self.normals, albedo=alb, out=self.sun_body)
         self.sun_valid = r is not None
         if not self.sun_valid:
             self.sun_body[0] = self.sun_body[1] = self.sun_body[2] = 0.0
@@ -814,6 +827,8 @@ class ADCS:
                 self.C_est[j] = est.C[j]
                 self.alpha_est[j] = est.alpha[j]
                 self.eps_est[j] = est.eps[j]
+            # the diode Sun vector uses the parameters being estimated (C and normals together)
+            self.normals[:, :] = est.normals
 
     def _diodecal_exit(self, ms):
         cfg = self.cfg

@@ -301,6 +301,19 @@ class ndarray:
     __str__ = __repr__
 
     def __getitem__(self, key):
+        a = self._a
+        # fast path (same checks, same result): a[i] on 1-D, a[i, j] on 2-D
+        tk = type(key)
+        if tk is int and len(a.shape) == 1:
+            n = a.shape[0]
+            if -n <= key < n:
+                _heap.transient(_heap.HEADER_BYTES)
+                return _scalar_out(a[key], self._code)
+        elif tk is tuple and len(key) == 2 and len(a.shape) == 2 and type(key[0]) is int and type(key[1]) is int:
+            n0, n1 = a.shape
+            if -n0 <= key[0] < n0 and -n1 <= key[1] < n1:
+                _heap.transient(_heap.HEADER_BYTES)
+                return _scalar_out(a[key], self._code)
         kind, k = _index(self, key)
         if kind == "mask":
             return ndarray._wrap(self._a[k], self._code)
@@ -311,6 +324,22 @@ class ndarray:
         return _scalar_out(r, self._code)
 
     def __setitem__(self, key, value):
+        # fast path: a float-array element set to a float32-range number (no cast warning possible)
+        tv = type(value)
+        if self._code == FLOAT and (tv is float or tv is int) and -3.0e38 < value < 3.0e38:
+            a = self._a
+            tk = type(key)
+            if tk is int and len(a.shape) == 1:
+                n = a.shape[0]
+                if -n <= key < n:
+                    a[key] = value
+                    return
+            elif (tk is tuple and len(key) == 2 and len(a.shape) == 2 and type(key[0]) is int
+                  and type(key[1]) is int):
+                n0, n1 = a.shape
+                if -n0 <= key[0] < n0 and -n1 <= key[1] < n1:
+                    a[key] = value
+                    return
         kind, k = _index(self, key)
         if isinstance(value, ndarray):
             v = value._a
