@@ -46,7 +46,7 @@ PER_RUN_KEYS = (
     "final_orbit_s")
 RUN_INFO_KEYS = ("run", "seed", "ok", "error", "wall_s", "sim_s", "cycles", "ms_per_cycle", "final_mode",
                  "magcal_converged", "t_diodecal_start_s", "t_diodecal_end_s", "faults", "orbit_period_s",
-                 "field_phase")
+                 "field_phase", "simcal_rejected", "simcal_rms_uT", "simcal_batch_rms_uT")
 
 
 def add_arguments(p):
@@ -225,6 +225,10 @@ def one_run(job):
                    magcal_converged=(s.get("magcal") or {}).get("converged"), t_diodecal_start_s=t_dc0,
                    t_diodecal_end_s=t_dc1, faults=s.get("faults"), orbit_period_s=float(s["orbit_period_s"]),
                    ms_per_cycle=1e3 * float(s["wall_s"]) / max(1, int(s["cycles"])))
+        sc = s.get("simcal")
+        if sc:
+            out.update(simcal_rejected=sc["rejected"], simcal_rms_uT=sc["rms_uT"],
+                       simcal_batch_rms_uT=sc["batch_rms_uT"])
         if job.get("plot_dir"):
             from ground import plots
 
@@ -308,6 +312,11 @@ def tables(per_run, args):
         lines.append("%-28s %-16s %-16s" % (r["row"], _fmt(g(ksun)), _fmt(g(kecl)) if kecl else "n/a (no Sun)"))
     walls = [r["wall_s"] for r in per_run]
     lines.append("")
+    rej = [r for r in ok if r.get("simcal_rejected") is not None]
+    if rej:
+        nrej = sum(1 for r in rej if r["simcal_rejected"])
+        lines.append("simultaneous calibration: accepted in %d of %d runs; rejected by the |B| check (batch "
+                     "fallback, then the 24-state diode calibration) in %d" % (len(rej) - nrej, len(rej), nrej))
     lines.append("wall time per run: mean %.1f s (min %.1f, max %.1f); failed runs: %d"
                  % (sum(walls) / len(walls), min(walls), max(walls), len(per_run) - len(ok)))
     for r in per_run:

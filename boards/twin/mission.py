@@ -343,6 +343,9 @@ def summarize(a, adcs, sim, cfg):
         s["events"] = [{"t_s": (e[0] - adcs.t_boot_ns) / 1e9, "text": e[2]} for e in adcs.events]
         s["faults"] = adcs.faults
         s["mem_errors"] = adcs.mem_errors
+        if getattr(adcs, "simcal_rms_uT", -1.0) >= 0.0 or getattr(adcs, "simcal_rejected", False):
+            s["simcal"] = {"rejected": bool(adcs.simcal_rejected), "rms_uT": float(adcs.simcal_rms_uT),
+                           "batch_rms_uT": float(adcs.simcal_ref_rms_uT)}
         s["read_errors"] = adcs.read_errors
         s["final_mode"] = adcs.mode_name
         _ = t0

@@ -263,6 +263,46 @@ def test_status_line_printed_every_n_cycles():
     assert len(status) == 3
 
 
+def _simcal_app(params):
+    """An app in DIODE_CAL with the simultaneous filter whose magcal holds 150 samples of a
+    known distortion (the samples the app takes during DIODE_CAL for the check)."""
+    from ground.benchmarks.bench_magcal import run_flight, synth_orbit_case
+
+    app = make(ScriptedBoard(stop_after_s=5), diodecal_filter="simultaneous", start_mode="DIODE_CAL")
+    with pytest.raises(Stop):
+        app.run()
+    assert app.mode == A.DIODE_CAL and app.est_kind == "simultaneous"
+    case = synth_orbit_case(7, noise_uT=0.3)
+    app.magcal = run_flight(case)
+    return app, [float(v) for v in case["params"]]
+
+
+def test_simultaneous_result_accepted_when_the_field_magnitude_agrees():
+    app, truth = _simcal_app(None)
+    assert app._simcal_check(truth) is True
+    assert not app.simcal_rejected and 0.2 < app.simcal_rms_uT < 0.4
+    assert app.simcal_ref_rms_uT == pytest.approx(app.simcal_rms_uT, abs=0.05)
+    assert app.mode == A.DIODE_CAL and not app.magcal.calibrated   # the caller adopts it
+
+
+def test_simultaneous_result_rejected_falls_back_to_batch_and_diode_cal():
+    """A diverged simultaneous filter (wrong scale factor) is caught by the attitude-independent
+    |B| check: the batch fit of the same samples is adopted, the diodes go back to nominal and
+    DIODE_CAL restarts with the 24-state filter."""
+    app, truth = _simcal_app(None)
+    app.C_est[0] = 1.4
+    bad = list(truth)
+    bad[0] *= 1.3
+    assert app._simcal_check(bad) is False
+    assert app.simcal_rejected and app.simcal_rms_uT > 2.0
+    assert app.magcal_done and app.magcal.calibrated
+    assert np.allclose(app.mag_params[:3], truth[:3], atol=0.02)     # the batch fit, not the bad one
+    assert app.C_est[0] == 1.0 and not app.diodecal_done
+    assert app.mode == A.DIODE_CAL and app.est_kind == "diode-cal" and app.est.mode == "diode-cal"
+    texts = " | ".join(e[2] for e in app.events)
+    assert "rejected" in texts and "batch fit of the DIODE_CAL samples" in texts
+
+
 # ---------------------------------------------------------------- on the twin (truth simulator)
 
 SHORT = {"magcal_sample_s": 20, "magcal_samples": 100, "diodecal_min_s": 120, "diodecal_max_s": 400,

@@ -277,3 +277,26 @@ def test_heap_per_pass_under_16_kib(case_noisy):
     assert res.converged
     assert m.peak_bytes <= 16 * 1024, m.peak_bytes
     assert m.live_bytes <= 2048  # only the result object survives
+
+
+def test_residual_of_a_calibration_found_elsewhere(case_noisy):
+    """residual_rms_uT: the attitude-independent |B| check the app applies to the simultaneous
+    filter's result. True parameters give the noise level; a wrong scale factor does not."""
+    cal = run_flight(case_noisy)
+    truth = [float(v) for v in case_noisy["params"]]
+    r_true = cal.residual_rms_uT(truth)
+    assert 0.2 < r_true < 0.4                      # the 0.3 uT noise on the field direction
+    res = cal.solve(apply=False)
+    assert r_true == pytest.approx(res.residual_rms_uT, abs=0.05)
+    bad = list(truth)
+    bad[0] *= 1.3                                  # the kind of solution a diverged filter settles on
+    assert cal.residual_rms_uT(bad) > 2.0          # >> 1.5 x the batch fit + 0.3 uT
+    bad = list(truth)
+    bad[7] += 5.0                                  # 5 uT bias error
+    assert cal.residual_rms_uT(bad) > 2.0
+    assert not cal.calibrated                      # a check, not a calibration
+    assert MagCal().residual_rms_uT(truth) is None                 # no samples
+    assert cal.residual_rms_uT(truth[:8]) is None                  # wrong length
+    sing = list(truth)
+    sing[0] = 0.0
+    assert cal.residual_rms_uT(sing) is None                       # singular T

@@ -96,6 +96,17 @@ SPEC = {
     "diodecal_filter": ("diode-cal", str, None, None,
                         "calibrating filter in DIODE_CAL: 'diode-cal' (24 states, after batch magcal) or "
                         "'simultaneous' (33 states, thesis 5.2: also estimates the magnetometer s, zeta, beta_B)"),
+    # --- simultaneous calibration (diodecal_filter = 'simultaneous') ---------
+    "simcal_sigma0_att_deg": (30.0, float, 0.1, 180.0,
+                              "initial attitude sigma of the simultaneous filter: its TRIAD uses the "
+                              "UNcalibrated magnetometer (errors of 20-40 deg seen in the Monte Carlo)"),
+    "simcal_min_s": (5400, int, 0, 10000000, "minimum time in DIODE_CAL with the simultaneous filter"),
+    "simcal_sigma_s": (0.01, float, 0.0, 10.0, "... exit also needs every magnetometer scale sigma below this"),
+    "simcal_sigma_zeta_deg": (0.5, float, 0.0, 90.0, "... and every non-orthogonality sigma below this"),
+    "simcal_sigma_bmag_uT": (0.3, float, 0.0, 100.0, "... and every magnetometer bias sigma below this"),
+    "simcal_check_rms_uT": (2.0, float, 0.0, 100.0,
+                            "accept the filter's magnetometer calibration only if its |B| residual on the "
+                            "DIODE_CAL samples is below this (and near the batch fit's); else batch fallback"),
 }
 
 START_MODES = ("DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING", "SAFE")

@@ -703,6 +703,24 @@ class MagCal:
             self.set_calibration(res.T, res.bias)
         return res
 
+    def residual_rms_uT(self, params):
+        """|B| residual RMS (uT) of a calibration found elsewhere (e.g. by the simultaneous
+        filter, thesis 5.2), p = [a, b, c, rho, lam, phi, x0, y0, z0] (bias in uT), on the
+        stored samples: r_i = |B_pred,i| - |T^-1 (B~_i - beta)|, attitude-independent
+        (Eq. 2.13's residual).  None with fewer than min_samples or a singular T."""
+        n = self._n
+        if n < self.min_samples or len(params) != _NP:
+            return None
+        s = float(np.mean(self._pm[:n]))
+        if not (_finite(s) and s > 0.0):
+            return None
+        p = [float(params[i]) for i in range(6)] + [float(params[i]) / s for i in range(6, 9)]
+        self._wt[:n] = 1.0
+        c = self._pass(p, s, False, False)
+        if not _finite(c):
+            return None
+        return math.sqrt(2.0 * c / self._n_eff()) * s
+
     def _rms_uT(self, p, s, squared, cost):
         if squared:
             cost = self._pass(p, s, False, False)
