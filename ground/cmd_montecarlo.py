@@ -66,6 +66,9 @@ def add_arguments(p):
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="extra flight-config override (repeatable), e.g. --set diodecal_max_s=3600")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted Monte Carlo in OUT: keep its finished runs (same arguments and "
+                        "same code commit, else refused), fly the missing and the failed ones")
     p.add_argument("--summarize", action="store_true",
                    help="fly nothing: rebuild the tables from OUT/runs_partial.jsonl (an interrupted Monte Carlo)")
 
@@ -409,14 +412,31 @@ def run(args):
 
     git_state = _git_state()
     partial = os.path.join(args.out, "runs_partial.jsonl")
-    if os.path.exists(partial):
-        os.remove(partial)
-    t0 = time.perf_counter()
+    ident = _run_identity(args, extra, git_state)
     results = []
+    if getattr(args, "resume", False):
+        try:
+            results = _resume_results(args.out, ident, jobs)
+        except ValueError as e:
+            print("montecarlo: --resume: %s" % e, file=sys.stderr)
+            return 2
+        done = {r["run"] for r in results}
+        print("resuming: %d of %d runs already done in %s" % (len(done), len(jobs), partial), file=sys.stderr)
+        jobs = [j for j in jobs if j["run"] not in done]
+        with open(partial, "w") as f:              # keep only the runs that count
+            for r in results:
+                f.write(json.dumps(r) + "\n")
+    else:
+        if os.path.exists(partial):
+            os.remove(partial)
+    with open(os.path.join(args.out, "run_identity.json"), "w") as f:
+        json.dump(ident, f, indent=2)
+    t0 = time.perf_counter()
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, max_tasks_per_child=1) as ex:
         futs = [ex.submit(one_run, j) for j in jobs]
-        with tqdm(total=len(futs), unit="run", desc="montecarlo", file=sys.stderr) as bar:
+        with tqdm(total=len(futs) + len(results), initial=len(results), unit="run", desc="montecarlo",
+                  file=sys.stderr) as bar:
             for fu in cf.as_completed(futs):
                 try:
                     r = fu.result()
@@ -431,6 +451,51 @@ def run(args):
     results.sort(key=lambda r: r["run"])
     return _write_outputs(args, results, {"workers": workers, "extra_config": extra,
                                           "wall_total_s": time.perf_counter() - t0, "git": git_state}, plot_dir)
+
+
+# what must match for runs of two invocations to belong to one Monte Carlo
+_IDENTITY_ARGS = ("orbits", "profile", "filter", "seed", "scenario", "epoch", "duration_s", "cycle_ms",
+                  "magcal_samples")
+
+
+def _run_identity(args, extra, git_state):
+    d = {k: getattr(args, k) for k in _IDENTITY_ARGS}
+    d["extra"] = extra
+    d["commit"] = (git_state or {}).get("head")
+    d["dirty_files"] = (git_state or {}).get("dirty_files")
+    return d
+
+
+def _resume_results(out, ident, jobs):
+    """The finished runs of OUT that belong to this Monte Carlo (raises ValueError naming a mismatch)."""
+    path = os.path.join(out, "run_identity.json")
+    partial = os.path.join(out, "runs_partial.jsonl")
+    if not os.path.exists(path) or not os.path.exists(partial):
+        raise ValueError("%s has no run_identity.json and runs_partial.jsonl to resume from" % out)
+    with open(path) as f:
+        old = json.load(f)
+    for k in list(_IDENTITY_ARGS) + ["extra", "commit"]:
+        if old.get(k) != ident.get(k):
+            raise ValueError("%s differs: first run %r, now %r (runs of different set-ups or code must not be "
+                             "mixed)" % (k, old.get(k), ident.get(k)))
+    if old.get("dirty_files") or ident.get("dirty_files"):
+        raise ValueError("uncommitted changes in firmware/sim/boards/ground (then or now): the code of the two "
+                         "parts cannot be shown to be the same")
+    seeds = {j["run"]: j["seed"] for j in jobs}
+    keep = {}
+    with open(partial) as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                r = json.loads(line)
+            except ValueError:      # a line cut by the interruption: that run is flown again
+                print("montecarlo: --resume: %s line %d is not JSON; its run is flown again" % (partial, n),
+                      file=sys.stderr)
+                continue
+            if r.get("ok") and seeds.get(r.get("run")) == r.get("seed"):
+                keep[r["run"]] = r
+    return [keep[i] for i in sorted(keep)]
 
 
 def _summarize_partial(args):

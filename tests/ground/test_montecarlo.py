@@ -96,3 +96,28 @@ def test_summarize_partial_reproduces_table(tiny_run, tmp_path):
     b = json.load(open(os.path.join(tmp_path, "table.json")))["table"]
     assert a["thesis"] == b["thesis"] and a["honest"] == b["honest"]
     assert cli.main(["montecarlo", "--out", str(tmp_path / "empty"), "--summarize"]) == 2
+
+
+def test_resume_flies_only_missing_runs(tmp_path, monkeypatch):
+    """--resume keeps the finished runs of an interrupted Monte Carlo and flies the rest; a
+    different set-up or code commit is refused, naming what differs."""
+    monkeypatch.setattr(MC, "_git_state", lambda: {"head": "abc123", "dirty_files": []})
+    out = str(tmp_path)
+    assert cli.main(["montecarlo", "--runs", "2", "--seed", "7", "--out", out, "--no-plots"] + TINY) == 0
+    part = os.path.join(out, "runs_partial.jsonl")
+    lines = open(part).read().splitlines()
+    first = json.loads(lines[0])
+    with open(part, "w") as f:                     # "interrupted": one run finished, one line cut short
+        f.write(lines[0] + "\n" + lines[1][: len(lines[1]) // 2])
+    assert cli.main(["montecarlo", "--runs", "3", "--seed", "7", "--out", out, "--no-plots", "--resume"] + TINY) == 0
+    runs = json.load(open(os.path.join(out, "runs.json")))
+    assert [r["run"] for r in runs] == [0, 1, 2] and all(r["ok"] for r in runs)
+    kept = [r for r in runs if r["run"] == first["run"]][0]
+    assert kept["wall_s"] == first["wall_s"]      # the finished run was kept, not flown again
+    assert len(open(part).read().splitlines()) == 3
+    # another seed, or another commit: refused
+    assert cli.main(["montecarlo", "--runs", "3", "--seed", "8", "--out", out, "--no-plots", "--resume"] + TINY) == 2
+    monkeypatch.setattr(MC, "_git_state", lambda: {"head": "def456", "dirty_files": []})
+    assert cli.main(["montecarlo", "--runs", "3", "--seed", "7", "--out", out, "--no-plots", "--resume"] + TINY) == 2
+    assert cli.main(["montecarlo", "--runs", "3", "--seed", "7", "--out", str(tmp_path / "none"), "--resume"]
+                    + TINY) == 2
