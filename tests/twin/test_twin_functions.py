@@ -139,3 +139,27 @@ def test_scipy_submodules():
     sos = np.array([[1.0, 0.0, 0.0, 1.0, -0.5, 0.0]])   # y[n] = x[n] + 0.5 y[n-1]
     y = spy.signal.sosfilt(sos, np.array([1.0, 0.0, 0.0]))
     assert close(y, [1.0, 0.5, 0.25])
+
+
+def test_compiled_running_means_equal_the_reference_loops_bit_for_bit():
+    """norm / sum / mean / std run ulab's element-by-element float32 recurrences compiled
+    (numba); they must give exactly what the numpy-scalar reference loops give."""
+    import numpy as onp
+
+    from ulab import _linalg, _numpy_impl
+
+    rng = onp.random.default_rng(5)
+    for shape in ((1,), (7,), (33,), (33, 33), (5, 9), (200,)):
+        x = (rng.standard_normal(shape) * 10.0 ** rng.uniform(-6, 4, shape)).astype(onp.float32)
+        a = np.array(x.tolist())
+        v = onp.ascontiguousarray(x.ravel())
+        assert onp.float32(_linalg._kernels.run_mean_sq(v)).tobytes() == _linalg._norm_loop(v).tobytes()
+        axes = (None,) if len(shape) == 1 else (None, 0, 1)
+        for ax in axes:
+            for std in (False, True):
+                M1, S1, n1 = _numpy_impl._welford(a, ax, std)
+                M2, S2, n2 = _numpy_impl._welford_loop(a, ax, std)
+                assert n1 == n2
+                assert onp.asarray(M1, onp.float32).tobytes() == onp.asarray(M2, onp.float32).tobytes()
+                if std:
+                    assert onp.asarray(S1, onp.float32).tobytes() == onp.asarray(S2, onp.float32).tobytes()

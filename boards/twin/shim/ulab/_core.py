@@ -526,6 +526,13 @@ def _index(arr, key):
     if isinstance(key, tuple) and len(key) > arr._a.ndim:
         raise IndexError("too many indices for a %d-D array" % arr._a.ndim)
     for p in parts:
+        tp = type(p)
+        if tp is int:
+            continue
+        if tp is slice:
+            if ((p.start is None or type(p.start) is int) and (p.stop is None or type(p.stop) is int)
+                    and (p.step is None or type(p.step) is int)):
+                continue
         if isinstance(p, bool) or isinstance(p, (int, _np.integer)):
             continue
         if isinstance(p, slice):

@@ -11,6 +11,7 @@ sequentially with cumsum).
 import numpy as _np
 
 from ._core import ndarray, FLOAT, s30, LINALG_EPSILON as EPS
+from . import _kernels
 from boards.twin import heap as _heap
 
 _W = ndarray._wrap
@@ -283,12 +284,9 @@ def norm(x, axis=None, **kwargs):
         raise TypeError("norm: argument must be an ndarray or an iterable")
     # ulab's running mean: dot += (v*v - dot) / count; result sqrt(dot * n), all in float32
     if axis is None:
-        v = a.ravel()
-        dot = _f32(0.0)
+        v = _np.ascontiguousarray(a.ravel())
         with _np.errstate(all="ignore"):
-            for k in range(v.size):
-                x = v[k]
-                dot = dot + (x * x - dot) / _f32(k + 1)
+            dot = _f32(_kernels.run_mean_sq(v))     # compiled; _norm_loop is the reference
             return s30(_np.sqrt(dot * _f32(v.size)))
     if not isinstance(axis, int) or not -a.ndim <= axis < a.ndim:
         raise ValueError("wrong axis index")
@@ -300,6 +298,16 @@ def norm(x, axis=None, **kwargs):
             dot = dot + (x * x - dot) / _f32(k + 1)
         r = _np.sqrt(dot * _f32(a.shape[0]))
     return _W(_np.ascontiguousarray(r).astype(_np.float32), FLOAT)
+
+
+def _norm_loop(v):
+    """Reference of the compiled accumulation in norm (numpy float32 scalars, same order)."""
+    dot = _f32(0.0)
+    with _np.errstate(all="ignore"):
+        for k in range(v.size):
+            x = v[k]
+            dot = dot + (x * x - dot) / _f32(k + 1)
+    return dot
 
 
 # --- scipy.linalg ------------------------------------------------------------------

@@ -10,6 +10,7 @@ import numpy as _np
 from ._core import (_release, ndarray, BOOL, UINT8, INT16, UINT16, FLOAT, _NP_OF, _CODE_OF, _NAME_OF,
                     check_dtype, s30, _scalar_out, _operand, _apply, _PRINT, MAX_DIMS)
 from boards.twin import heap as _heap
+from . import _kernels
 
 _W = ndarray._wrap
 
@@ -336,7 +337,21 @@ def _red_in(a, name):
 
 def _welford(a, ax, std=False, ddof=0):
     """ulab's RUN_MEAN_STD: running mean (and Welford S) in float32, element by element.
-    Returns (M, S, n) with the reduced axis removed (axis None: over the row-major flattening)."""
+    Returns (M, S, n) with the reduced axis removed (axis None: over the row-major flattening).
+    Compiled (_kernels.welford_rows); _welford_loop is the reference it must equal bit for bit."""
+    x = a._a.astype(_np.float32)
+    if ax is None:
+        x = x.reshape(-1, 1)
+        ax = 0
+    x = _np.moveaxis(x, ax, 0)
+    n = x.shape[0]
+    rest = x.shape[1:]
+    M, S = _kernels.welford_rows(_np.ascontiguousarray(x.reshape(n, -1)), bool(std))
+    return M.reshape(rest), S.reshape(rest), n
+
+
+def _welford_loop(a, ax, std=False, ddof=0):
+    """The numpy-scalar reference of _welford (same order, same float32 rounding)."""
     x = a._a.astype(_np.float32)
     if ax is None:
         x = x.reshape(-1, 1)
