@@ -70,7 +70,7 @@ def source_file(module):
     raise FileNotFoundError(module)
 
 
-_IMPORT_RE = re.compile(r"^(?:from\s+([\w.]+)\s+import\s+([\w\s,]+?)|import\s+([\w.]+))\s*(?:as\s+\w+)?\s*$")
+_IMPORT_RE = re.compile(r"^(?:from\s+([\w.]+)\s+import\s+(.*)|import\s+([\w.]+)(?:\s+as\s+\w+)?)\s*$")
 
 
 def flight_modules():
@@ -98,11 +98,27 @@ def top_level_deps(module, known=None):
             if m.group(3):
                 names = [m.group(3)]
             elif m.group(1) == "adcs":
-                names = ["adcs." + n.strip() for n in m.group(2).split(",")]
+                rest = m.group(2).split("#")[0].replace("(", " ").replace(")", " ")
+                names = ["adcs." + n.split()[0] for n in rest.split(",") if n.strip()]
             else:
                 names = [m.group(1)]
             deps += [n for n in names if n in known and n not in deps]
     return deps
+
+
+def all_deps(module, known=None):
+    """``module``'s flight imports, recursively, dependencies first (``module`` itself excluded)."""
+    known = known or (flight_modules() + ["code"])
+    seq = []
+
+    def add(m):
+        for d in top_level_deps(m, known):
+            if d not in seq:
+                add(d)
+                seq.append(d)
+
+    add(module)
+    return [m for m in seq if m != module]
 
 
 def _env():
@@ -166,6 +182,17 @@ def compile_peaks(exe, modules=None):
     return {m: min_heap(exe, import_code([m])) for m in (modules or flight_modules())}
 
 
+def own_compile(exe, module):
+    """Heap (bytes) that compiling ``module`` itself takes on top of what is resident: its flight
+    imports are imported first (so their compile is not in the figure), then
+    min_heap(those + module) - gc.mem_alloc() after those.  Includes the fragmentation the GC
+    leaves at that point; not the device order (there the module compiles before its imports)."""
+    deps = all_deps(module)
+    base, rows = resident(exe, deps) if deps else resident(exe, ())
+    before = rows[-1][1] if rows else base
+    return min_heap(exe, import_code(deps + [module])) - before
+
+
 _RESIDENT = """import gc, sys
 %s
 def _mods():
@@ -205,18 +232,11 @@ def resident(exe, order=DEVICE_ORDER, heap=HUGE):
 def own_resident(exe, order=DEVICE_ORDER):
     """{module: bytes it alone keeps resident}, importing each module's top-level flight imports
     before it (dependencies first), in device order.  -> (base, {module: bytes}, total)."""
-    known = flight_modules() + ["code"]
     seq = []
-
-    def add(m):
-        if m in seq:
-            return
-        for d in top_level_deps(m, known):
-            add(d)
-        seq.append(m)
-
     for m in order:
-        add(m)
+        for d in all_deps(m) + [m]:
+            if d not in seq:
+                seq.append(d)
     base, rows = resident(exe, seq)
     own, prev = {}, base
     for m, alloc, _ in rows:

@@ -8,6 +8,8 @@ boards/twin/mpy_ulab/):
   interpreter (binary search to 256 B).  It includes the interpreter baseline (printed first) and
   the module's own top-level imports, which run after the module is compiled;
 * transient: compile peak minus the baseline;
+* own: what compiling the file itself takes on top of what is resident (its flight imports
+  imported first, then smallest heap minus ``gc.mem_alloc()``): the figure to split by;
 * resident: ``gc.collect(); gc.mem_alloc()`` growth when the module is imported (its top-level
   imports first).  Growth of the interpreter's qstr pool is charged to the module that triggers
   it, so single rows can jump by a few KiB; the total is exact;
@@ -50,10 +52,11 @@ def measure(exe):
 
     base = mi.baseline(exe)
     peaks = mi.compile_peaks(exe)
+    owncomp = {m: mi.own_compile(exe, m) for m in peaks}
     rbase, own, total = mi.own_resident(exe)
     obase, order = mi.resident(exe)
     whole = mi.min_heap(exe, mi.import_code(mi.DEVICE_ORDER))
-    return {"base": base, "peaks": peaks, "own": own, "rbase": rbase, "total": total,
+    return {"base": base, "peaks": peaks, "owncomp": owncomp, "own": own, "rbase": rbase, "total": total,
             "obase": obase, "order": order, "whole": whole}
 
 
@@ -69,14 +72,15 @@ def run(args):
           + ", ".join("%s %s KiB" % (n, _kib(r["base"])) for n, r in res))
     hdr = "   %-16s %7s" % ("module", "src B")
     for n in names:
-        hdr += " | %s: peak  trans  resid" % n
+        hdr += " | %s: peak  trans    own  resid" % n
     print(hdr)
     mods = sorted(res[0][1]["peaks"], key=lambda m: -os.path.getsize(mi.source_file(m)))
     for m in mods:
         line = "   %-16s %7d" % (m, os.path.getsize(mi.source_file(m)))
         for n, r in res:
             p = r["peaks"][m]
-            line += " | %s %6s %6s %6s" % (" " * (len(n) - 5), _kib(p), _kib(p - r["base"]), _kib(r["own"].get(m)))
+            line += " | %s %6s %6s %6s %6s" % (" " * (len(n) - 5), _kib(p), _kib(p - r["base"]), _kib(r["owncomp"][m]),
+                                                _kib(r["own"].get(m)))
         print(line)
     for n, r in res:
         print("   %s: all flight modules resident %s KiB (+ %s KiB interpreter)"
