@@ -11,7 +11,7 @@ from adcs import config
 def test_defaults_are_valid_and_typed():
     cfg = config.Config()
     assert cfg.errors == []
-    for k, (default, typ, lo, hi, _help) in config.SPEC.items():
+    for k, (default, typ, lo, hi) in config.SPEC.items():
         assert config.validate(k, default) == default, k
         assert isinstance(getattr(cfg, k), typ), k
     assert cfg.settle_ms < cfg.cycle_ms
