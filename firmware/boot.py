@@ -1,15 +1,14 @@
-"""CIRCUITPY/boot.py: runs once before code.py.
-
-The flight code writes its configuration atomically (adcs.config.save) and
-needs a writable filesystem, but CircuitPython lets only one side write: the
-USB host or the code.  Default (development): the drive stays writable from
-USB, the code's writes fail gracefully (config.save raises OSError, which the
-caller logs).  Flight: create a file named ``flight`` at the drive root (adcs
-deploy --flight does it); then the code gets write access and the host sees a
-read-only drive.  Delete ``flight`` from the REPL (``import os;
-os.remove('/flight')`` after ``storage.remount('/', readonly=False)``) to go
-back.
-"""
+# CIRCUITPY/boot.py: runs once before code.py.
+#
+# The flight code writes its configuration atomically (adcs.config.save) and
+# needs a writable filesystem, but CircuitPython lets only one side write: the
+# USB host or the code.  Default (development): the drive stays writable from
+# USB, the code's writes fail gracefully (config.save raises OSError, which the
+# caller logs).  Flight: create a file named ``flight`` at the drive root (adcs
+# deploy --flight does it); then the code gets write access and the host sees a
+# read-only drive.  Delete ``flight`` from the REPL (``import os;
+# os.remove('/flight')`` after ``storage.remount('/', readonly=False)``) to go
+# back.
 try:
     import os
     import storage

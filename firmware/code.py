@@ -1,9 +1,8 @@
-"""CIRCUITPY/code.py: start the ADCS.
-
-On the PyCubed this runs at boot; progress is printed on the USB REPL (one
-status line every ``status_every`` cycles, plus every event).  The desktop
-twin runs the very same ``main`` with its own board (boards/twin/mission.py).
-"""
+# CIRCUITPY/code.py: start the ADCS.
+#
+# On the PyCubed this runs at boot; progress is printed on the USB REPL (one
+# status line every ``status_every`` cycles, plus every event).  The desktop
+# twin runs the very same ``main`` with its own board (boards/twin/mission.py).
 import gc
 
 

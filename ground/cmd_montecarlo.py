@@ -109,7 +109,7 @@ def flight_config(filt, cycle_ms=1000, magcal_samples=None, extra=None, profile=
     elif filt == "simultaneous":
         key = next((k for k in FILTER_KEYS if k in fconfig.SPEC), None)
         if key is None:
-            raise RuntimeError("the flight config (firmware/lib/adcs/config.py SPEC) has no key selecting the "
+            raise RuntimeError("the flight config (firmware/lib/adcs/config_spec.py SPEC) has no key selecting the "
                                "'simultaneous' calibrating filter (looked for %s)" % ", ".join(FILTER_KEYS))
         cfg[key] = "simultaneous"
         cfg["start_mode"] = "DIODE_CAL"

@@ -1,21 +1,20 @@
-"""``adcs_board.Board`` for the PyCubed v05 mainboard and the thesis 1U panels
-(boards/README.md interface).  CircuitPython: ``board``, ``busio``, ``time``.
-
-* gyro + magnetometer: BMX160 on I2C1 (bmx160.py), rotated into B by the
-  ``dcm_BS`` of pycubed_def.py;
-* sun: six TSL2561 (tsl2561.py), + faces on I2C2, - faces on I2C1, in the
-  README diode order; a saturated diode is *invalid* (``sun_valid`` bit
-  cleared, value left at its previous reading), never "dark";
-* coils: six DRV8830 (drv8830.py); the per-axis dipole is split over the two
-  opposite-face coils, each driven at the same VSET (64 steps);
-* time: ``t_ns = epoch_ns + (monotonic_ns() - mono0)``; the epoch comes from
-  /adcs_time.json (uplinked) or pycubed_def.DEFAULT_EPOCH_NS;
-* position: no GPS on this build -> read_position returns False and the ADCS
-  uses its on-board propagator.
-
-Every device is brought up inside try/except: a dead device is recorded in
-``hardware`` and its read_* returns False; nothing here raises in the loop.
-"""
+# ``adcs_board.Board`` for the PyCubed v05 mainboard and the thesis 1U panels
+# (boards/README.md interface).  CircuitPython: ``board``, ``busio``, ``time``.
+#
+# * gyro + magnetometer: BMX160 on I2C1 (bmx160.py), rotated into B by the
+#   ``dcm_BS`` of pycubed_def.py;
+# * sun: six TSL2561 (tsl2561.py), + faces on I2C2, - faces on I2C1, in the
+#   README diode order; a saturated diode is *invalid* (``sun_valid`` bit
+#   cleared, value left at its previous reading), never "dark";
+# * coils: six DRV8830 (drv8830.py); the per-axis dipole is split over the two
+#   opposite-face coils, each driven at the same VSET (64 steps);
+# * time: ``t_ns = epoch_ns + (monotonic_ns() - mono0)``; the epoch comes from
+#   /adcs_time.json (uplinked) or pycubed_def.DEFAULT_EPOCH_NS;
+# * position: no GPS on this build -> read_position returns False and the ADCS
+#   uses its on-board propagator.
+#
+# Every device is brought up inside try/except: a dead device is recorded in
+# ``hardware`` and its read_* returns False; nothing here raises in the loop.
 import time
 
 import pycubed_def as D
@@ -31,7 +30,7 @@ except ImportError:
 
 
 def _rotate(dcm, s0, s1, s2, out):
-    """out = dcm (3x3 nested tuples) @ s, written in place."""
+    # out = dcm (3x3 nested tuples) @ s, written in place.
     r = dcm[0]
     out[0] = r[0] * s0 + r[1] * s1 + r[2] * s2
     r = dcm[1]
@@ -103,7 +102,7 @@ class Board:
             return D.DEFAULT_EPOCH_NS
 
     def deinit(self):
-        """Coils off and release both I2C buses (before a bus re-initialisation)."""
+        # Coils off and release both I2C buses (before a bus re-initialisation).
         self.coils_off()
         for k in self.buses:
             bus = self.buses[k]
@@ -128,7 +127,7 @@ class Board:
             self._wdt.feed()
 
     def set_time_ns(self, t_ns):
-        """Set the board clock (uplink / GPS)."""
+        # Set the board clock (uplink / GPS).
         self._epoch_ns = int(t_ns)
         self._mono0 = self._mono()
 
@@ -162,9 +161,9 @@ class Board:
         return True
 
     def read_sun(self, out):
-        """out[j] = normalised diode signal (README order).  Saturated or
-        unreadable diodes keep their previous value and have their bit clear in
-        ``sun_valid``; returns False when no diode could be read."""
+        # out[j] = normalised diode signal (README order).  Saturated or
+        # unreadable diodes keep their previous value and have their bit clear in
+        # ``sun_valid``; returns False when no diode could be read.
         valid = 0
         sat = 0
         for j in range(6):
@@ -188,8 +187,8 @@ class Board:
         return False
 
     def set_dipole(self, m):
-        """m_B (A m^2) -> panel frame -> per-axis voltage on both opposite-face
-        coils (each carries half of the axis dipole), saturated per axis."""
+        # m_B (A m^2) -> panel frame -> per-axis voltage on both opposite-face
+        # coils (each carries half of the axis dipole), saturated per axis.
         mp = self._m_P
         self.dipole_cmd_B[0] = float(m[0])
         self.dipole_cmd_B[1] = float(m[1])

@@ -1,20 +1,19 @@
-"""Bosch BMX160 (BMI160-class gyro/accelerometer + BMM150 magnetometer) for the
-PyCubed ADCS.
-
-After the Adafruit driver style: register map as ``const`` with datasheet
-names (Bosch BST-BMX160-DS000 Sec. 2.11 "register map"), one class, buffers
-allocated once, readings in SI units into caller arrays.  Differences from
-pycubed/software's bmx160.py (pycubed-hardware.md Sec. 4.1):
-
-* magnetometer words are decoded as left-justified 13-bit (x, y) and 15-bit (z)
-  values with their own nominal LSBs (not one 1/16 uT/LSB constant), and the
-  BMM150 overflow sentinels are reported as a failed read;
-* gyro in rad/s, one burst per vector, no tuple allocated per read;
-* a read whose status says no new data since the last read is still returned
-  (the ADCS runs slower than the 25 Hz ODR) but ``stale`` counts it.
-
-Depends only on ``busio.I2C`` (via i2cdev.RegisterDevice).
-"""
+# Bosch BMX160 (BMI160-class gyro/accelerometer + BMM150 magnetometer) for the
+# PyCubed ADCS.
+#
+# After the Adafruit driver style: register map as ``const`` with datasheet
+# names (Bosch BST-BMX160-DS000 Sec. 2.11 "register map"), one class, buffers
+# allocated once, readings in SI units into caller arrays.  Differences from
+# pycubed/software's bmx160.py (pycubed-hardware.md Sec. 4.1):
+#
+# * magnetometer words are decoded as left-justified 13-bit (x, y) and 15-bit (z)
+#   values with their own nominal LSBs (not one 1/16 uT/LSB constant), and the
+#   BMM150 overflow sentinels are reported as a failed read;
+# * gyro in rad/s, one burst per vector, no tuple allocated per read;
+# * a read whose status says no new data since the last read is still returned
+#   (the ADCS runs slower than the 25 Hz ODR) but ``stale`` counts it.
+#
+# Depends only on ``busio.I2C`` (via i2cdev.RegisterDevice).
 import time
 
 try:
@@ -70,12 +69,11 @@ _MAG_Z_OVERFLOW = const(-16384)          # after >> 1
 
 
 class BMX160:
-    """Gyro and magnetometer of a BMX160 at ``address`` on ``i2c``.
-
-    ``gyro_lsb_rad_s``: rad/s per LSB for the configured range;
-    ``mag_xy_lsb_uT``, ``mag_z_lsb_uT``: uT per LSB of the de-justified words.
-    Raises RuntimeError when the chip id is wrong (the board catches it).
-    """
+    # Gyro and magnetometer of a BMX160 at ``address`` on ``i2c``.
+    #
+    # ``gyro_lsb_rad_s``: rad/s per LSB for the configured range;
+    # ``mag_xy_lsb_uT``, ``mag_z_lsb_uT``: uT per LSB of the de-justified words.
+    # Raises RuntimeError when the chip id is wrong (the board catches it).
 
     def __init__(self, i2c, address=0x68, gyro_range_dps=500, gyro_lsb_rad_s=None,
                  mag_xy_lsb_uT=0.3173828125, mag_z_lsb_uT=0.152587890625, sleep=time.sleep):
@@ -130,7 +128,7 @@ class BMX160:
         return self._dev.read_reg(_BMX160_STATUS)
 
     def read_gyro_rad_s(self, out_S):
-        """out_S[0:3] = angular rate in the chip frame, rad/s."""
+        # out_S[0:3] = angular rate in the chip frame, rad/s.
         b = self._buf
         self._dev.read_into(_BMX160_DATA_GYR_X_LSB, b, 6)
         k = self.gyro_lsb_rad_s
@@ -140,8 +138,8 @@ class BMX160:
         return True
 
     def read_mag_uT(self, out_S):
-        """out_S[0:3] = magnetic field in the chip frame, uT (nominal scale, no
-        trim).  Returns False on a BMM150 overflow word (out untouched)."""
+        # out_S[0:3] = magnetic field in the chip frame, uT (nominal scale, no
+        # trim).  Returns False on a BMM150 overflow word (out untouched).
         b = self._buf
         self._dev.read_into(_BMX160_DATA_MAG_X_LSB, b, 6)
         x = s16(b[0], b[1]) >> 3

@@ -1,12 +1,11 @@
-"""TI DRV8830 low-voltage H-bridge as a torque-coil driver.
-
-CONTROL register 0x00: VSET[7:2], IN2 bit 1, IN1 bit 0 (datasheet Sec. 7.6);
-V_out = 4 x 1.285 V x VSET / 64 = 0.0803 V x VSET, valid VSET 0x06..0x3F
-(64 codes, 6..63 usable).  IN1/IN2: 00 coast, 10 (IN1 = 1) forward,
-01 reverse, 11 brake.  Polarity follows the datasheet (like CedarGrove's
-driver), NOT M. Holliday's small driver, which swaps FORWARD/REVERSE
-(pycubed-hardware.md Sec. 5).
-"""
+# TI DRV8830 low-voltage H-bridge as a torque-coil driver.
+#
+# CONTROL register 0x00: VSET[7:2], IN2 bit 1, IN1 bit 0 (datasheet Sec. 7.6);
+# V_out = 4 x 1.285 V x VSET / 64 = 0.0803 V x VSET, valid VSET 0x06..0x3F
+# (64 codes, 6..63 usable).  IN1/IN2: 00 coast, 10 (IN1 = 1) forward,
+# 01 reverse, 11 brake.  Polarity follows the datasheet (like CedarGrove's
+# driver), NOT M. Holliday's small driver, which swaps FORWARD/REVERSE
+# (pycubed-hardware.md Sec. 5).
 try:
     from micropython import const
 except ImportError:
@@ -38,7 +37,7 @@ class DRV8830:
         self.clear_faults()
 
     def set(self, vset, mode):
-        """Write VSET (clipped to 0x06..0x3F, or coast when below) and mode."""
+        # Write VSET (clipped to 0x06..0x3F, or coast when below) and mode.
         if vset < VSET_MIN or mode == COAST:
             vset = 0
             mode = COAST
@@ -49,7 +48,7 @@ class DRV8830:
         self._dev.write_reg(_DRV8830_CONTROL, (vset << 2) | mode)
 
     def set_volts(self, volts):
-        """Signed voltage: > 0 forward, < 0 reverse; rounds to the 64 steps."""
+        # Signed voltage: > 0 forward, < 0 reverse; rounds to the 64 steps.
         n = int(abs(volts) / VOLTS_PER_STEP + 0.5)
         self.set(n, FORWARD if volts > 0 else REVERSE)
         return n

@@ -1,10 +1,9 @@
-"""Minimal bounded I2C register access on a ``busio.I2C`` (no allocation per
-transfer, bounded bus lock).  Shared by the PyCubed drivers.
-
-Only these ``busio.I2C`` methods are used: ``try_lock()``, ``unlock()``,
-``writeto(addr, buf, start=, end=)``, ``writeto_then_readfrom(addr, out, in_,
-out_start=, out_end=, in_start=, in_end=)``.
-"""
+# Minimal bounded I2C register access on a ``busio.I2C`` (no allocation per
+# transfer, bounded bus lock).  Shared by the PyCubed drivers.
+#
+# Only these ``busio.I2C`` methods are used: ``try_lock()``, ``unlock()``,
+# ``writeto(addr, buf, start=, end=)``, ``writeto_then_readfrom(addr, out, in_,
+# out_start=, out_end=, in_start=, in_end=)``.
 try:
     from micropython import const
 except ImportError:  # desktop tests
@@ -15,11 +14,12 @@ _LOCK_TRIES = const(200)
 
 
 class I2CError(OSError):
-    """Bus could not be locked or the device did not answer."""
+    # Bus could not be locked or the device did not answer.
+    pass
 
 
 class RegisterDevice:
-    """One device at ``address`` on ``i2c``; ``buf`` is a shared scratch."""
+    # One device at ``address`` on ``i2c``; ``buf`` is a shared scratch.
 
     def __init__(self, i2c, address):
         self.i2c = i2c
@@ -45,7 +45,7 @@ class RegisterDevice:
             self.i2c.unlock()
 
     def read_into(self, reg, buf, n):
-        """Read ``n`` bytes starting at register ``reg`` into buf[0:n]."""
+        # Read ``n`` bytes starting at register ``reg`` into buf[0:n].
         b = self._b
         b[0] = reg & 0xFF
         self._lock()
@@ -66,7 +66,7 @@ class RegisterDevice:
 
 
 def s16(lo, hi):
-    """Little-endian two's-complement int16 from two bytes (no allocation)."""
+    # Little-endian two's-complement int16 from two bytes (no allocation).
     v = lo | (hi << 8)
     if v >= 32768:
         v -= 65536

@@ -1,20 +1,19 @@
-"""Board definition of the thesis 1U on a PyCubed v05 mainboard.
-
-Everything that ties a sensor or actuator to the body frame B lives here:
-I2C addresses, each sensor's ``dcm_BS`` (sensor frame S -> body frame B, so
-``v_B = dcm_BS v_S``), LSB scales and the single dipole sign convention.
-Plain Python (no ulab), so the desktop tests import it too.
-
-Frames (boards/README.md):
-* P, the panel frame: its axes are the outward normals of the +X, +Y, +Z
-  panels.  The thesis rotates the reference frame +45 deg about Y so that no
-  diode normal lies on the azimuth singularity; that rotated frame is B.  So
-  ``dcm_BP = R_y(+45 deg)`` and the diode normals in B are
-  ``n = R_y(45 deg) (+x, -x, +y, -y, +z, -z)``, the README's nominal normals.
-* The BMX160 sits on the mainboard; its axes are taken aligned with P
-  (identity ``dcm_PS``) until measured on the flight unit.  VERIFY ON HARDWARE
-  with a rotation test before flight.
-"""
+# Board definition of the thesis 1U on a PyCubed v05 mainboard.
+#
+# Everything that ties a sensor or actuator to the body frame B lives here:
+# I2C addresses, each sensor's ``dcm_BS`` (sensor frame S -> body frame B, so
+# ``v_B = dcm_BS v_S``), LSB scales and the single dipole sign convention.
+# Plain Python (no ulab), so the desktop tests import it too.
+#
+# Frames (boards/README.md):
+# * P, the panel frame: its axes are the outward normals of the +X, +Y, +Z
+#   panels.  The thesis rotates the reference frame +45 deg about Y so that no
+#   diode normal lies on the azimuth singularity; that rotated frame is B.  So
+#   ``dcm_BP = R_y(+45 deg)`` and the diode normals in B are
+#   ``n = R_y(45 deg) (+x, -x, +y, -y, +z, -z)``, the README's nominal normals.
+# * The BMX160 sits on the mainboard; its axes are taken aligned with P
+#   (identity ``dcm_PS``) until measured on the flight unit.  VERIFY ON HARDWARE
+#   with a rotation test before flight.
 import math
 
 _C45 = math.cos(math.pi / 4.0)
@@ -32,7 +31,7 @@ DCM_P_IMU = ((1.0, 0.0, 0.0),
 
 
 def matmul3(a, b):
-    """3x3 product of nested tuples (import time only)."""
+    # 3x3 product of nested tuples (import time only).
     return tuple(tuple(sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)) for i in range(3))
 
 

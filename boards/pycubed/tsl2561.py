@@ -1,14 +1,13 @@
-"""ams/TAOS TSL2561 light-to-digital converter as a sun-sensor diode.
-
-Adafruit-style register map (TSL2561 datasheet "Register Set", command byte =
-0x80 | register, 0x20 word bit).  Unlike ``adafruit_tsl2561.lux`` this reads
-the raw channels and tells the three cases apart (pycubed-hardware.md 4.2):
-
-* dark: CH0 at or below ``dark_counts``  -> signal 0.0, valid;
-* saturated: CH0 or CH1 at the clip threshold of the integration time
-  -> invalid (the ADCS must not read it as dark);
-* lit: signal = CH0 / counts_am0 (1.0 = AM0 at normal incidence, C = 1).
-"""
+# ams/TAOS TSL2561 light-to-digital converter as a sun-sensor diode.
+#
+# Adafruit-style register map (TSL2561 datasheet "Register Set", command byte =
+# 0x80 | register, 0x20 word bit).  Unlike ``adafruit_tsl2561.lux`` this reads
+# the raw channels and tells the three cases apart (pycubed-hardware.md 4.2):
+#
+# * dark: CH0 at or below ``dark_counts``  -> signal 0.0, valid;
+# * saturated: CH0 or CH1 at the clip threshold of the integration time
+#   -> invalid (the ADCS must not read it as dark);
+# * lit: signal = CH0 / counts_am0 (1.0 = AM0 at normal incidence, C = 1).
 try:
     from micropython import const
 except ImportError:
@@ -54,15 +53,15 @@ class TSL2561:
         self.ch1 = 0
 
     def read_raw(self):
-        """Read CH0 (broadband) and CH1 (IR) into self.ch0/ch1."""
+        # Read CH0 (broadband) and CH1 (IR) into self.ch0/ch1.
         b = self._buf
         self._dev.read_into(_TSL2561_COMMAND_BIT | _TSL2561_WORD_BIT | _TSL2561_REGISTER_CHAN0_LOW, b, 4)
         self.ch0 = b[0] | (b[1] << 8)
         self.ch1 = b[2] | (b[3] << 8)
 
     def read_signal(self):
-        """-> (state, signal): DARK/LIT with the normalised signal, or
-        SATURATED with 0.0."""
+        # -> (state, signal): DARK/LIT with the normalised signal, or
+        # SATURATED with 0.0.
         self.read_raw()
         if self.ch0 >= self.clip or self.ch1 >= self.clip:
             return SATURATED, 0.0

@@ -10,6 +10,8 @@ its normal import system (``-X heapsize=N``, the same streaming lexer as on the 
   succeeds in a fresh interpreter (binary search), per flight module;
 * :func:`resident`: import the whole flight set in the order ``firmware/code.py`` and
   ``adcs/app.py`` do, ``gc.collect(); gc.mem_alloc()`` after each import;
+* :func:`own_compile`: the same for one file alone, its flight imports replaced by stubs (the
+  figure to split files by);
 * :func:`fits`: one run at a given heap (the budget test uses it).
 
 ``ulab`` is a tiny import-only stand-in (``boards/twin/mpy_ulab/``): on the device ulab is in
@@ -179,18 +181,82 @@ def compile_peaks(exe, modules=None):
     """{module: smallest heap (bytes) at which a fresh ``import module`` succeeds}.  The figure
     includes the interpreter's baseline and the module's own top-level imports (the module is
     compiled first, its imports run after)."""
-    return {m: min_heap(exe, import_code([m])) for m in (modules or flight_modules())}
+    return {m: min_heap(exe, import_code([m])) for m in (modules or flight_modules() + ["code"])}
 
 
-def own_compile(exe, module):
-    """Heap (bytes) that compiling ``module`` itself takes on top of what is resident: its flight
-    imports are imported first (so their compile is not in the figure), then
-    min_heap(those + module) - gc.mem_alloc() after those.  Includes the fragmentation the GC
-    leaves at that point; not the device order (there the module compiles before its imports)."""
-    deps = all_deps(module)
-    base, rows = resident(exe, deps) if deps else resident(exe, ())
-    before = rows[-1][1] if rows else base
-    return min_heap(exe, import_code(deps + [module])) - before
+_STUB = """# stand-in for a flight module while another one is measured (boards/twin/mpy_import.py)
+class _Stub:
+    def __init__(self, *a, **k):
+        pass
+
+    def __call__(self, *a, **k):
+        return self
+
+    def __getattr__(self, name):
+        return _Stub
+
+
+def __getattr__(name):
+    if name.upper() == name:       # a CONSTANT: a number (module top levels do arithmetic on them)
+        return 1
+    return _Stub
+"""
+
+
+class _Alone:
+    """Context: PATH points at a temporary package holding ``module`` and stubs for its flight
+    imports (see :func:`own_compile`)."""
+
+    def __init__(self, module):
+        self.module = module
+
+    def __enter__(self):
+        import shutil
+        import tempfile
+
+        module = self.module
+        deps = top_level_deps(module, flight_modules() + ["code"])
+        self.tmp = tempfile.mkdtemp(prefix="adcs_own_")
+        for m in [module] + deps:
+            dst = os.path.join(self.tmp, m.replace(".", os.sep) + ".py")
+            os.makedirs(os.path.dirname(dst), exist_ok=True)
+            if m == module:
+                shutil.copyfile(source_file(m), dst)
+            else:
+                with open(dst, "w") as f:
+                    f.write(_STUB)
+        if module.startswith("adcs."):
+            init = os.path.join(self.tmp, "adcs", "__init__.py")
+            if not os.path.exists(init):
+                open(init, "w").close()
+        self.saved = PATH[:]
+        PATH[:] = [ULAB_STANDIN, self.tmp]
+        return self
+
+    def __exit__(self, *exc):
+        import shutil
+
+        PATH[:] = self.saved
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        return False
+
+
+def own_compile(exe, module, res=256, base=None):
+    """Heap (bytes) that importing ``module``'s own file takes: its flight imports are replaced
+    by tiny stand-ins (a temporary copy of the package holds the module and stubs), so the figure
+    is this file's lexer + parse tree + compile (+ its small resident part), without its imports.
+    Smallest heap minus :func:`baseline` (pass ``base`` to reuse one).  The figure to split by."""
+    if base is None:
+        base = baseline(exe)
+    with _Alone(module):
+        return min_heap(exe, import_code([module]), res=res) - base
+
+
+def own_fits(exe, module, heap):
+    """One run: does ``module``'s own file (imports stubbed, as in :func:`own_compile`) import
+    within ``heap`` bytes?"""
+    with _Alone(module):
+        return fits(exe, import_code([module]), heap)
 
 
 _RESIDENT = """import gc, sys

@@ -8,8 +8,8 @@ boards/twin/mpy_ulab/):
   interpreter (binary search to 256 B).  It includes the interpreter baseline (printed first) and
   the module's own top-level imports, which run after the module is compiled;
 * transient: compile peak minus the baseline;
-* own: what compiling the file itself takes on top of what is resident (its flight imports
-  imported first, then smallest heap minus ``gc.mem_alloc()``): the figure to split by;
+* own: the same for the file alone, its flight imports replaced by stubs (its lexer, parse tree
+  and compile): the figure to split by, budgeted per file in tests/twin/test_device_import.py;
 * resident: ``gc.collect(); gc.mem_alloc()`` growth when the module is imported (its top-level
   imports first).  Growth of the interpreter's qstr pool is charged to the module that triggers
   it, so single rows can jump by a few KiB; the total is exact;
@@ -52,7 +52,7 @@ def measure(exe):
 
     base = mi.baseline(exe)
     peaks = mi.compile_peaks(exe)
-    owncomp = {m: mi.own_compile(exe, m) for m in peaks}
+    owncomp = {m: mi.own_compile(exe, m, base=base) for m in peaks}
     rbase, own, total = mi.own_resident(exe)
     obase, order = mi.resident(exe)
     whole = mi.min_heap(exe, mi.import_code(mi.DEVICE_ORDER))
@@ -95,8 +95,9 @@ def run(args):
               % (n, _kib(r["whole"])))
     if len(res) == 2:
         a, b = res[0][1], res[1][1]
-        rt = [(b["peaks"][m] - b["base"]) / float(a["peaks"][m] - a["base"]) for m in mods]
-        print("   32/64 ratio: transient %.2f-%.2f (median %.2f), resident %.2f, whole sequence %.2f"
+        big = [m for m in mods if os.path.getsize(mi.source_file(m)) > 5000]
+        rt = [b["owncomp"][m] / float(a["owncomp"][m]) for m in big]
+        print("   32/64 ratio: own compile of files > 5 KB %.2f-%.2f (median %.2f), resident %.2f, whole sequence %.2f"
               % (min(rt), max(rt), sorted(rt)[len(rt) // 2], (b["total"] - b["rbase"]) / float(a["total"] - a["rbase"]),
                  b["whole"] / float(a["whole"])))
     return res

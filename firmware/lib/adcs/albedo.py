@@ -1,37 +1,36 @@
-"""On-board Earth-albedo term for the diode model (CircuitPython + ulab).
-
-    from adcs.albedo import Albedo
-    alb = Albedo(reflectivity=0.356, enabled=True)       # rings x azimuths = 4 x 8 view directions
-    alb.diode_albedo(normals, nadir, sun, r_km, out)     # out[0:n] = albedo irradiance / AM0 per diode
-    alb = Albedo(zonal=True)                             # latitude-band reflectivity (TOMS zonal means)
-    alb.diode_albedo(normals, nadir, sun, r_km, out, pole)   # pole = Earth's spin axis in the same frame
-
-``normals`` (n x 3 unit diode normals), ``nadir`` (unit satellite->Earth-centre
-vector) and ``sun`` (unit Sun direction) must be in ONE common frame (body
-frame is natural: nadir_B = Q(q)^T (-r_N/|r_N|), sun_B = Q(q)^T s_N); r_km is
-the geocentric radius.  This is the physically consistent form of the thesis's
-albedo term E_a,j (thesis section 2.2, Eq. 2.x; Bhanderi 2005), fixing the
-reference code's frame defects (thesis-reference-code.md section 7.1).
-
-Model: the Earth is a Lambertian sphere (radius 6371 km) of uniform reflectivity
-rho (default 0.356, the area mean of the TOMS 2005 mean grid), or, with
-``zonal=True`` and the pole direction given, of reflectivity interpolated in
-sin(latitude) from 18 zonal means of that grid (halves the error against the
-full TOMS map; the ECI pole stands in for the ECEF pole, 0.15 deg apart).  A
-Lambertian surface lit at incidence cos(i) has radiance rho E_sun cos(i) / pi in
-every direction, so a diode of normal n receives
-    E_a / E_AM0 = (rho / pi) * Integral over the Earth disk of max(0, s.p) max(0, n.g) dOmega
-(g = view direction, p = outward normal where g meets the sphere, s = Sun).
-The integral is a fixed product quadrature over the Earth disk seen from the
-satellite: rings uniform in cos(nadir angle) (equal solid angle), staggered
-azimuths.  The view directions and their surface normals depend only on r,
-so they are rebuilt only when r changes by more than ``rebuild_km``.
-A call is ~10 ulab operations plus a (n x 3)(3 x K) product (K = 32 default;
-4 x 8 is within 0.002 AM0 of a fine integration, far below the model error).
-Error against the truth simulator's TOMS cell model and against a fine
-integration of the same sphere: tests/firmware/test_onboard_albedo.py and
-ground/benchmarks/bench_env.py.
-"""
+# On-board Earth-albedo term for the diode model (CircuitPython + ulab).
+#
+#     from adcs.albedo import Albedo
+#     alb = Albedo(reflectivity=0.356, enabled=True)       # rings x azimuths = 4 x 8 view directions
+#     alb.diode_albedo(normals, nadir, sun, r_km, out)     # out[0:n] = albedo irradiance / AM0 per diode
+#     alb = Albedo(zonal=True)                             # latitude-band reflectivity (TOMS zonal means)
+#     alb.diode_albedo(normals, nadir, sun, r_km, out, pole)   # pole = Earth's spin axis in the same frame
+#
+# ``normals`` (n x 3 unit diode normals), ``nadir`` (unit satellite->Earth-centre
+# vector) and ``sun`` (unit Sun direction) must be in ONE common frame (body
+# frame is natural: nadir_B = Q(q)^T (-r_N/|r_N|), sun_B = Q(q)^T s_N); r_km is
+# the geocentric radius.  This is the physically consistent form of the thesis's
+# albedo term E_a,j (thesis section 2.2, Eq. 2.x; Bhanderi 2005), fixing the
+# reference code's frame defects (thesis-reference-code.md section 7.1).
+#
+# Model: the Earth is a Lambertian sphere (radius 6371 km) of uniform reflectivity
+# rho (default 0.356, the area mean of the TOMS 2005 mean grid), or, with
+# ``zonal=True`` and the pole direction given, of reflectivity interpolated in
+# sin(latitude) from 18 zonal means of that grid (halves the error against the
+# full TOMS map; the ECI pole stands in for the ECEF pole, 0.15 deg apart).  A
+# Lambertian surface lit at incidence cos(i) has radiance rho E_sun cos(i) / pi in
+# every direction, so a diode of normal n receives
+#     E_a / E_AM0 = (rho / pi) * Integral over the Earth disk of max(0, s.p) max(0, n.g) dOmega
+# (g = view direction, p = outward normal where g meets the sphere, s = Sun).
+# The integral is a fixed product quadrature over the Earth disk seen from the
+# satellite: rings uniform in cos(nadir angle) (equal solid angle), staggered
+# azimuths.  The view directions and their surface normals depend only on r,
+# so they are rebuilt only when r changes by more than ``rebuild_km``.
+# A call is ~10 ulab operations plus a (n x 3)(3 x K) product (K = 32 default;
+# 4 x 8 is within 0.002 AM0 of a fine integration, far below the model error).
+# Error against the truth simulator's TOMS cell model and against a fine
+# integration of the same sphere: tests/firmware/test_onboard_albedo.py and
+# ground/benchmarks/bench_env.py.
 import math
 
 from ulab import numpy as np
@@ -73,7 +72,7 @@ class Albedo:
         self._p = np.zeros((3, 1))
 
     def _build(self, r_km):
-        """View-direction quadrature for radius r (only when r moved by > rebuild_km)."""
+        # View-direction quadrature for radius r (only when r moved by > rebuild_km).
         R = R_EARTH_ALBEDO_KM
         ce_max = math.sqrt(1.0 - (R / r_km) ** 2)     # cos of the Earth's angular radius
         nr = self.n_rings
@@ -100,8 +99,8 @@ class Albedo:
         self._r = r_km
 
     def diode_albedo(self, normals, nadir, sun, r_km, out, pole=None):
-        """out[0:n] = albedo irradiance on each diode in AM0 units (0 when disabled).
-        pole (unit spin axis, same frame) is required when zonal=True."""
+        # out[0:n] = albedo irradiance on each diode in AM0 units (0 when disabled).
+        # pole (unit spin axis, same frame) is required when zonal=True.
         n = normals.shape[0]
         if n > self.n_max:
             raise ValueError("albedo: %d normals > n_max %d" % (n, self.n_max))

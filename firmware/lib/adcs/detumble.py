@@ -25,18 +25,18 @@ _UT_TO_T = 1.0e-6
 
 
 def mean_motion_rad_s(altitude_km=400.0):
-    """Mean motion of a circular orbit at altitude_km (rad/s)."""
+    # Mean motion of a circular orbit at altitude_km (rad/s).
     a = R_EARTH_KM + altitude_km
     return math.sqrt(MU_EARTH_KM3_S2 / (a * a * a))
 
 
 def avanzini_giulietti_gain(j_min_kg_m2, mean_motion, xi_m_rad):
-    """k = 2 n (1 + sin xi_m) J_min  (Avanzini & Giulietti 2012, Eq. 30), N m s."""
+    # k = 2 n (1 + sin xi_m) J_min  (Avanzini & Giulietti 2012, Eq. 30), N m s.
     return 2.0 * mean_motion * (1.0 + math.sin(xi_m_rad)) * j_min_kg_m2
 
 
 def _j_min(inertia):
-    """Smallest principal inertia from a 3-vector diagonal or a 3x3 symmetric matrix."""
+    # Smallest principal inertia from a 3-vector diagonal or a 3x3 symmetric matrix.
     try:
         shape = inertia.shape
     except AttributeError:
@@ -60,13 +60,13 @@ def _j_min(inertia):
 
 
 class Detumbler:
-    """Detumbler(inertia, m_max_Am2, mode="bcross", gain=None, mean_motion=None, altitude_km=400,
-    xi_m_rad=radians(51.6), saturation="scale", min_field_uT=1.0)
-
-    inertia: 3 principal values or a 3x3 matrix (kg m^2); m_max_Am2: scalar or 3 per-axis limits.
-    gain None -> Avanzini-Giulietti k from J_min, n (mean_motion or altitude_km) and xi_m.
-    command(omega_rad_s, B_uT, out, dt_s=None) -> bool: out[0:3] = dipole (A m^2); False (and out = 0)
-    when no valid command exists (non-finite input, |B| < min_field_uT, first B-dot sample)."""
+    # Detumbler(inertia, m_max_Am2, mode="bcross", gain=None, mean_motion=None, altitude_km=400,
+    # xi_m_rad=radians(51.6), saturation="scale", min_field_uT=1.0)
+    #
+    # inertia: 3 principal values or a 3x3 matrix (kg m^2); m_max_Am2: scalar or 3 per-axis limits.
+    # gain None -> Avanzini-Giulietti k from J_min, n (mean_motion or altitude_km) and xi_m.
+    # command(omega_rad_s, B_uT, out, dt_s=None) -> bool: out[0:3] = dipole (A m^2); False (and out = 0)
+    # when no valid command exists (non-finite input, |B| < min_field_uT, first B-dot sample).
 
     def __init__(self, inertia, m_max_Am2, mode="bcross", gain=None, mean_motion=None,
                  altitude_km=400.0, xi_m_rad=math.radians(51.6), saturation="scale", min_field_uT=1.0):

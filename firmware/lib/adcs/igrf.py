@@ -1,43 +1,42 @@
-"""IGRF-14 main field with secular variation, on board (CircuitPython + ulab).
-
-    from adcs.igrf import IGRF
-    m = IGRF(degree=13)                      # loads igrf14.txt once (next to this file)
-    m.field_eci(r_eci_km, t_ns, out)         # out[0:3] = B in uT, ECI (GCRF) axes
-    m.field_ecef(r_ecef_km, t_ns, out)       # out[0:3] = B in uT, ECEF axes
-    m.field_spherical(r_km, colat_rad, elon_rad, t_ns, out)
-                                             # out = [B_r, B_theta, B_phi] in uT (geocentric)
-
-Model (thesis Eq. 2.x "IGRF"; Alken et al. 2021 / IGRF-14 release): the
-geocentric potential V = a sum_n (a/r)^(n+1) sum_m (g_nm cos m phi + h_nm sin m phi)
-P_n^m(cos theta), a = 6371.2 km, with Schmidt semi-normalised P_n^m, and
-B = -grad V:
-    B_r     =  sum (n+1) (a/r)^(n+2) (g cos + h sin) P
-    B_theta = -sum       (a/r)^(n+2) (g cos + h sin) dP/dtheta
-    B_phi   =  sum m     (a/r)^(n+2) (g sin - h cos) P / sin theta
-P and dP/dtheta by the standard recursion (degree-by-degree, vectorised over m):
-    P_n^m = [(2n-1) cos th P_{n-1}^m - sqrt((n-1)^2 - m^2) P_{n-2}^m] / sqrt(n^2 - m^2)   (m < n)
-    P_n^n = sqrt((2n-1)/(2n)) sin th P_{n-1}^{n-1}                                       (n >= 2)
-Coefficients are linear in time between the stored epochs (IGRF definition;
-igrf14.txt holds 2020.0, 2025.0 and 2030.0 = 2025 + 5 years of SV), the
-interpolation weight is exact calendar time between Jan-1 epochs, as in ppigrf.
-After 2030.0 the last secular variation is extrapolated up to EXTRAP_YEARS
-(``self.extrapolated`` is then True); earlier than the first epoch raises.
-
-Memory: everything is preallocated in __init__ (flat float32 arrays of
-K = (N+1)(N+2)/2 entries, 105 for N = 13): 3 epochs x (g, h) + work arrays,
-8.7 KB at degree 13 (5.8 / 4.4 / 2.6 KB at 10 / 8 / 5).  A call leaves nothing
-behind; its short-lived temporaries peak at 2.4 KB (degree 13).
-
-Measured (ground/benchmarks/bench_env.py, strict twin, float32):
-* vs the official IGRF-14 check values (rows 1-12): <= 0.018 nT per component;
-* vs ppigrf 2.1.0 at the same degree, 80 random LEO points 2020-2030:
-  max 0.05 nT, rms 0.008 nT at every degree (13, 10, 8, 5) = the float32 cost;
-* truncation vs the full degree-13 field in LEO: max 24 nT (degree 10),
-  111 nT (8), 791 nT (5);
-* ~570 ulab entry points per field_eci at degree 13 (260 at degree 5),
-  element reads/writes included: roughly 10-25 ms on a SAMD51 (estimate, not
-  a hardware timing).
-"""
+# IGRF-14 main field with secular variation, on board (CircuitPython + ulab).
+#
+#     from adcs.igrf import IGRF
+#     m = IGRF(degree=13)                      # loads igrf14.txt once (next to this file)
+#     m.field_eci(r_eci_km, t_ns, out)         # out[0:3] = B in uT, ECI (GCRF) axes
+#     m.field_ecef(r_ecef_km, t_ns, out)       # out[0:3] = B in uT, ECEF axes
+#     m.field_spherical(r_km, colat_rad, elon_rad, t_ns, out)
+#                                              # out = [B_r, B_theta, B_phi] in uT (geocentric)
+#
+# Model (thesis Eq. 2.x "IGRF"; Alken et al. 2021 / IGRF-14 release): the
+# geocentric potential V = a sum_n (a/r)^(n+1) sum_m (g_nm cos m phi + h_nm sin m phi)
+# P_n^m(cos theta), a = 6371.2 km, with Schmidt semi-normalised P_n^m, and
+# B = -grad V:
+#     B_r     =  sum (n+1) (a/r)^(n+2) (g cos + h sin) P
+#     B_theta = -sum       (a/r)^(n+2) (g cos + h sin) dP/dtheta
+#     B_phi   =  sum m     (a/r)^(n+2) (g sin - h cos) P / sin theta
+# P and dP/dtheta by the standard recursion (degree-by-degree, vectorised over m):
+#     P_n^m = [(2n-1) cos th P_{n-1}^m - sqrt((n-1)^2 - m^2) P_{n-2}^m] / sqrt(n^2 - m^2)   (m < n)
+#     P_n^n = sqrt((2n-1)/(2n)) sin th P_{n-1}^{n-1}                                       (n >= 2)
+# Coefficients are linear in time between the stored epochs (IGRF definition;
+# igrf14.txt holds 2020.0, 2025.0 and 2030.0 = 2025 + 5 years of SV), the
+# interpolation weight is exact calendar time between Jan-1 epochs, as in ppigrf.
+# After 2030.0 the last secular variation is extrapolated up to EXTRAP_YEARS
+# (``self.extrapolated`` is then True); earlier than the first epoch raises.
+#
+# Memory: everything is preallocated in __init__ (flat float32 arrays of
+# K = (N+1)(N+2)/2 entries, 105 for N = 13): 3 epochs x (g, h) + work arrays,
+# 8.7 KB at degree 13 (5.8 / 4.4 / 2.6 KB at 10 / 8 / 5).  A call leaves nothing
+# behind; its short-lived temporaries peak at 2.4 KB (degree 13).
+#
+# Measured (ground/benchmarks/bench_env.py, strict twin, float32):
+# * vs the official IGRF-14 check values (rows 1-12): <= 0.018 nT per component;
+# * vs ppigrf 2.1.0 at the same degree, 80 random LEO points 2020-2030:
+#   max 0.05 nT, rms 0.008 nT at every degree (13, 10, 8, 5) = the float32 cost;
+# * truncation vs the full degree-13 field in LEO: max 24 nT (degree 10),
+#   111 nT (8), 791 nT (5);
+# * ~570 ulab entry points per field_eci at degree 13 (260 at degree 5),
+#   element reads/writes included: roughly 10-25 ms on a SAMD51 (estimate, not
+#   a hardware timing).
 import math
 
 from ulab import numpy as np
@@ -150,7 +149,7 @@ class IGRF:
             self._ep_ns.append(frames.year_start_ns(y))
 
     def set_time(self, t_ns):
-        """Interpolate g, h to t_ns (linear between epochs; IGRF definition)."""
+        # Interpolate g, h to t_ns (linear between epochs; IGRF definition).
         if not isinstance(t_ns, int):
             raise TypeError("t_ns must be an int (UTC ns since J2000)")
         if self._t is not None and abs(t_ns - self._t) < RECOMPUTE_NS:
@@ -179,7 +178,7 @@ class IGRF:
 
     # -- synthesis ----------------------------------------------------------
     def _legendre(self, ct, st):
-        """Fill P, dP (Schmidt semi-normalised, d/dtheta) for cos/sin theta."""
+        # Fill P, dP (Schmidt semi-normalised, d/dtheta) for cos/sin theta.
         P = self.P
         dP = self.dP
         A = self._A
@@ -214,7 +213,7 @@ class IGRF:
             dP[rn + n] = d * (st * dP[r1 + n - 1] + ct * p)
 
     def _synth(self, r_km, ct, st, phi, out):
-        """out = [B_r, B_theta, B_phi] in nT at geocentric (r, theta, phi)."""
+        # out = [B_r, B_theta, B_phi] in nT at geocentric (r, theta, phi).
         if st < 1e-7:
             st = 1e-7          # at the pole: P_n^m ~ st^m keeps P/st exact
         self._legendre(ct, st)
@@ -252,7 +251,7 @@ class IGRF:
             raise ValueError("IGRF: radius %r km is too large (metres passed as km?)" % (r_km,))
 
     def field_spherical(self, r_km, colat_rad, elon_rad, t_ns, out):
-        """out = [B_r, B_theta, B_phi] in uT at geocentric radius/colatitude/east longitude."""
+        # out = [B_r, B_theta, B_phi] in uT at geocentric radius/colatitude/east longitude.
         self._check_r(r_km)
         self.set_time(t_ns)
         self._synth(r_km, math.cos(colat_rad), math.sin(colat_rad), elon_rad, out)
@@ -260,7 +259,7 @@ class IGRF:
         return out
 
     def field_ecef(self, r_ecef_km, t_ns, out):
-        """out[0:3] = B in uT in ECEF axes at ECEF position r (km). out may not alias r."""
+        # out[0:3] = B in uT in ECEF axes at ECEF position r (km). out may not alias r.
         x = r_ecef_km[0]
         y = r_ecef_km[1]
         z = r_ecef_km[2]
@@ -284,7 +283,7 @@ class IGRF:
         return out
 
     def field_eci(self, r_eci_km, t_ns, out):
-        """out[0:3] = B in uT in ECI (GCRF) axes at ECI position r (km)."""
+        # out[0:3] = B in uT in ECI (GCRF) axes at ECI position r (km).
         self.frames.eci_to_ecef(r_eci_km, t_ns, self._r)
         self.field_ecef(self._r, t_ns, self._b)
         self.frames.ecef_to_eci(self._b, t_ns, out)

@@ -1,13 +1,12 @@
-"""Small input checks shared by the flight linear algebra (ulab only).
-
-Every check raises a clear error that names the offending argument; none of
-them allocates more than a boolean mask of its input.
-"""
+# Small input checks shared by the flight linear algebra (ulab only).
+#
+# Every check raises a clear error that names the offending argument; none of
+# them allocates more than a boolean mask of its input.
 from ulab import numpy as np
 
 
 def shape_of(a, name):
-    """``a.shape`` as a tuple; TypeError naming ``name`` if ``a`` is not a ulab ndarray."""
+    # ``a.shape`` as a tuple; TypeError naming ``name`` if ``a`` is not a ulab ndarray.
     try:
         return a.shape
     except AttributeError:
@@ -15,7 +14,7 @@ def shape_of(a, name):
 
 
 def check_shape(a, shape, name):
-    """ValueError unless ``a.shape == shape`` (a tuple)."""
+    # ValueError unless ``a.shape == shape`` (a tuple).
     s = shape_of(a, name)
     if tuple(s) != tuple(shape):
         raise ValueError("%s must have shape %s, got %s" % (name, tuple(shape), tuple(s)))
@@ -23,16 +22,15 @@ def check_shape(a, shape, name):
 
 
 def check_finite(a, name):
-    """ValueError if ``a`` holds a NaN or an infinity."""
+    # ValueError if ``a`` holds a NaN or an infinity.
     if not np.all(np.isfinite(a)):
         raise ValueError("%s contains non-finite values (NaN or inf)" % name)
 
 
 def check_diag(a, name, allow_zero=False):
-    """ValueError unless the diagonal of the square ``a`` (or every entry of a 1-D ``a``) is > 0.
-
-    ``allow_zero=True`` accepts >= 0. A 1-D array is read as the diagonal itself.
-    """
+    # ValueError unless the diagonal of the square ``a`` (or every entry of a 1-D ``a``) is > 0.
+    #
+    # ``allow_zero=True`` accepts >= 0. A 1-D array is read as the diagonal itself.
     s = shape_of(a, name)
     if len(s) == 1:
         d = np.min(a) if s[0] > 0 else 1.0
@@ -52,7 +50,7 @@ def check_diag(a, name, allow_zero=False):
 
 
 def check_upper(a, name):
-    """ValueError unless the square ``a`` is upper triangular (exact zeros below the diagonal)."""
+    # ValueError unless the square ``a`` is upper triangular (exact zeros below the diagonal).
     s = shape_of(a, name)
     for i in range(1, s[0]):
         if np.max(abs(a[i, :i])) > 0.0:

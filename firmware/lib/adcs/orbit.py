@@ -1,29 +1,28 @@
-"""Compact on-board orbit propagator (CircuitPython + ulab): RK4 with J2.
-
-    from adcs.orbit import Orbit
-    orb = Orbit(dt_s=10)
-    orb.set_state(r_eci_km, v_eci_km_s, t_ns)   # uplinked state vector or a GPS fix (resets)
-    ok = orb.position(t_ns, out)                # out[0:3] = r_ECI (km) at t_ns; propagates from the last state
-    orb.r, orb.v, orb.t_ns                      # current state (float32 arrays, int ns)
-
-Force model (Montenbruck & Gill Eq. 3.33 truncated to J2; thesis-reference
-code "RK4-J2"): a = -mu r / |r|^3 [1 + 1.5 J2 (R/|r|)^2 (1 - 5 z^2/|r|^2)] on x, y,
-and [... (3 - 5 z^2/|r|^2)] on z.  No drag, no third bodies, no higher
-harmonics.  Error growth (ground/benchmarks/bench_env.py, dt 10 s, strict twin):
-    vs float64 J2 (numerical only):      0.03 / 0.14 / 0.57 km at 1 / 6 / 24 h (500 km, 51.6 deg)
-    vs float64 J2-J4 + drag (model):     0.1 / 0.06 / 5.3 km  (500 km, Cd A/m = 0.022 m^2/kg)
-                                         0.16 / 2.3 / 31 km   (400 km, 97 deg)
-so refresh the state (GPS fix or uplink) every few hours when < 1-2 km matters;
-the thesis assumed 20 km position noise.  A step is ~190 ulab calls (~5 ms on
-the SAMD51, estimate), one step per 1 Hz filter cycle.
-
-Precision: the acceleration is computed in float32 arrays (see ``accel``), and
-float32 arrays cannot hold r (7000 km, ulp 0.5 m) and v (ulp 0.5 mm/s)
-over thousands of steps without a random walk that becomes km along-track in a
-day, so the state update is compensated (Kahan summation, the low parts kept in
-``_rc``/``_vc``): effectively ~48-bit state with float32 arithmetic.  The epoch
-is an int ns; steps are whole ``dt_s`` seconds plus one partial step.
-"""
+# Compact on-board orbit propagator (CircuitPython + ulab): RK4 with J2.
+#
+#     from adcs.orbit import Orbit
+#     orb = Orbit(dt_s=10)
+#     orb.set_state(r_eci_km, v_eci_km_s, t_ns)   # uplinked state vector or a GPS fix (resets)
+#     ok = orb.position(t_ns, out)                # out[0:3] = r_ECI (km) at t_ns; propagates from the last state
+#     orb.r, orb.v, orb.t_ns                      # current state (float32 arrays, int ns)
+#
+# Force model (Montenbruck & Gill Eq. 3.33 truncated to J2; thesis-reference
+# code "RK4-J2"): a = -mu r / |r|^3 [1 + 1.5 J2 (R/|r|)^2 (1 - 5 z^2/|r|^2)] on x, y,
+# and [... (3 - 5 z^2/|r|^2)] on z.  No drag, no third bodies, no higher
+# harmonics.  Error growth (ground/benchmarks/bench_env.py, dt 10 s, strict twin):
+#     vs float64 J2 (numerical only):      0.03 / 0.14 / 0.57 km at 1 / 6 / 24 h (500 km, 51.6 deg)
+#     vs float64 J2-J4 + drag (model):     0.1 / 0.06 / 5.3 km  (500 km, Cd A/m = 0.022 m^2/kg)
+#                                          0.16 / 2.3 / 31 km   (400 km, 97 deg)
+# so refresh the state (GPS fix or uplink) every few hours when < 1-2 km matters;
+# the thesis assumed 20 km position noise.  A step is ~190 ulab calls (~5 ms on
+# the SAMD51, estimate), one step per 1 Hz filter cycle.
+#
+# Precision: the acceleration is computed in float32 arrays (see ``accel``), and
+# float32 arrays cannot hold r (7000 km, ulp 0.5 m) and v (ulp 0.5 mm/s)
+# over thousands of steps without a random walk that becomes km along-track in a
+# day, so the state update is compensated (Kahan summation, the low parts kept in
+# ``_rc``/``_vc``): effectively ~48-bit state with float32 arithmetic.  The epoch
+# is an int ns; steps are whole ``dt_s`` seconds plus one partial step.
 import math
 
 from ulab import numpy as np
@@ -58,7 +57,7 @@ class Orbit:
         self.steps = 0
 
     def set_state(self, r_km, v_km_s, t_ns):
-        """Reset to an uplinked or GPS state (ECI km, km/s; int UTC ns since J2000)."""
+        # Reset to an uplinked or GPS state (ECI km, km/s; int UTC ns since J2000).
         if not isinstance(t_ns, int):
             raise TypeError("t_ns must be an int (UTC ns since J2000)")
         rr = math.sqrt(r_km[0] * r_km[0] + r_km[1] * r_km[1] + r_km[2] * r_km[2])
@@ -76,13 +75,13 @@ class Orbit:
         self.steps = 0
 
     def accel(self, r, out):
-        """out = two-body + J2 acceleration (km/s^2) at r (km, float ndarray of 3).
-
-        Evaluated in float32 arrays, not in Python scalars: on the device a scalar has a
-        22-bit significand and is truncated toward zero after every operation, and on a
-        near-circular orbit that error is almost constant, i.e. a bias in GM that turns
-        into km of along-track drift per day.  mu is built as 398600 + 0.4418 in float32
-        for the same reason (a 30-bit literal would be off by 3e-7)."""
+        # out = two-body + J2 acceleration (km/s^2) at r (km, float ndarray of 3).
+        #
+        # Evaluated in float32 arrays, not in Python scalars: on the device a scalar has a
+        # 22-bit significand and is truncated toward zero after every operation, and on a
+        # near-circular orbit that error is almost constant, i.e. a bias in GM that turns
+        # into km of along-track drift per day.  mu is built as 398600 + 0.4418 in float32
+        # for the same reason (a 30-bit literal would be off by 3e-7).
         w = self._w
         w[0, :] = r
         rr = w * w
@@ -106,7 +105,7 @@ class Orbit:
         return out
 
     def _add(self, x, c, inc):
-        """Kahan: x += inc with compensation c (all float32 arrays, in place)."""
+        # Kahan: x += inc with compensation c (all float32 arrays, in place).
         y = self._y
         s = self._s
         y[:] = inc
@@ -119,7 +118,7 @@ class Orbit:
         x[:] = s
 
     def step(self, dt_s):
-        """One RK4 step of dt_s seconds (float; may be negative)."""
+        # One RK4 step of dt_s seconds (float; may be negative).
         kr = self._kr
         kv = self._kv
         rt = self._rt
@@ -149,7 +148,7 @@ class Orbit:
         self.steps += 1
 
     def propagate_to(self, t_ns):
-        """Advance (or go back) to t_ns in whole dt_s steps plus one partial step."""
+        # Advance (or go back) to t_ns in whole dt_s steps plus one partial step.
         if self.t_ns is None:
             raise ValueError("Orbit: no state yet (call set_state with an uplink or GPS fix)")
         if not isinstance(t_ns, int):
@@ -171,7 +170,7 @@ class Orbit:
         self.t_ns = t_ns
 
     def position(self, t_ns, out):
-        """out[0:3] = r_ECI (km) at t_ns; returns False (out untouched) without a state."""
+        # out[0:3] = r_ECI (km) at t_ns; returns False (out untouched) without a state.
         if self.t_ns is None:
             return False
         self.propagate_to(t_ns)

@@ -25,7 +25,7 @@ _UT_TO_T = 1.0e-6
 
 
 def _qmul(a0, a1, a2, a3, b0, b1, b2, b3):
-    """Hamilton product a (x) b, scalar first (thesis Eq. 2.2, L(a) b)."""
+    # Hamilton product a (x) b, scalar first (thesis Eq. 2.2, L(a) b).
     return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
             a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2,
             a0 * b2 + b0 * a2 + a3 * b1 - a1 * b3,
@@ -33,7 +33,7 @@ def _qmul(a0, a1, a2, a3, b0, b1, b2, b3):
 
 
 def _rot_t(s, x, y, z, v0, v1, v2):
-    """Q(q)^T v for unit q = [s, x, y, z] (rotation by the conjugate)."""
+    # Q(q)^T v for unit q = [s, x, y, z] (rotation by the conjugate).
     x, y, z = -x, -y, -z
     # t = 2 u x v; v' = v + s t + u x t
     t0 = 2.0 * (y * v2 - z * v1)
@@ -45,10 +45,10 @@ def _rot_t(s, x, y, z, v0, v1, v2):
 
 
 def nadir_target(r_N_km, v_N_km_s, q_out, omega_out):
-    """Nadir-pointing target (thesis-free helper): body +Z to nadir (-r), body -Y along the orbit
-    normal h = r x v, body +X ~ along velocity.  q_out[0:4] = target quaternion (body -> inertial),
-    omega_out[0:3] = target angular velocity in the target frame, [0, -|h|/|r|^2, 0] rad/s.
-    Returns False for a degenerate state (r = 0 or r parallel to v)."""
+    # Nadir-pointing target (thesis-free helper): body +Z to nadir (-r), body -Y along the orbit
+    # normal h = r x v, body +X ~ along velocity.  q_out[0:4] = target quaternion (body -> inertial),
+    # omega_out[0:3] = target angular velocity in the target frame, [0, -|h|/|r|^2, 0] rad/s.
+    # Returns False for a degenerate state (r = 0 or r parallel to v).
     rx, ry, rz = r_N_km[0], r_N_km[1], r_N_km[2]
     vx, vy, vz = v_N_km_s[0], v_N_km_s[1], v_N_km_s[2]
     rn = math.sqrt(rx * rx + ry * ry + rz * rz)
@@ -87,16 +87,16 @@ def _dcm_to_q(m00, m01, m02, m10, m11, m12, m20, m21, m22, q_out):
 
 
 class MagPointing:
-    """MagPointing(inertia_diag, m_max_Am2, omega_n_rad_s=1e-3, zeta=2.0, min_field_uT=1.0)
-
-    inertia_diag: 3 principal inertias (kg m^2; the PD is scaled by them).  m_max_Am2: scalar or 3
-    per-axis coil limits; saturation scales the whole dipole (direction kept).
-    command(q, omega, B_uT, q_target, omega_target, out) -> bool   (3-axis, target quaternion)
-    command_direction(omega, B_uT, axis_B, dir_B, out) -> bool      (point a body axis, e.g. at the Sun;
-        rotation about the axis is left free and only damped)
-    Attributes after a call: error_rad (angle to target), saturated.
-    Defaults (omega_n ~ 0.9 n at 400 km, zeta 2) come from a sweep on a 1U: higher bandwidths
-    (omega_n >= 2e-3 or zeta >= 5) did not converge; the law tolerates very little disturbance."""
+    # MagPointing(inertia_diag, m_max_Am2, omega_n_rad_s=1e-3, zeta=2.0, min_field_uT=1.0)
+    #
+    # inertia_diag: 3 principal inertias (kg m^2; the PD is scaled by them).  m_max_Am2: scalar or 3
+    # per-axis coil limits; saturation scales the whole dipole (direction kept).
+    # command(q, omega, B_uT, q_target, omega_target, out) -> bool   (3-axis, target quaternion)
+    # command_direction(omega, B_uT, axis_B, dir_B, out) -> bool      (point a body axis, e.g. at the Sun;
+    #     rotation about the axis is left free and only damped)
+    # Attributes after a call: error_rad (angle to target), saturated.
+    # Defaults (omega_n ~ 0.9 n at 400 km, zeta 2) come from a sweep on a 1U: higher bandwidths
+    # (omega_n >= 2e-3 or zeta >= 5) did not converge; the law tolerates very little disturbance.
 
     def __init__(self, inertia_diag, m_max_Am2, omega_n_rad_s=1.0e-3, zeta=2.0, min_field_uT=1.0,
                  residual_dipole_Am2=None):
@@ -126,8 +126,8 @@ class MagPointing:
         self.n_invalid = 0
 
     def set_residual_dipole(self, m_res_Am2):
-        """Feed-forward compensation of a known (estimated) body-fixed residual dipole: the coils
-        are commanded m_PD - m_res.  This law tolerates very little uncompensated dipole."""
+        # Feed-forward compensation of a known (estimated) body-fixed residual dipole: the coils
+        # are commanded m_PD - m_res.  This law tolerates very little uncompensated dipole.
         v = (float(m_res_Am2[0]), float(m_res_Am2[1]), float(m_res_Am2[2]))
         for x in v:
             if not math.isfinite(x):
@@ -143,7 +143,7 @@ class MagPointing:
         return False
 
     def _dipole(self, tx, ty, tz, B_uT, out):
-        """m = (B x tau) / |B|^2 (tau N m, B uT -> m A m^2), scaled to the coil limits."""
+        # m = (B x tau) / |B|^2 (tau N m, B uT -> m A m^2), scaled to the coil limits.
         bx, by, bz = B_uT[0], B_uT[1], B_uT[2]
         b2 = bx * bx + by * by + bz * bz
         if not math.isfinite(b2) or b2 < self.min_field_uT * self.min_field_uT:
@@ -168,7 +168,7 @@ class MagPointing:
         return True
 
     def command(self, q, omega_rad_s, B_uT, q_target, omega_target_rad_s, out):
-        """3-axis PD to q_target (body -> inertial) with target rate omega_target (target frame)."""
+        # 3-axis PD to q_target (body -> inertial) with target rate omega_target (target frame).
         ts, tx, ty, tz = q_target[0], q_target[1], q_target[2], q_target[3]
         ds, dx, dy, dz = _qmul(ts, -tx, -ty, -tz, q[0], q[1], q[2], q[3])
         dn = math.sqrt(ds * ds + dx * dx + dy * dy + dz * dz)
@@ -190,8 +190,8 @@ class MagPointing:
                             -J[2] * (kp * ez + kd * wz), B_uT, out)
 
     def command_direction(self, omega_rad_s, B_uT, axis_B, dir_B, out):
-        """Point the unit body axis axis_B at the body-frame direction dir_B (e.g. the Sun vector):
-        tau_des = J (kp (a x d) - kd omega)."""
+        # Point the unit body axis axis_B at the body-frame direction dir_B (e.g. the Sun vector):
+        # tau_des = J (kp (a x d) - kd omega).
         a0, a1, a2 = axis_B[0], axis_B[1], axis_B[2]
         d0, d1, d2 = dir_B[0], dir_B[1], dir_B[2]
         dn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
@@ -217,19 +217,19 @@ class MagPointing:
 
 
 class SpinPointing:
-    """Spin-stabilised direction pointing (e.g. a Sun-pointing, power-positive safe attitude) with
-    magnetorquers only.  The body spins about the axis `spin_axis` (default: the major principal
-    axis, which is passively stable) at `spin_rate_rad_s`, and the angular momentum is steered to the
-    target direction (inertially fixed, given in the body frame each call, e.g. the estimated Sun
-    vector):
-
-        h = J omega,  h_d = J_a w_s d_B  (body),
-        tau_des = -k_h (h - h_d) - k_nut J (omega - (omega . a) a)     (momentum error + nutation damping)
-        m = (B x tau_des) / |B|^2,  scaled to the coil limits.
-
-    The momentum loop is an integrator in the inertial frame whose torque is only lost along B (which
-    rotates over the orbit); the spin gives gyroscopic stiffness and averages body-fixed disturbances
-    such as a residual dipole.  command(omega, B_uT, dir_B, out) -> bool; error_rad = angle(a, d)."""
+    # Spin-stabilised direction pointing (e.g. a Sun-pointing, power-positive safe attitude) with
+    # magnetorquers only.  The body spins about the axis `spin_axis` (default: the major principal
+    # axis, which is passively stable) at `spin_rate_rad_s`, and the angular momentum is steered to the
+    # target direction (inertially fixed, given in the body frame each call, e.g. the estimated Sun
+    # vector):
+    #
+    #     h = J omega,  h_d = J_a w_s d_B  (body),
+    #     tau_des = -k_h (h - h_d) - k_nut J (omega - (omega . a) a)     (momentum error + nutation damping)
+    #     m = (B x tau_des) / |B|^2,  scaled to the coil limits.
+    #
+    # The momentum loop is an integrator in the inertial frame whose torque is only lost along B (which
+    # rotates over the orbit); the spin gives gyroscopic stiffness and averages body-fixed disturbances
+    # such as a residual dipole.  command(omega, B_uT, dir_B, out) -> bool; error_rad = angle(a, d).
 
     def __init__(self, inertia_diag, m_max_Am2, spin_axis=None, spin_rate_rad_s=0.1, k_h=0.01,
                  k_nut=0.01, min_field_uT=1.0, residual_dipole_Am2=None):

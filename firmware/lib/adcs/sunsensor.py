@@ -1,31 +1,30 @@
-"""Coarse sun sensor: six photodiodes, their model, and the body-frame Sun vector.
-
-Flight code (CircuitPython + ulab 6.5.3). Conventions of boards/README.md:
-
-* diodes in the order +X, -X, +Y, -Y, +Z, -Z of the frame rotated +45 deg about
-  body Y (thesis section 5); nominal azimuth ``alpha = [0, pi, pi/2, -pi/2, 0, pi]``
-  and elevation ``eps = [-pi/4, pi/4, 0, 0, pi/4, -pi/4]``;
-* normal (thesis Eq. 5.16) ``n = [cos eps cos alpha, cos eps sin alpha, sin eps]``
-  in the body frame B;
-* signal normalised so that 1.0 is AM0 at normal incidence on a diode of C = 1.
-
-Diode model (thesis Eq. 5.15 with the clipping the reference code lacked,
-defect #6)::
-
-    I_j = C_j * (lit * max(0, n_j^T s_B) + a_j)
-
-with ``s_B`` the unit satellite->Sun vector in B, ``lit`` in [0, 1] the
-geometric illumination (0 in umbra) and ``a_j`` the Earth-albedo irradiance on
-diode j in units of AM0 (0 if not modelled).
-
-Albedo handling in :func:`sun_vector`: when ``albedo`` is given it is
-subtracted from every calibrated current before the fit (``I_j/C_j - a_j``),
-which removes the albedo bias to the accuracy of the albedo model (it must be
-evaluated at an attitude estimate, so at the very first TRIAD it is usually
-not available). Without it the fitted Sun vector is pulled toward the
-sunlit Earth by up to the albedo fraction (~0.1-0.3 AM0 at 400 km, i.e. up to
-~10 deg); the MEKF does model it in its diode rows (see mekf.py).
-"""
+# Coarse sun sensor: six photodiodes, their model, and the body-frame Sun vector.
+#
+# Flight code (CircuitPython + ulab 6.5.3). Conventions of boards/README.md:
+#
+# * diodes in the order +X, -X, +Y, -Y, +Z, -Z of the frame rotated +45 deg about
+#   body Y (thesis section 5); nominal azimuth ``alpha = [0, pi, pi/2, -pi/2, 0, pi]``
+#   and elevation ``eps = [-pi/4, pi/4, 0, 0, pi/4, -pi/4]``;
+# * normal (thesis Eq. 5.16) ``n = [cos eps cos alpha, cos eps sin alpha, sin eps]``
+#   in the body frame B;
+# * signal normalised so that 1.0 is AM0 at normal incidence on a diode of C = 1.
+#
+# Diode model (thesis Eq. 5.15 with the clipping the reference code lacked,
+# defect #6)::
+#
+#     I_j = C_j * (lit * max(0, n_j^T s_B) + a_j)
+#
+# with ``s_B`` the unit satellite->Sun vector in B, ``lit`` in [0, 1] the
+# geometric illumination (0 in umbra) and ``a_j`` the Earth-albedo irradiance on
+# diode j in units of AM0 (0 if not modelled).
+#
+# Albedo handling in :func:`sun_vector`: when ``albedo`` is given it is
+# subtracted from every calibrated current before the fit (``I_j/C_j - a_j``),
+# which removes the albedo bias to the accuracy of the albedo model (it must be
+# evaluated at an attitude estimate, so at the very first TRIAD it is usually
+# not available). Without it the fitted Sun vector is pulled toward the
+# sunlit Earth by up to the albedo fraction (~0.1-0.3 AM0 at 400 km, i.e. up to
+# ~10 deg); the MEKF does model it in its diode rows (see mekf.py).
 import math
 
 from ulab import numpy as np
@@ -52,10 +51,9 @@ def nominal_eps():
 
 
 def normals(alpha, eps, out=None):
-    """Unit normals (thesis Eq. 5.16) as the rows of ``out`` (N x 3), body frame.
-
-    ``alpha``, ``eps``: azimuth and elevation in rad (length N).
-    """
+    # Unit normals (thesis Eq. 5.16) as the rows of ``out`` (N x 3), body frame.
+    #
+    # ``alpha``, ``eps``: azimuth and elevation in rad (length N).
     n = len(alpha)
     if len(eps) != n:
         raise ValueError("normals: alpha and eps differ in length (%d, %d)" % (n, len(eps)))
@@ -72,19 +70,19 @@ def normals(alpha, eps, out=None):
 
 
 def dnormal_dalpha(a, e):
-    """d n / d alpha (thesis Eq. 5.20): ``[-cos e sin a, cos e cos a, 0]`` as a tuple."""
+    # d n / d alpha (thesis Eq. 5.20): ``[-cos e sin a, cos e cos a, 0]`` as a tuple.
     ce = math.cos(e)
     return (-ce * math.sin(a), ce * math.cos(a), 0.0)
 
 
 def dnormal_deps(a, e):
-    """d n / d eps (correct form of the garbled thesis Eq. 5.21): ``[-sin e cos a, -sin e sin a, cos e]``."""
+    # d n / d eps (correct form of the garbled thesis Eq. 5.21): ``[-sin e cos a, -sin e sin a, cos e]``.
     se = math.sin(e)
     return (-se * math.cos(a), -se * math.sin(a), math.cos(e))
 
 
 def predict_currents(s_body, C, nrm, lit=1.0, albedo=None, out=None):
-    """Diode model ``I_j = C_j (lit max(0, n_j^T s_B) + a_j)`` (thesis Eq. 5.15, clipped)."""
+    # Diode model ``I_j = C_j (lit max(0, n_j^T s_B) + a_j)`` (thesis Eq. 5.15, clipped).
     n = len(C)
     if out is None:
         out = np.zeros(n)
@@ -179,25 +177,24 @@ def _worst_resid(currents, C, nrm, albedo, threshold, skip, x):
 
 def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
                resid_max=RESID_MAX):
-    """Unit Sun vector in B from the diode currents, or None.
-
-    1. Calibrate: ``I~_j = I_j / C_j - a_j`` (``a_j`` = albedo, 0 if None).
-    2. If at least three diodes have ``I~_j > threshold`` and their normals are
-       not coplanar: least squares ``s = (N^T N)^-1 N^T I~`` over the lit
-       diodes (N = their normals), normalised. With four or more lit diodes
-       the fit is checked: if a residual ``|I~_j - n_j^T x|`` exceeds
-       ``resid_max`` (a stuck or shadowed diode; the model is exact to the
-       noise otherwise) each lit diode is left out in turn and the most
-       self-consistent fit is kept (smallest own worst residual plus
-       ``| |x| - 1 |``: calibrated currents of a unit vector).
-    3. Otherwise (one or two lit, e.g. the Sun along a diode normal) the
-       opposite-face fallback: for each pair (+X/-X, +Y/-Y, +Z/-Z) the lit
-       diode gives ``n^T s = I~`` and an unlit pair gives ``n_+^T s = 0``
-       (the Sun is edge-on to that pair), i.e. the differences of opposite
-       diodes; the 3x3 system is solved and normalised.
-    4. None when no diode is lit (eclipse, or everything below threshold), on
-       non-finite input, or when the system is degenerate.
-    """
+    # Unit Sun vector in B from the diode currents, or None.
+    #
+    # 1. Calibrate: ``I~_j = I_j / C_j - a_j`` (``a_j`` = albedo, 0 if None).
+    # 2. If at least three diodes have ``I~_j > threshold`` and their normals are
+    #    not coplanar: least squares ``s = (N^T N)^-1 N^T I~`` over the lit
+    #    diodes (N = their normals), normalised. With four or more lit diodes
+    #    the fit is checked: if a residual ``|I~_j - n_j^T x|`` exceeds
+    #    ``resid_max`` (a stuck or shadowed diode; the model is exact to the
+    #    noise otherwise) each lit diode is left out in turn and the most
+    #    self-consistent fit is kept (smallest own worst residual plus
+    #    ``| |x| - 1 |``: calibrated currents of a unit vector).
+    # 3. Otherwise (one or two lit, e.g. the Sun along a diode normal) the
+    #    opposite-face fallback: for each pair (+X/-X, +Y/-Y, +Z/-Z) the lit
+    #    diode gives ``n^T s = I~`` and an unlit pair gives ``n_+^T s = 0``
+    #    (the Sun is edge-on to that pair), i.e. the differences of opposite
+    #    diodes; the 3x3 system is solved and normalised.
+    # 4. None when no diode is lit (eclipse, or everything below threshold), on
+    #    non-finite input, or when the system is degenerate.
     n = len(currents)
     if len(C) != n or nrm.shape[0] != n:
         raise ValueError("sun_vector: currents, C and normals differ in length")

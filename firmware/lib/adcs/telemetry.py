@@ -1,22 +1,21 @@
-"""Telemetry dictionary (F Prime style) shared by flight and ground, and the
-beacon packer (flight) / decoder (ground).
-
-The dictionary is *plain data* so that ground tools can import this file by
-path (no ulab, no CircuitPython modules needed):
-
-* ``CHANNELS``: (id, name, struct code, count, unit, description).  Ids are
-  stable and never reused; 0x01xx ADCS core, 0x02xx estimator, 0x03xx
-  calibration, 0x04xx health.
-* ``EVENTS``: (id, name, severity, format).
-* ``MODES``: mode number -> name (the state machine in app.py uses these).
-* ``BEACON``: the channel ids of one beacon, in order.  A beacon is
-  ``<2sBIH`` header (sync b"AB", dictionary version, dictionary hash, sequence)
-  followed by the channels, little-endian, no padding.
-
-The dictionary hash (FNV-1a over version + every beacon channel's name, code
-and count) is carried in every beacon; the ground decoder refuses a beacon whose
-version or hash differs from its own dictionary.
-"""
+# Telemetry dictionary (F Prime style) shared by flight and ground, and the
+# beacon packer (flight) / decoder (ground).
+#
+# The dictionary is *plain data* so that ground tools can import this file by
+# path (no ulab, no CircuitPython modules needed):
+#
+# * ``CHANNELS``: (id, name, struct code, count, unit, description).  Ids are
+#   stable and never reused; 0x01xx ADCS core, 0x02xx estimator, 0x03xx
+#   calibration, 0x04xx health.
+# * ``EVENTS``: (id, name, severity, format).
+# * ``MODES``: mode number -> name (the state machine in app.py uses these).
+# * ``BEACON``: the channel ids of one beacon, in order.  A beacon is
+#   ``<2sBIH`` header (sync b"AB", dictionary version, dictionary hash, sequence)
+#   followed by the channels, little-endian, no padding.
+#
+# The dictionary hash (FNV-1a over version + every beacon channel's name, code
+# and count) is carried in every beacon; the ground decoder refuses a beacon whose
+# version or hash differs from its own dictionary.
 import struct
 
 DICT_VERSION = 1
@@ -93,7 +92,7 @@ _INT_RANGE = {"B": (0, 255), "H": (0, 65535), "I": (0, 4294967295), "b": (-128, 
 
 
 def channel(cid):
-    """The CHANNELS row with id ``cid`` (ValueError naming the id if absent)."""
+    # The CHANNELS row with id ``cid`` (ValueError naming the id if absent).
     for row in CHANNELS:
         if row[0] == cid:
             return row
@@ -136,7 +135,7 @@ def _fnv1a(text, h=0x811C9DC5):
 
 
 def dictionary_hash():
-    """FNV-1a 32-bit hash of the version and the beacon layout."""
+    # FNV-1a 32-bit hash of the version and the beacon layout.
     h = _fnv1a("v%d;" % DICT_VERSION)
     for cid in BEACON:
         row = channel(cid)
@@ -153,7 +152,7 @@ def beacon_format():
 
 
 def beacon_names():
-    """Flattened value names of the beacon body, e.g. 'q_est[0]'."""
+    # Flattened value names of the beacon body, e.g. 'q_est[0]'.
     out = []
     for cid in BEACON:
         row = channel(cid)
@@ -181,9 +180,9 @@ def _clamp_codes():
 
 
 class BeaconPacker:
-    """Flight side.  ``values`` is a preallocated list of BEACON_VALUES
-    scalars in beacon order (fill it in place, then call ``pack``); integers
-    are clamped to their field range so a counter overflow never raises."""
+    # Flight side.  ``values`` is a preallocated list of BEACON_VALUES
+    # scalars in beacon order (fill it in place, then call ``pack``); integers
+    # are clamped to their field range so a counter overflow never raises.
 
     def __init__(self):
         self.buf = bytearray(BEACON_SIZE)
@@ -192,7 +191,7 @@ class BeaconPacker:
         self.seq = 0
 
     def index(self, name):
-        """Index of the first value of channel ``name`` in ``values``."""
+        # Index of the first value of channel ``name`` in ``values``.
         i = 0
         for cid in BEACON:
             row = channel(cid)
@@ -220,8 +219,8 @@ class BeaconPacker:
 
 
 def decode_beacon(data):
-    """Ground side: bytes -> dict {channel name: value or tuple, 'seq': n}.
-    Raises ValueError naming the problem (length, sync, version, hash)."""
+    # Ground side: bytes -> dict {channel name: value or tuple, 'seq': n}.
+    # Raises ValueError naming the problem (length, sync, version, hash).
     data = bytes(data)
     if len(data) != BEACON_SIZE:
         raise ValueError("telemetry: beacon is %d bytes, dictionary v%d expects %d"
@@ -246,8 +245,8 @@ def decode_beacon(data):
 
 
 def dictionary_json():
-    """The dictionary as a JSON-able dict (F Prime 'dictionary' layout:
-    metadata, channels, events, packets)."""
+    # The dictionary as a JSON-able dict (F Prime 'dictionary' layout:
+    # metadata, channels, events, packets).
     return {
         "metadata": {"dictionarySpecVersion": "adcs-1", "projectVersion": DICT_VERSION,
                      "hash": "0x%08x" % DICT_HASH, "beaconSize": BEACON_SIZE},

@@ -1,12 +1,11 @@
-"""TRIAD attitude from two vector pairs (Black 1964; Shuster & Oh 1981).
-
-Flight code (CircuitPython + ulab). Used by the MEKF for its (re)initialisation
-(thesis section 5 / reference code: primary = diode Sun vector, secondary =
-magnetometer; references = on-board Sun direction and IGRF field).
-
-Convention (boards/README.md): the returned quaternion is scalar first and maps
-**body -> inertial**, ``v_N = Q(q) v_B``.
-"""
+# TRIAD attitude from two vector pairs (Black 1964; Shuster & Oh 1981).
+#
+# Flight code (CircuitPython + ulab). Used by the MEKF for its (re)initialisation
+# (thesis section 5 / reference code: primary = diode Sun vector, secondary =
+# magnetometer; references = on-board Sun direction and IGRF field).
+#
+# Convention (boards/README.md): the returned quaternion is scalar first and maps
+# **body -> inertial**, ``v_N = Q(q) v_B``.
 import math
 
 from ulab import numpy as np
@@ -48,7 +47,7 @@ def _triad_frame(v1, v2):
 
 
 def dcm_to_quat(M, out=None):
-    """Unit quaternion (scalar first) of the rotation matrix ``M`` with ``v' = M v`` (Shepperd)."""
+    # Unit quaternion (scalar first) of the rotation matrix ``M`` with ``v' = M v`` (Shepperd).
     if out is None:
         out = np.zeros(4)
     m00 = M[0][0]
@@ -94,16 +93,15 @@ def dcm_to_quat(M, out=None):
 
 
 def triad(b1_body, b2_body, r1_ref, r2_ref, out=None):
-    """Quaternion body -> inertial from two body vectors and their inertial references.
-
-    ``b1``/``r1`` is the primary pair (matched exactly in direction), ``b2``/``r2``
-    the secondary (only its component normal to the primary is used). The
-    vectors need not be unit. Returns ``out`` (4,) or None when either pair is
-    (anti)parallel, zero or non-finite.
-
-    ``Q(q) = [r1 r2 r3] [b1 b2 b3]^T`` with the TRIAD frames ``t1 = v1``,
-    ``t2 = v1 x v2 / |.|``, ``t3 = t1 x t2``.
-    """
+    # Quaternion body -> inertial from two body vectors and their inertial references.
+    #
+    # ``b1``/``r1`` is the primary pair (matched exactly in direction), ``b2``/``r2``
+    # the secondary (only its component normal to the primary is used). The
+    # vectors need not be unit. Returns ``out`` (4,) or None when either pair is
+    # (anti)parallel, zero or non-finite.
+    #
+    # ``Q(q) = [r1 r2 r3] [b1 b2 b3]^T`` with the TRIAD frames ``t1 = v1``,
+    # ``t2 = v1 x v2 / |.|``, ``t3 = t1 x t2``.
     fb = _triad_frame(b1_body, b2_body)
     fr = _triad_frame(r1_ref, r2_ref)
     if fb is None or fr is None:
