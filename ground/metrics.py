@@ -18,7 +18,8 @@ Two families of figures are computed from one run's per-cycle record:
                       code: I~/C, keep diodes with I~ > 0, s = (N^T N)^-1 N^T I~, normalise; all
                       six diodes when the lit set is singular. No albedo removal.
   sun, I~>0.05,       not a thesis row: the same, keeping the diodes with I~/C - a > 0.05 (the
-  albedo removed      flight's lit threshold) and with the flight's on-board albedo a_j (at its
+  albedo removed      flight's lit threshold; of an opposite pair both above it, the brighter:
+                      the flight's rule) and with the flight's on-board albedo a_j (at its
                       attitude estimate, record key ``albedo_est``) removed, on the cycles where
                       the flight had it (the estimator initialised). Why: the thesis's I~ > 0 rule
                       was harmless only because its diode model was unclipped (a dark diode read
@@ -126,20 +127,27 @@ def correct_mag(raw, T, bias):
     return np.linalg.solve(np.asarray(T, float), (raw - np.asarray(bias, float)).T).T
 
 
-def ls_sun_vector(I, C, alpha, eps, albedo=None, threshold=0.0):
+def ls_sun_vector(I, C, alpha, eps, albedo=None, threshold=0.0, pairs=False):
     """The thesis code's least-squares diode Sun vector for rows I (n,6) -> (n,3) unit (NaN if none).
 
     I/C, keep the diodes with I > 0, s = (N^T N)^-1 N^T I, normalise; if the lit set
     is singular (fewer than 3 independent normals), use all six diodes.
     ``albedo`` (n,6), optional: subtracted after the division (I/C - a), the
     flight's albedo removal (sunsensor.sun_vector step 1). ``threshold``: keep the
-    diodes with I > threshold (the thesis code: 0)."""
+    diodes with I > threshold (the thesis code: 0). ``pairs``: the flight's rule for
+    the opposite pairs (0,1), (2,3), (4,5): when both are above the threshold only the
+    brighter is kept (opposite faces cannot both see the Sun; the dimmer reads albedo)."""
     I = np.atleast_2d(np.asarray(I, float)) / np.asarray(C, float)[None, :]
     if albedo is not None:
         I = I - np.atleast_2d(np.asarray(albedo, float))
     N = diode_normals(alpha, eps)
     out = np.full((I.shape[0], 3), np.nan)
     lit = I > threshold
+    if pairs:
+        for a, b in ((0, 1), (2, 3), (4, 5)):
+            both = lit[:, a] & lit[:, b]
+            lit[both & (I[:, a] >= I[:, b]), b] = False
+            lit[both & (I[:, a] < I[:, b]), a] = False
     for k in range(I.shape[0]):
         m = lit[k]
         Nm = N[m]
@@ -260,13 +268,13 @@ def thesis_metrics(rec):
             out["sun_albrm_n"] = int(sa.sum())
             th = LIT_THRESHOLD
             out["sun_albrm_initial_deg"] = _ms(angle_deg(
-                ls_sun_vector(Ia, rec["diode_C0"], rec["diode_alpha0"], rec["diode_eps0"], Aa, th), sta))
+                ls_sun_vector(Ia, rec["diode_C0"], rec["diode_alpha0"], rec["diode_eps0"], Aa, th, True), sta))
             out["sun_albrm_final_deg"] = _ms(angle_deg(
-                ls_sun_vector(Ia, rec["diode_C_final"], rec["diode_alpha_final"], rec["diode_eps_final"], Aa, th),
+                ls_sun_vector(Ia, rec["diode_C_final"], rec["diode_alpha_final"], rec["diode_eps_final"], Aa, th, True),
                 sta))
             if all(k in rec for k in ("diode_C_true", "diode_alpha_true", "diode_eps_true")):
                 out["sun_albrm_truecal_deg"] = _ms(angle_deg(
-                    ls_sun_vector(Ia, rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"], Aa, th),
+                    ls_sun_vector(Ia, rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"], Aa, th, True),
                     sta))
     # --- attitude
     ready = np.asarray(rec["est_ready"], bool)

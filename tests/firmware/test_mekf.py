@@ -614,7 +614,7 @@ def test_one_stuck_diode_is_dropped_not_the_whole_sun_block():
         g, m, cur, lit = tr.meas(t)
         lit_true = onp.sum(tr.N @ tr.R(t).inv().apply(tr.s) > 0.05)
         cur = cur.copy()
-        cur[2] = 1.3                      # diode +Y stuck high
+        cur[2] = 2.5                      # diode +Y stuck high (saturated: above any sunlit reading)
         if k:
             f.predict(u(g), 2.0)
         f.update(u(m), u(cur), u(tr.BN(t)), u(tr.s), lit)

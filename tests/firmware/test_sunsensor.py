@@ -157,8 +157,13 @@ def test_sun_vector_noisy_accuracy():
     assert onp.mean(errs) < 1.5
 
 
-def test_sun_vector_survives_one_stuck_diode():
-    # diode +Y stuck at 1.3: whenever it is not really lit, it is an outlier among >= 4 "lit"
+@pytest.mark.parametrize("STUCK", [2.5, 4.0])
+def test_sun_vector_survives_one_stuck_diode(STUCK):
+    # diode +Y stuck high (saturated, shorted): whenever it is not really lit, its pair partner
+    # -Y is lit too, and the brighter-of-the-pair choice would use the stuck one; its fit is
+    # implausibly long (|x| > NORM_MAX), so the other choice is taken.  (A diode stuck at a
+    # physically plausible level, below ~1 + C error + albedo, cannot be told from sunlight by
+    # one reading; see sunsensor._sun_vector_pairs.)
     rng = onp.random.default_rng(13)
     nrm = ss.normals(ss.nominal_alpha(), ss.nominal_eps())
     Nrm = f64(nrm)
@@ -171,7 +176,7 @@ def test_sun_vector_survives_one_stuck_diode():
         I = onp.maximum(I, 0.0)
         if Nrm[2] @ s > 0.0 or onp.sum(I > 0.05) < 3:
             continue                         # stuck diode really lit, or too few others
-        I[2] = 1.3
+        I[2] = STUCK
         got = ss.sun_vector(u(I), u(C), nrm)
         if got is not None and _angle_deg(f64(got), s) < 2.0:
             good += 1
@@ -179,3 +184,27 @@ def test_sun_vector_survives_one_stuck_diode():
             bad += 1
     assert good + bad > 80
     assert good >= 0.9 * (good + bad), (good, bad)
+
+
+def test_sun_vector_albedo_on_dark_faces_not_taken_for_sunlight():
+    """Uncalibrated diodes (C +-15 %, normals +-3 deg) with Earth albedo 0.05-0.15 AM0 on
+    every face and no albedo model (the first TRIAD): a dark face reading albedo must not
+    join the fit as sunlight. Such fits were 40-80 deg off (Monte Carlo TRIAD failures)."""
+    rng = onp.random.default_rng(21)
+    nrm_nom = ss.normals(ss.nominal_alpha(), ss.nominal_eps())
+    alpha = f64(ss.nominal_alpha()) + onp.radians(3.0) * rng.normal(size=6)
+    eps = f64(ss.nominal_eps()) + onp.radians(3.0) * rng.normal(size=6)
+    Nrm = onp.stack([onp.cos(eps) * onp.cos(alpha), onp.cos(eps) * onp.sin(alpha), onp.sin(eps)], 1)
+    C = 1.0 + 0.15 * rng.normal(size=6)
+    errs = []
+    for _ in range(300):
+        s = rng.normal(size=3)
+        s /= onp.linalg.norm(s)
+        alb = 0.05 + 0.10 * rng.random(6)
+        I = currents64(s, C, Nrm, alb) + 0.01 * rng.normal(size=6)
+        got = ss.sun_vector(u(I), np.ones(6), nrm_nom)
+        assert got is not None
+        errs.append(_angle_deg(f64(got), s))
+    errs = onp.array(errs)
+    assert onp.max(errs) < 25.0, onp.max(errs)
+    assert onp.mean(errs) < 12.5, onp.mean(errs)   # what is left: albedo on the lit faces, C errors

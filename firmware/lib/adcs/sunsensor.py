@@ -39,6 +39,7 @@ PAIRS = ((0, 1), (2, 3), (4, 5))
 
 LIT_THRESHOLD = 0.05      # calibrated current above which a diode counts as lit
 RESID_MAX = 0.15          # least-squares residual above which a lit diode is an outlier
+NORM_MAX = 1.8            # |fit| above this: a diode is stuck high (1 + 2-3 sigma C error + albedo slack)
 _DET_MIN = 1e-3           # det(N^T N) below this: lit normals are (near) coplanar
 
 
@@ -131,13 +132,14 @@ def _finish(x, out):
     return out
 
 
-def _lit_fit(currents, C, nrm, albedo, threshold, skip):
-    # normal equations of the lit diodes (excluding index ``skip``): (A, b, k)
+def _lit_fit(currents, C, nrm, albedo, threshold, skip, mask=0):
+    # normal equations of the lit diodes (excluding index ``skip`` and the
+    # diodes whose bit is set in ``mask``): (A, b, k)
     a00 = a01 = a02 = a11 = a12 = a22 = 0.0
     b0 = b1 = b2 = 0.0
     k = 0
     for j in range(len(currents)):
-        if j == skip:
+        if j == skip or (mask >> j) & 1:
             continue
         v = currents[j] / C[j]
         if albedo is not None:
@@ -182,12 +184,14 @@ def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
     # 1. Calibrate: ``I~_j = I_j / C_j - a_j`` (``a_j`` = albedo, 0 if None).
     # 2. If at least three diodes have ``I~_j > threshold`` and their normals are
     #    not coplanar: least squares ``s = (N^T N)^-1 N^T I~`` over the lit
-    #    diodes (N = their normals), normalised. With four or more lit diodes
-    #    the fit is checked: if a residual ``|I~_j - n_j^T x|`` exceeds
-    #    ``resid_max`` (a stuck or shadowed diode; the model is exact to the
-    #    noise otherwise) each lit diode is left out in turn and the most
+    #    diodes (N = their normals), normalised.  Six diodes (three opposite
+    #    pairs): at most one diode per pair is taken as lit, the choice in a pair
+    #    with both above threshold being the one whose fit has |x| closest to 1
+    #    (_sun_vector_pairs: the other reads albedo, or is stuck).  Other N: with
+    #    four or more lit the fit is checked: if a residual ``|I~_j - n_j^T x|``
+    #    exceeds ``resid_max`` each lit diode is left out in turn and the most
     #    self-consistent fit is kept (smallest own worst residual plus
-    #    ``| |x| - 1 |``: calibrated currents of a unit vector).
+    #    ``| |x| - 1 |``).
     # 3. Otherwise (one or two lit, e.g. the Sun along a diode normal) the
     #    opposite-face fallback: for each pair (+X/-X, +Y/-Y, +Z/-Z) the lit
     #    diode gives ``n^T s = I~`` and an unlit pair gives ``n_+^T s = 0``
@@ -205,6 +209,8 @@ def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
         ij = currents[j]
         if ij != ij or cj != cj or not (abs(cj) > 1e-6) or ij > 1e30 or ij < -1e30:
             return None
+    if n == 6:
+        return _sun_vector_pairs(currents, C, nrm, albedo, out, threshold)
     A, k = _lit_fit(currents, C, nrm, albedo, threshold, -1)
     if k == 0:
         return None
@@ -235,11 +241,74 @@ def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
                     best = xj
             if best is not None:
                 x = best
-        r = _finish(x, out)
-        if r is not None or n != 6:
-            return r
-    if n != 6:
+        return _finish(x, out)
+    return None
+
+
+def _cal(currents, C, albedo, j):
+    v = currents[j] / C[j]
+    if albedo is not None:
+        v -= albedo[j]
+    return v
+
+
+def _pair_fit(currents, C, nrm, albedo, threshold, mask):
+    # (x, |x|, k) of the lit diodes not in ``mask`` (x None if < 3 or degenerate)
+    A, k = _lit_fit(currents, C, nrm, albedo, threshold, -1, mask)
+    if k < 3:
+        return None, 0.0, k
+    x = _solve3(A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8])
+    if x is None:
+        return None, 0.0, k
+    return x, math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]), k
+
+
+def _sun_vector_pairs(currents, C, nrm, albedo, out, threshold):
+    # Six diodes in three opposite pairs (PAIRS). Opposite diodes cannot both
+    # see the Sun: when both of a pair are above the threshold, the dimmer one
+    # is reading Earth albedo (up to ~0.1-0.3 AM0 on an Earth-facing face, far
+    # above the noise); letting it into the fit as "n^T s = I~" drags the
+    # vector by tens of degrees.  So the brighter diode of each pair is used,
+    # unless that fit is implausibly long (|x| > NORM_MAX: calibrated currents
+    # of a unit vector, plus calibration and albedo slack), i.e. the brighter
+    # one is stuck high: then every choice (at most 2^3) is tried and the one
+    # with |x| closest to 1 kept.  Fewer than three pairs lit: the
+    # opposite-face fallback below.
+    nconf = 0
+    conf = 0                                # bit i: pair i has both diodes above threshold
+    dim = 0                                 # mask of the dimmer member of each such pair
+    anylit = False
+    for i in range(3):
+        p = PAIRS[i]
+        vp = _cal(currents, C, albedo, p[0])
+        vm = _cal(currents, C, albedo, p[1])
+        if vp > threshold or vm > threshold:
+            anylit = True
+        if vp > threshold and vm > threshold:
+            conf |= 1 << i
+            nconf += 1
+            dim |= 1 << (p[1] if vp >= vm else p[0])
+    if not anylit:
         return None
+    best, nb, k = _pair_fit(currents, C, nrm, albedo, threshold, dim)
+    if best is not None and nb > NORM_MAX and nconf > 0:
+        bs = abs(nb - 1.0)
+        for combo in range(1 << nconf):
+            mask = 0
+            c = 0
+            for i in range(3):
+                if (conf >> i) & 1:
+                    p = PAIRS[i]
+                    mask |= 1 << (p[1] if ((combo >> c) & 1) == 0 else p[0])
+                    c += 1
+            x, nx, k = _pair_fit(currents, C, nrm, albedo, threshold, mask)
+            if x is not None and abs(nx - 1.0) < bs:
+                bs = abs(nx - 1.0)
+                best = x
+    if best is not None:
+        r = _finish(best, out)
+        if r is not None:
+            return r
     # opposite-face fallback (6 diodes in three opposite pairs)
     a00 = a01 = a02 = a11 = a12 = a22 = 0.0
     b0 = b1 = b2 = 0.0
