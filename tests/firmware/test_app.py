@@ -431,3 +431,38 @@ def test_mekf_noise_figures_from_the_flight_config():
     assert f.n == 24 and f.cfg["sigma_mag_frac"] == mc["sigma_mag_frac"]
     bad = config.Config({"mekf_gyro_noise_rad_s": -1.0})
     assert any("mekf_gyro_noise_rad_s" in e for e in bad.errors)
+
+
+def test_gyro_bias_estimated_from_the_magnetometer_before_triad():
+    """Before its first TRIAD the calibrating MEKF waits bias_init_s for an attitude-free
+    gyro-bias estimate from the calibrated field direction (db/dt = b x (g - beta)); a 10 deg/s
+    bias (a 2-sigma draw of the reference code's prior) is recovered to ~0.3 deg/s."""
+    from scipy.spatial.transform import Rotation
+
+    app = make(ScriptedBoard(), start_mode="DIODE_CAL")
+    app.magcal_done = True
+    app._bias_init_reset()
+    rng = np.random.default_rng(4)
+    w = np.array([0.05, -0.03, 0.04])                  # rad/s, body
+    beta = np.radians([10.4, 2.9, -1.7])
+    BN = np.array([20.0, -15.0, 35.0])
+    collecting = []
+    for k in range(70):
+        t = float(k)
+        R = Rotation.from_rotvec(w * t)                # body -> inertial (constant rate)
+        mb = R.inv().apply(BN) + 0.3 * rng.standard_normal(3)
+        g = w + beta + 2.7e-4 * rng.standard_normal(3)
+        for i in range(3):
+            app.mag_body[i] = float(mb[i])
+            app.gyro[i] = float(g[i])
+        app.ok_mag = app.ok_gyro = True
+        app.t_ns = T0 + k * NS
+        collecting.append(app._bias_init_step())
+    assert all(collecting[:60]) and not collecting[-1]      # waits bias_init_s = 60 s, then done
+    b = np.array(app.bias_init)
+    assert np.degrees(np.max(np.abs(b - beta))) < 0.3, np.degrees(b - beta)
+    # no calibrated magnetometer (e.g. the simultaneous filter): nothing to wait for
+    app2 = make(ScriptedBoard(), start_mode="DIODE_CAL")
+    app2.magcal_done = False
+    app2._bias_init_reset()
+    assert app2._bias_init_step() is False and app2.bias_init is None

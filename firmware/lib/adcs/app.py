@@ -88,6 +88,7 @@ class ADCS(_Modes):
             self.event(_EV_CONFIG, msg)
 
         self._init_arrays()
+        self._bias_init_reset()
         self._init_modules()
         self._init_telemetry()
         self._load_cal()

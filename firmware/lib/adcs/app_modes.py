@@ -6,8 +6,9 @@ import gc
 import math
 
 from adcs.app_cal import _Cal
+from adcs.gyrobias import GyroBias
 from adcs.app_support import (D2R, DETUMBLE, DIODE_CAL, FINE_DETUMBLE, MAG_CAL, MEKF, POINTING, R2D, SAFE,
-                              _EV_INIT, _EV_TIMEOUT, _norm3)
+                              NS, _EV_INIT, _EV_TIMEOUT, _norm3)
 
 
 class _Modes(_Cal):
@@ -19,6 +20,7 @@ class _Modes(_Cal):
         elif mode == DIODE_CAL:
             kind = "diode-cal" if self.simcal_rejected else cfg.diodecal_filter
             self._est_new(kind)                     # 'diode-cal' or 'simultaneous' (thesis 5.2)
+            self._bias_init_reset()
             if kind == "simultaneous" and self.magcal is not None:
                 self.magcal.reset()                 # samples for the attitude-independent check
                 self._magcal_last_ns = None
@@ -165,10 +167,49 @@ class _Modes(_Cal):
         if self.C_est is not None:
             est.set_diode_params(self.C_est, self.alpha_est, self.eps_est)
 
+    def _bias_init_reset(self):
+        self._bi = GyroBias()
+        self._bi_t0 = None
+        self._bi_done = False
+        self.bias_init = None               # the estimate (rad/s), once made
+
+    def _bias_init_step(self):
+        # Gyro bias before the first TRIAD from the calibrated field direction
+        # (adcs.gyrobias), over bias_init_s seconds (up to 3x that while the field has
+        # not turned enough).  -> True while collecting (TRIAD waits), else False.
+        cfg = self.cfg
+        span = int(cfg.bias_init_s)
+        if span <= 0 or self._bi_done or not self.magcal_done:
+            return False
+        if self._bi_t0 is None:
+            self._bi_t0 = self.t_ns
+        age = (self.t_ns - self._bi_t0) // NS
+        m = self.mag_body
+        n = _norm3(m)
+        if self.ok_mag and self.ok_gyro and n > 1.0:
+            g = self.gyro
+            self._bi.add(m[0] / n, m[1] / n, m[2] / n, g[0], g[1], g[2], self.t_ns)
+        if age < span:
+            return True
+        b = self._bi.solve()
+        if b is not None:
+            self._bi_done = True
+            self.bias_init = b
+            self.event(_EV_INIT, "gyro bias from the magnetometer (%d s): [%.3f %.3f %.3f] deg/s"
+                       % (self._bi.n, b[0] * R2D, b[1] * R2D, b[2] * R2D))
+            return False
+        if age < 3 * span:
+            return True
+        self._bi_done = True                 # give up: TRIAD with the prior bias
+        self.event(_EV_INIT, "gyro bias not estimated (the field did not turn in the body frame)")
+        return False
+
     def _estimate(self, dt_s, calibrating):
         est = self.est
         if est is None:
             return
+        if not est.initialized and est.reinits == 0 and self._bias_init_step():
+            return                           # TRIAD waits for the gyro bias
         models = self._models()
         if est.initialized and self.ok_gyro and dt_s > 0.0:
             est.predict(self.gyro, dt_s)
@@ -184,6 +225,12 @@ class _Modes(_Cal):
                        self.B_eci, self.s_eci, lit, alb)
         if r == 2:
             self.event(_EV_INIT, "%s initialised by TRIAD (re-inits %d)" % (est.mode, est.reinits))
+            b = self.bias_init
+            if b is not None and est.reinits == 0:
+                est.reset_covariance("all", sigma_bias_rad_s=float(self.cfg.bias_init_sigma_deg_s) * D2R)
+                for i in range(3):
+                    est.bias_rad_s[i] = b[i]
+                self.bias_init = None            # used once
         if est.initialized:
             self.est_ready = True
             self._est_export(calibrating)

@@ -35,6 +35,10 @@ SPEC = {
     "diodecal_sigma_att_deg": (3.0, float, 0.0, 180.0),  # ... and the attitude sigma is below this
     "diodecal_min_s": (600, int, 0, 10000000),  # minimum time in DIODE_CAL
     "diodecal_max_s": (5400, int, 10, 10000000),  # time cap of DIODE_CAL
+    # gyro bias from the calibrated magnetometer before the first TRIAD (db^/dt = b^ x (g - beta)):
+    # this many seconds of samples (0 = off), and the bias sigma the MEKF then starts with
+    "bias_init_s": (60, int, 0, 3600),
+    "bias_init_sigma_deg_s": (0.5, float, 0.001, 100.0),
     "sun_on": (0.8, float, 0.0, 10.0),  # sun-flag hysteresis: lit when the diode-based |s| exceeds this
     "sun_off": (0.7, float, 0.0, 10.0),  # ... and dark again when it falls below this
     "use_eclipse_model": (True, bool, None, None),  # also require the geometric eclipse model to say lit
