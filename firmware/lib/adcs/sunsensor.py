@@ -132,6 +132,14 @@ def _finish(x, out):
     return out
 
 
+def _cal(currents, C, albedo, j):
+    # calibrated current of diode j: I~_j = I_j / C_j - a_j (a_j = 0 without an albedo term)
+    v = currents[j] / C[j]
+    if albedo is not None:
+        v -= albedo[j]
+    return v
+
+
 def _lit_fit(currents, C, nrm, albedo, threshold, skip, mask=0):
     # normal equations of the lit diodes (excluding index ``skip`` and the
     # diodes whose bit is set in ``mask``): (A, b, k)
@@ -141,9 +149,7 @@ def _lit_fit(currents, C, nrm, albedo, threshold, skip, mask=0):
     for j in range(len(currents)):
         if j == skip or (mask >> j) & 1:
             continue
-        v = currents[j] / C[j]
-        if albedo is not None:
-            v -= albedo[j]
+        v = _cal(currents, C, albedo, j)
         if v > threshold:
             x = nrm[j, 0]
             y = nrm[j, 1]
@@ -167,9 +173,7 @@ def _worst_resid(currents, C, nrm, albedo, threshold, skip, x):
     for j in range(len(currents)):
         if j == skip:
             continue
-        v = currents[j] / C[j]
-        if albedo is not None:
-            v -= albedo[j]
+        v = _cal(currents, C, albedo, j)
         if v > threshold:
             r = abs(v - (nrm[j, 0] * x[0] + nrm[j, 1] * x[1] + nrm[j, 2] * x[2]))
             if r > w:
@@ -223,9 +227,7 @@ def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
             best = None
             bs = 1e30
             for j in range(n):
-                v = currents[j] / C[j]
-                if albedo is not None:
-                    v -= albedo[j]
+                v = _cal(currents, C, albedo, j)
                 if not (v > threshold):
                     continue
                 A, k2 = _lit_fit(currents, C, nrm, albedo, threshold, j)
@@ -243,13 +245,6 @@ def sun_vector(currents, C, nrm, albedo=None, out=None, threshold=LIT_THRESHOLD,
                 x = best
         return _finish(x, out)
     return None
-
-
-def _cal(currents, C, albedo, j):
-    v = currents[j] / C[j]
-    if albedo is not None:
-        v -= albedo[j]
-    return v
 
 
 def _pair_fit(currents, C, nrm, albedo, threshold, mask):
@@ -315,11 +310,8 @@ def _sun_vector_pairs(currents, C, nrm, albedo, out, threshold):
     for p in PAIRS:
         jp = p[0]
         jm = p[1]
-        vp = currents[jp] / C[jp]
-        vm = currents[jm] / C[jm]
-        if albedo is not None:
-            vp -= albedo[jp]
-            vm -= albedo[jm]
+        vp = _cal(currents, C, albedo, jp)
+        vm = _cal(currents, C, albedo, jm)
         if vp >= vm:
             j = jp
             v = vp

@@ -335,16 +335,21 @@ def _red_in(a, name):
     raise TypeError("%s: input must be an ndarray or an iterable" % name)
 
 
-def _welford(a, ax, std=False, ddof=0):
-    """ulab's RUN_MEAN_STD: running mean (and Welford S) in float32, element by element.
-    Returns (M, S, n) with the reduced axis removed (axis None: over the row-major flattening).
-    Compiled (_kernels.welford_rows); _welford_loop is the reference it must equal bit for bit."""
+def _reduced_first(a, ax):
+    """float32 data with the reduced axis first (axis None: the row-major flattening) -> (x, n)."""
     x = a._a.astype(_np.float32)
     if ax is None:
         x = x.reshape(-1, 1)
         ax = 0
     x = _np.moveaxis(x, ax, 0)
-    n = x.shape[0]
+    return x, x.shape[0]
+
+
+def _welford(a, ax, std=False, ddof=0):
+    """ulab's RUN_MEAN_STD: running mean (and Welford S) in float32, element by element.
+    Returns (M, S, n) with the reduced axis removed (axis None: over the row-major flattening).
+    Compiled (_kernels.welford_rows); _welford_loop is the reference it must equal bit for bit."""
+    x, n = _reduced_first(a, ax)
     rest = x.shape[1:]
     M, S = _kernels.welford_rows(_np.ascontiguousarray(x.reshape(n, -1)), bool(std))
     return M.reshape(rest), S.reshape(rest), n
@@ -352,12 +357,7 @@ def _welford(a, ax, std=False, ddof=0):
 
 def _welford_loop(a, ax, std=False, ddof=0):
     """The numpy-scalar reference of _welford (same order, same float32 rounding)."""
-    x = a._a.astype(_np.float32)
-    if ax is None:
-        x = x.reshape(-1, 1)
-        ax = 0
-    x = _np.moveaxis(x, ax, 0)
-    n = x.shape[0]
+    x, n = _reduced_first(a, ax)
     M = _np.zeros(x.shape[1:], dtype=_np.float32)
     S = _np.zeros(x.shape[1:], dtype=_np.float32)
     with _np.errstate(all="ignore"):
