@@ -331,6 +331,32 @@ def test_twin_phase_sequence(short_mission):
     assert s["heap_peak_bytes"] < s["heap_device_bytes"]
 
 
+def test_diode_cal_minimum_time_counts_from_the_first_triad(short_mission):
+    """The first TRIAD may wait (gyro bias, Sun/field geometry): DIODE_CAL's minimum time is the
+    calibrating filter's own run time, counted from that TRIAD, while its time cap counts from
+    the mode entry."""
+    from adcs import mekf
+
+    app = make(ScriptedBoard(), start_mode="DIODE_CAL", diodecal_min_s=100, diodecal_max_s=1000)
+    app.est = mekf.MEKF({"mode": "diode-cal"})
+    app.est.set_attitude(np.array([1.0, 0.0, 0.0, 0.0]))
+    app.est_ready = True
+    app.sig_groups = {"att_deg": 0.1, "bias_deg_s": 0.01, "C": 0.001, "alpha_deg": 0.1, "eps_deg": 0.1}
+    app.est_t0_ns = app.t_ns - 50 * NS              # TRIAD 50 s ago, mode entered 300 s ago
+    app._diodecal_exit(300)
+    assert app.mode == A.DIODE_CAL                  # converged, but the filter ran only 50 s
+    app.est_t0_ns = app.t_ns - 100 * NS
+    app._diodecal_exit(350)
+    assert app.mode == A.FINE_DETUMBLE and app.diodecal_done
+    # on the twin: the first TRIAD came after the mode entry; the on-board albedo is the zonal model
+    s = short_mission["summary"]
+    t_init = [e["t_s"] for e in s["events"] if "initialised by TRIAD" in e["text"]]
+    t_enter = [e["t_s"] for e in s["timeline"] if e["mode"] == "DIODE_CAL"]
+    assert t_init and t_enter and t_init[0] > t_enter[0]
+    alb = short_mission["adcs"].albedo
+    assert alb is not None and alb.zonal
+
+
 def test_twin_records_are_consistent(short_mission):
     a = short_mission["arrays"]
     n = len(a["t_s"])

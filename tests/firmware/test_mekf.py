@@ -68,7 +68,7 @@ class Truth:
         self.R0 = Rotation.random(random_state=rng)
         self.w = onp.radians([2.0, -1.5, 1.8])
         self.bias = onp.radians([0.3, -0.2, 0.25])
-        self.B0 = onp.array([25.0, -15.0, 30.0])
+        self.B0 = onp.array([25.0, 15.0, 30.0])       # 73 deg from the Sun at t = 0 (TRIAD geometry)
         ax = onp.array([0.3, 0.2, 0.93])
         self.axis = ax / onp.linalg.norm(ax)
         self.Om = 2 * math.pi / 2700.0
@@ -713,3 +713,65 @@ def test_dropped_diode_calibration_becomes_diode_measurement_noise():
     assert abs(f.last_chi2_sun - inn @ onp.linalg.solve(S, inn)) < 1e-3 * max(1.0, f.last_chi2_sun)
     f.set_mode("diode-cal", reset="none")                # estimated again: no extra noise
     assert float(onp.max(f64(f.diode_var_cal))) == 0.0
+
+
+def test_albedo_model_error_enters_diode_row_variance():
+    # each diode row's variance gains (albedo_rel_err C_j a_j)^2: checked through the sun block's chi2
+    rel = 0.3
+    f = mekf.MEKF({"mode": "mekf", "sigma_diode": 0.01, "albedo_rel_err": rel})
+    f.set_attitude(u([1.0, 0.0, 0.0, 0.0]))
+    C = onp.array([1.1, 0.9, 1.05, 0.95, 1.0, 1.2])
+    f.set_diode_params(u(C), u(NOM_A), u(NOM_E))
+    s = onp.array([0.6, 0.5, 0.62])
+    s /= onp.linalg.norm(s)
+    alb = onp.array([0.05, 0.2, 0.0, 0.1, 0.3, 0.02])
+    BN = u([20.0, -30.0, 25.0])
+    _, _, hs, Hs, rows = f.measurement_model(BN, u(s), 1.0, u(alb))
+    rows = list(rows)
+    cur = onp.zeros(6)
+    inn = 0.02 * onp.arange(1, len(rows) + 1)
+    cur[rows] = f64(hs) + inn
+    Fm = f64(f.F)
+    Dm = onp.diag(f64(f.D)[:6])
+    P = Dm @ Fm.T @ Fm @ Dm
+    H = f64(Hs)
+    ea = rel * C[rows] * alb[rows]
+    S = H @ P @ H.T + onp.diag(0.01 ** 2 + ea ** 2)
+    assert f.update(None, u(cur), BN, u(s), 1.0, u(alb)) == mekf.UPD_OK
+    assert abs(f.last_chi2_sun - inn @ onp.linalg.solve(S, inn)) < 1e-3 * max(1.0, f.last_chi2_sun)
+    # without the term the chi2 would be visibly larger (the test can fail)
+    S0 = H @ P @ H.T + onp.diag(onp.full(len(rows), 0.01 ** 2))
+    assert inn @ onp.linalg.solve(S0, inn) > 1.2 * f.last_chi2_sun
+    with pytest.raises(ValueError, match="albedo_rel_err"):
+        mekf.MEKF({"albedo_rel_err": -0.1})
+
+
+def test_triad_waits_for_a_usable_sun_field_geometry():
+    # TRIAD turns a few degrees of Sun-vector error into error / sin(angle(s, B)) about the Sun
+    # line: it refuses (and counts) a separation under triad_min_sep_deg, and a measured
+    # angle(s_B, B_B) that differs from angle(s_N, B_N) by more than triad_max_mismatch_deg
+    tr = Truth(seed=4)
+    s = tr.s
+    # a field 10 deg from anti-parallel to the Sun, same magnitude
+    perp = onp.cross(s, [0.0, 0.0, 1.0])
+    perp /= onp.linalg.norm(perp)
+    BN_bad = 40.0 * (-math.cos(math.radians(10.0)) * s + math.sin(math.radians(10.0)) * perp)
+    R = tr.R(0.0)
+    g, m, cur, lit = tr.meas(0.0)
+    m_bad = R.inv().apply(BN_bad)
+    f = mekf.MEKF({"mode": "diode-cal"})
+    assert f.update(u(m_bad), u(cur), u(BN_bad), u(s), 1.0) == mekf.UPD_NONE
+    assert not f.initialized and f.rejected["triad_geometry"] == 1
+    f.cfg["triad_min_sep_deg"] = 5.0                  # the same geometry is accepted below the limit
+    assert f.update(u(m_bad), u(cur), u(BN_bad), u(s), 1.0) == mekf.UPD_INIT
+    # mismatch: the field measured 35 deg off its true body direction (about the Sun line)
+    f = mekf.MEKF({"mode": "diode-cal"})
+    BN = tr.BN(0.0)
+    wrong = Rotation.from_rotvec(math.radians(35.0) * onp.cross(R.inv().apply(s), m) /
+                                 onp.linalg.norm(onp.cross(R.inv().apply(s), m)))
+    assert f.update(u(wrong.apply(m)), u(cur), u(BN), u(s), 1.0) == mekf.UPD_NONE
+    assert f.rejected["triad_geometry"] == 1
+    assert f.update(u(m), u(cur), u(BN), u(s), 1.0) == mekf.UPD_INIT
+    assert err_deg(f64(f.q), tr.q(0.0)) < 12.0
+    with pytest.raises(ValueError, match="triad_min_sep_deg"):
+        mekf.MEKF({"triad_min_sep_deg": 120.0})

@@ -55,7 +55,7 @@ OVER_RESIDENT = ("resident 134 KiB (device) of bytecode, qstrs and module dicts 
                  "frozen into the firmware (bytecode in flash) or much less of it loaded at once")
 OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 174 KiB (device) > 138"
 # Regression guard that does pass: resident must not grow past what it is now (+2 KiB).
-RESIDENT_RATCHET = 144                    # KiB, device terms (64-bit 200.3 x 0.70 = 140.2; 32-bit 134.3)
+RESIDENT_RATCHET = 146                    # KiB, device terms (64-bit 205.9 x 0.70 = 144.1 with the TRIAD gates and zonal albedo; 32-bit 134.3 before them)
 # bumped 142 -> 144 deliberately: adcs.gyrobias + the app's bias-before-TRIAD step (+2.5 KiB, 64-bit
 # 203.8 x 0.70 = 142.7), which keeps a 10 deg/s gyro bias from sinking the calibrating MEKF
 

@@ -232,6 +232,7 @@ class ADCS(_Modes):
         # free the big consumer first, then collect, then degrade
         self.est = None
         self.est_ready = False
+        self.est_t0_ns = None
         self.pointer = None
         gc.collect()
         self.event(_EV_MEM, "MemoryError in %s" % where)

@@ -62,7 +62,10 @@ class _Cal(_Sensing):
             return
         done = False
         g = self.sig_groups
-        if self.est_ready and g is not None and "C" in g and ms >= int(cfg.diodecal_min_s):
+        # the minimum time counts from the filter's first TRIAD (which may wait for the gyro
+        # bias and for a usable Sun/field geometry), the time cap from the mode entry
+        run_s = (self.t_ns - self.est_t0_ns) // NS if self.est_t0_ns is not None else -1
+        if self.est_ready and g is not None and "C" in g and run_s >= int(cfg.diodecal_min_s):
             done = (g["C"] < float(cfg.diodecal_sigma_C)
                     and g["alpha_deg"] < float(cfg.diodecal_sigma_ang_deg)
                     and g["eps_deg"] < float(cfg.diodecal_sigma_ang_deg)
@@ -159,6 +162,7 @@ class _Cal(_Sensing):
             ss.normals(self.alpha_est, self.eps_est, self.normals)
         self.est = None                     # a fresh (24-state) filter, TRIAD from the calibrated field
         self.est_ready = False
+        self.est_t0_ns = None
         self.est_kind = None
         gc.collect()
         nxt = DIODE_CAL if self.magcal_done else MAG_CAL

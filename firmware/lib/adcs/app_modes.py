@@ -33,6 +33,7 @@ class _Modes(_Cal):
         elif mode == SAFE:
             self.est = None
             self.est_ready = False
+            self.est_t0_ns = None
             self.pointer = None
             gc.collect()
         _ = cfg
@@ -121,6 +122,7 @@ class _Modes(_Cal):
             self.est_kind = kind
             return
         self.est_ready = False
+        self.est_t0_ns = None
         gc.collect()
         mc = self.mekf_config(kind)
         est = self._try(lambda: mm.MEKF(mc), "mekf init")
@@ -155,6 +157,7 @@ class _Modes(_Cal):
                 "sigma_mag_uT": float(cfg.mekf_mag_noise_uT),
                 "sigma_mag_frac": math.sqrt(fp * fp + fr * fr),
                 "sigma_diode": math.sqrt(dn * dn + dr * dr),
+                "albedo_rel_err": float(cfg.mekf_albedo_rel_err) if self.albedo is not None else 0.0,
                 "consider_diode_cal": bool(cfg.mekf_diode_cal_consider)}
 
     def _est_load_calibration(self):
@@ -225,6 +228,8 @@ class _Modes(_Cal):
                        self.B_eci, self.s_eci, lit, alb)
         if r == 2:
             self.event(_EV_INIT, "%s initialised by TRIAD (re-inits %d)" % (est.mode, est.reinits))
+            if est.reinits == 0:
+                self.est_t0_ns = self.t_ns       # DIODE_CAL's minimum time counts from here
             b = self.bias_init
             if b is not None and est.reinits == 0:
                 est.reset_covariance("all", sigma_bias_rad_s=float(self.cfg.bias_init_sigma_deg_s) * D2R)

@@ -167,7 +167,10 @@ class _Sensing(_Support):
             n[i] = -self.pos[i] / rn
         qm.rotate_inv(q, n, self._nadir_B)
         qm.rotate_inv(q, self.s_earth, self._sun_B)
-        self.albedo.diode_albedo(self.est.normals, self._nadir_B, self._sun_B, rn, self._alb)
+        pole = None
+        if self.albedo.zonal:
+            pole = qm.rotate_inv(q, self._pole_N, self._pole_B)
+        self.albedo.diode_albedo(self.est.normals, self._nadir_B, self._sun_B, rn, self._alb, pole)
         return self._alb
 
     def _init_arrays(self):
@@ -254,6 +257,7 @@ class _Sensing(_Support):
         self.simcal_rms_uT = -1.0        # |B| residual of its magnetometer calibration (-1: not checked)
         self.simcal_ref_rms_uT = -1.0    # ... and of the batch fit of the same samples
         self.est_ready = False
+        self.est_t0_ns = None
         self.sig_groups = None
         self.pointer = None
         self.pointing_err_deg = 0.0
@@ -262,11 +266,13 @@ class _Sensing(_Support):
         self._sun_B = np.zeros(3)
         self._nadir_N = np.zeros(3)
         self._nadir_B = np.zeros(3)
+        self._pole_N = np.array([0.0, 0.0, 1.0])   # Earth's spin axis (ECI z; the CIP is < 0.2 deg off)
+        self._pole_B = np.zeros(3)
         self._alb = np.zeros(6)
         ax = cfg.pointing_axis
         an = _norm3(ax) or 1.0
         self._axis_B = np.array([ax[0] / an, ax[1] / an, ax[2] / an])
         self.albedo = None
         if cfg.use_albedo and m["albedo"] is not None:
-            self.albedo = self._try(lambda: m["albedo"].Albedo(), "albedo init")
+            self.albedo = self._try(lambda: m["albedo"].Albedo(zonal=bool(cfg.albedo_zonal)), "albedo init")
         self._hold_t0 = None

@@ -79,6 +79,9 @@ SPEC = {
     # unmodelled diode signal (albedo-model and calibration error, AM0 units, 1 sigma; ~0.01-0.03 on the twin) added
     # to mekf_diode_noise in quadrature
     "mekf_diode_resid": (0.02, float, 0.0, 10.0),
+    # on-board albedo error as a fraction of the albedo (1 sigma; ~0.3 for the zonal model against the
+    # simulator's TOMS map): a diode row whose signal is mostly albedo is trusted less
+    "mekf_albedo_rel_err": (0.3, float, 0.0, 10.0),
     "mekf_sigma_att_deg": (2.0, float, 0.0, 180.0),  # leave MEKF for POINTING when the attitude sigma is below this
     "mekf_sigma_bias_deg_s": (0.05, float, 0.0, 100.0),  # ... and the gyro-bias sigma is below this
     "mekf_min_s": (300, int, 0, 10000000),  # minimum time in MEKF before POINTING
@@ -96,6 +99,9 @@ SPEC = {
     "igrf_degree": (10, int, 1, 13),  # IGRF degree evaluated on board
     # give the MEKF the on-board albedo model (albedo.py) for the diode rows
     "use_albedo": (True, bool, None, None),
+    # its Earth reflectivity: zonal (10-deg latitude bands of the TOMS mean, albedo.py) or one
+    # uniform value; zonal has a third of the uniform model's error against the simulator's TOMS map
+    "albedo_zonal": (True, bool, None, None),
     # --- persistence ----------------------------------------------------------
     # calibration store (reloaded at boot, skips finished phases); '' = off
     "cal_path": ("/adcs_cal.json", str, None, None),

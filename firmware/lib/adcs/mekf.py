@@ -137,9 +137,12 @@ class MEKF(_Update):
             elif k.startswith("sigma0_") or k.startswith("sigma_"):
                 if not (_finite(float(cfg[k])) and float(cfg[k]) > 0.0):
                     raise ValueError("MEKF config: %s must be a positive number" % k)
-            elif k.startswith("q_") or k in ("gyro_noise_rad_s", "sigma_mag_frac"):
+            elif k.startswith("q_") or k in ("gyro_noise_rad_s", "albedo_rel_err"):
                 if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
                     raise ValueError("MEKF config: %s must be >= 0" % k)
+        for k in ("triad_min_sep_deg", "triad_max_mismatch_deg"):
+            if not (_finite(float(cfg[k])) and 0.0 <= float(cfg[k]) <= 90.0):
+                raise ValueError("MEKF config: %s must be in 0..90 deg" % k)
         self.cfg = cfg
         N = int(cfg["n_diodes"])
         if N < 1:

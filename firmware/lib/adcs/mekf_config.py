@@ -41,6 +41,9 @@ DEFAULTS = {
     # measurement noise (thesis Table 5.3: 0.3 uT, 0.01)
     "sigma_mag_uT": 0.3,
     "sigma_diode": 0.01,
+    # the on-board albedo's error as a fraction of it (1 sigma), added to the diode row's
+    # variance: (albedo_rel_err C_j a_j)^2 (the zonal model is ~30 % rms off the TOMS map)
+    "albedo_rel_err": 0.0,
     # reference-field error per component as a fraction of |B_N| (IGRF at a noisy
     # position: ~2.3 sigma_r / r for a dipole; calibration residual), added to
     # sigma_mag_uT in quadrature: sigma^2 = sigma_mag_uT^2 + (sigma_mag_frac |B_N|)^2
@@ -52,6 +55,14 @@ DEFAULTS = {
     "lit_min": 0.9,          # skip all diode rows when lit_fraction is below this
     "dark_margin": 0.02,     # drop a diode row when predicted n^T s_B <= this
     "sun_threshold": 0.05,   # lit threshold of the TRIAD sun vector (sunsensor)
+    # TRIAD geometry: the Sun vector of uncalibrated diodes (with Earth albedo) is
+    # ~5 deg wrong, and TRIAD turns that into ~5 deg / sin(angle(s, B)) about the
+    # Sun line (a first TRIAD 50 deg off at 172 deg separation sank a Monte Carlo
+    # run). TRIAD waits for: separation in [triad_min_sep_deg, 180 - triad_min_sep_deg]
+    # and |angle(s_B, B_B) - angle(s_N, B_N)| <= triad_max_mismatch_deg (an
+    # attitude-free check of the two measured vectors against their references)
+    "triad_min_sep_deg": 30.0,
+    "triad_max_mismatch_deg": 20.0,
     # robustness
     "gate": True,            # chi-square gate on the normalised innovation
     "gate_scale": 1.0,       # multiplies the 99.99 % chi-square quantile (the gate L)
@@ -99,7 +110,7 @@ def profile(name, **overrides):
 
 
 REASONS = ("nonfinite_input", "bad_dt", "linalg", "memory", "gate_mag", "gate_sun",
-           "nonfinite_result", "absurd_step", "diode_row_dropped")
+           "nonfinite_result", "absurd_step", "diode_row_dropped", "triad_geometry")
 # counted in MEKF.inflated (not rejections): blocks used with inflated noise
 INFLATED = ("mag", "sun")
 

@@ -216,6 +216,7 @@ class _Models:
         margin = float(self.cfg["dark_margin"])
         sd2 = float(self.cfg["sigma_diode"])
         sd2 = sd2 * sd2
+        ea_rel = float(self.cfg["albedo_rel_err"])
         cal = n > 6
         m = r0
         for j in range(N):
@@ -227,7 +228,8 @@ class _Models:
                 continue
             Cj = self.C[j]
             aj = 0.0 if albedo is None else albedo[j]
-            self._sig[m] = math.sqrt(sd2 + self.diode_var_cal[j])
+            ea = ea_rel * Cj * aj                                   # albedo-model error (1 sigma)
+            self._sig[m] = math.sqrt(sd2 + self.diode_var_cal[j] + ea * ea)
             H[m, :] = 0.0
             self._y[m] = sun[j]
             self._h[m] = Cj * (lit * cos_j + aj)                   # Eq. 5.15 (clipped)

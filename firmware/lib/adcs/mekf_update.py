@@ -12,6 +12,7 @@ from adcs import quat
 from adcs import sqrkf
 from adcs import sunsensor
 from adcs import triad as _triad
+from adcs.mekf_config import _DEG
 from adcs.mekf_models import _Models, _finite, _finite_vec
 
 # update() return values
@@ -21,6 +22,16 @@ UPD_INIT = 2       # attitude (re)initialised by TRIAD in this call
 
 # 99.99 % chi-square quantiles, 1..9 degrees of freedom
 _CHI2 = (15.137, 18.421, 21.108, 23.513, 25.745, 27.856, 29.878, 31.828, 33.720)
+
+
+def _cos_angle(u, v):
+    # cos of the angle between two 3-vectors (None if either is zero)
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    if not (uu > 0.0 and vv > 0.0):
+        return None
+    c = (u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / math.sqrt(uu * vv)
+    return max(-1.0, min(1.0, c))
 
 
 def _chi2_limit(m):
@@ -47,6 +58,14 @@ class _Update(_Models):
             if sb is None:
                 return False
             bb = self.correct_mag(mag_uT, self._tmp3b)
+            # geometry gates (mekf_config: triad_min_sep_deg, triad_max_mismatch_deg)
+            cb = _cos_angle(sb, bb)
+            cr = _cos_angle(s_eci_unit, B_eci_uT)
+            lim = math.cos(float(self.cfg["triad_min_sep_deg"]) * _DEG)
+            if (cb is None or cr is None or abs(cb) > lim or abs(cr) > lim
+                    or abs(math.acos(cb) - math.acos(cr)) > float(self.cfg["triad_max_mismatch_deg"]) * _DEG):
+                self.rejected["triad_geometry"] += 1
+                return False
             qn = _triad.triad(sb, bb, s_eci_unit, B_eci_uT, self._qc)
             if qn is None or not _finite_vec(qn, 4):
                 return False
