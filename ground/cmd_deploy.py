@@ -12,6 +12,11 @@ A path is accepted only if it looks like a CircuitPython drive: its name is
 CIRCUITPY or PYCUBED, or it holds CircuitPython's ``boot_out.txt``.  Anything
 else is refused unless ``--force``.  Files are written to a temporary name and
 renamed, so an unplugged drive never keeps a half-written module.
+
+``--frozen`` is for a board flashed with the pycubed_adcs firmware (flight code frozen in,
+boards/pycubed/firmware/README.md): the drive then gets code.py = code_frozen.py, boot.py,
+the config and lib/adcs/igrf14.txt, and no .py of the flight code (a copy on the drive
+root would shadow the frozen one; copies in /lib are ignored).
 """
 import os
 import shutil
@@ -32,6 +37,10 @@ def add_arguments(p):
                    help="also create /flight (boot.py then gives the code write access; USB becomes read-only)")
     p.add_argument("--overwrite-config", action="store_true", help="replace the drive's adcs_config.json")
     p.add_argument("--dry-run", action="store_true", help="list what would be copied")
+    p.add_argument("--frozen", action="store_true",
+                   help="the board runs the pycubed_adcs firmware (flight code frozen in, "
+                        "boards/pycubed/firmware/): copy only code.py (its stub), boot.py, the config and "
+                        "lib/adcs/igrf14.txt")
 
 
 def looks_like_circuitpy(path):
@@ -54,12 +63,14 @@ def looks_like_circuitpy(path):
                    "CircuitPython boot_out.txt); use --force to copy anyway" % path)
 
 
-def plan(drive, overwrite_config=False):
-    """List of (src, dst) pairs."""
+def plan(drive, overwrite_config=False, frozen=False):
+    """List of (src, dst) pairs. ``frozen``: for the pycubed_adcs firmware, whose flight code is
+    frozen in: the drive gets the code.py stub, boot.py, the config and the data files only."""
     fw = os.path.join(REPO, "firmware")
     out = []
-    for name in ("code.py", "boot.py"):
-        out.append((os.path.join(fw, name), os.path.join(drive, name)))
+    code = os.path.join(REPO, "boards", "pycubed", "firmware", "code_frozen.py") if frozen else os.path.join(fw, "code.py")
+    out.append((code, os.path.join(drive, "code.py")))
+    out.append((os.path.join(fw, "boot.py"), os.path.join(drive, "boot.py")))
     cfg_src = os.path.join(fw, "adcs_config.json")
     cfg_dst = os.path.join(drive, "adcs_config.json")
     if os.path.isfile(cfg_src) and (overwrite_config or not os.path.exists(cfg_dst)):
@@ -68,12 +79,12 @@ def plan(drive, overwrite_config=False):
     for root, dirs, files in os.walk(lib):
         dirs[:] = sorted(d for d in dirs if d not in SKIP_DIRS)
         for f in sorted(files):
-            if f.endswith(SKIP_SUFFIXES):
+            if f.endswith(SKIP_SUFFIXES) or (frozen and f.endswith(".py")):
                 continue
             src = os.path.join(root, f)
             out.append((src, os.path.join(drive, "lib", os.path.relpath(src, lib))))
     pc = os.path.join(REPO, "boards", "pycubed")
-    for f in sorted(os.listdir(pc)):
+    for f in ([] if frozen else sorted(os.listdir(pc))):
         if f.endswith(".py") and f != "__init__.py":
             out.append((os.path.join(pc, f), os.path.join(drive, "lib", f)))
     return out
@@ -103,7 +114,7 @@ def run(args):
     if not os.path.isdir(drive):
         print("adcs deploy: %s is not a directory" % drive)
         return 2
-    pairs = plan(drive, args.overwrite_config)
+    pairs = plan(drive, args.overwrite_config, getattr(args, "frozen", False))
     total = sum(os.path.getsize(s) for s, _ in pairs)
     free = shutil.disk_usage(drive).free
     if total > free:

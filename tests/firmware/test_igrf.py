@@ -185,3 +185,14 @@ def test_device_memory_is_preallocated():
     assert build.live_bytes < 12000            # coefficient + work arrays at degree 13
     assert call.live_bytes == 0                # nothing kept per call
     assert call.peak_bytes < 4096              # only short temporaries
+
+
+def test_coefficient_file_path_when_frozen_into_the_firmware():
+    # a module frozen into CircuitPython has a relative __file__ ("adcs/igrf.py"): the
+    # coefficients are then the drive's /lib/adcs/igrf14.txt; a file on disk keeps its folder
+    from adcs import igrf
+    assert igrf._default_path("adcs/igrf.py") == "/lib/adcs/igrf14.txt"
+    assert igrf._default_path("/lib/adcs/igrf.py") == "/lib/adcs/igrf14.txt"
+    assert igrf._default_path("/home/u/firmware/lib/adcs/igrf.py") == "/home/u/firmware/lib/adcs/igrf14.txt"
+    assert igrf._default_path("C:\\u\\lib\\adcs\\igrf.py") == "C:/u/lib/adcs/igrf14.txt"
+    assert os.path.exists(igrf._default_path())         # this checkout: next to igrf.py

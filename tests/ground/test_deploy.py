@@ -51,3 +51,14 @@ def test_boot_out_marker_force_and_flight(tmp_path):
     e.mkdir()
     assert _run("--drive", str(e), "--force", "--dry-run") == 0
     assert os.listdir(e) == []
+
+
+def test_frozen_firmware_gets_the_stub_and_data_only(tmp_path):
+    # a board running the pycubed_adcs firmware has the flight code in flash: the drive gets
+    # code.py = the adcs_main stub, boot.py, the config and igrf14.txt, and no flight .py
+    d = tmp_path / "CIRCUITPY"
+    d.mkdir()
+    assert _run("--drive", str(d), "--frozen") == 0
+    files = sorted(os.path.relpath(os.path.join(r, f), d) for r, _, fs in os.walk(d) for f in fs)
+    assert files == ["adcs_config.json", "boot.py", "code.py", os.path.join("lib", "adcs", "igrf14.txt")]
+    assert b"import adcs_main" in (d / "code.py").read_bytes()

@@ -278,6 +278,7 @@ def flight_modules():
                 names.add(fn[:-3])
             elif os.path.isdir(full) and os.path.exists(os.path.join(full, "__init__.py")):
                 names.add(fn)
+    names.add("adcs_main")      # firmware/code.py as frozen into the pycubed_adcs firmware (ground/firmware_stage.py)
     return names
 
 

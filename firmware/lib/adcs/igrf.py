@@ -48,12 +48,17 @@ EXTRAP_YEARS = 5              # allowed SV extrapolation past the last epoch
 RECOMPUTE_NS = 3600 * 1000000000   # coefficients re-interpolated when t moves by more (<= 0.002 nT)
 
 
-def _default_path():
+def _default_path(module_file=None):
+    # igrf14.txt next to this file; a module frozen into the firmware has a relative
+    # __file__ ("adcs/igrf.py", boards/pycubed/firmware/README.md) or none: then the
+    # drive's /lib/adcs/igrf14.txt (a /adcs folder would shadow the frozen package)
     try:
-        base = __file__.rsplit("/", 1)[0]
-    except (AttributeError, NameError):  # pragma: no cover - frozen module
-        base = "/lib/adcs"
-    return base + "/igrf14.txt"
+        f = module_file or __file__
+    except NameError:  # pragma: no cover - no __file__ at all
+        f = ""
+    if f.startswith("/") or f[1:3] in (":/", ":\\"):      # absolute (POSIX, or a desktop's C:\)
+        return f.replace("\\", "/").rsplit("/", 1)[0] + "/igrf14.txt"
+    return "/lib/adcs/igrf14.txt"
 
 
 class IGRF:
