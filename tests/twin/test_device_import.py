@@ -51,8 +51,9 @@ R_FILE = 0.70                             # 32-bit / 64-bit, calibrated (see abo
 R_RESIDENT = 0.70
 R_SEQUENCE = 0.66
 
-OVER_RESIDENT = ("resident 134 KiB (device) of bytecode, qstrs and module dicts > 88: needs the flight code "
-                 "frozen into the firmware (bytecode in flash) or much less of it loaded at once")
+OVER_RESIDENT = ("resident 134 KiB (device) of bytecode, qstrs and module dicts > 88 when deployed as .py: "
+                 "the flight firmware freezes the code into flash instead (boards/pycubed/firmware, ~21 KiB "
+                 "resident)")
 OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 174 KiB (device) > 138"
 # Regression guard that does pass: resident must not grow past what it is now (+2 KiB).
 RESIDENT_RATCHET = 146                    # KiB, device terms (64-bit 205.9 x 0.70 = 144.1 with the TRIAD gates and zonal albedo; 32-bit 134.3 before them)

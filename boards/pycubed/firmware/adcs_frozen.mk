@@ -5,7 +5,7 @@
 # ~107 KB of the 488 KiB firmware region; the stock pycubed build leaves 72 KB free,
 # so CircuitPython modules the flight code never imports are turned off
 # (tests/test_firmware_overlay.py checks the flight code imports none of them).
-# Measured on CircuitPython 10.2.1, GCC 14.2: 447,148 B used, 52,564 B free.
+# Measured on CircuitPython 10.2.1, GCC 14.2: 447,256 B used, 52,456 B free.
 USB_PRODUCT = "PyCubed ADCS"
 
 # ADCS_FROZEN_DIR: the staged adcs package + PyCubed drivers + adcs_main (python -m ground.firmware_stage)
