@@ -51,10 +51,10 @@ R_FILE = 0.70                             # 32-bit / 64-bit, calibrated (see abo
 R_RESIDENT = 0.70
 R_SEQUENCE = 0.66
 
-OVER_RESIDENT = ("resident 134 KiB (device) of bytecode, qstrs and module dicts > 88 when deployed as .py: "
-                 "the flight firmware freezes the code into flash instead (boards/pycubed/firmware, ~21 KiB "
+OVER_RESIDENT = ("resident 138.5 KiB (device, bd4129e) of bytecode, qstrs and module dicts > 88 when deployed as .py: "
+                 "the flight firmware freezes the code into flash instead (boards/pycubed/firmware, 21.8 KiB "
                  "resident)")
-OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 174 KiB (device) > 138"
+OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 179 KiB (device, bd4129e) > 138"
 # Regression guard that does pass: resident must not grow past what it is now (+2 KiB).
 RESIDENT_RATCHET = 146                    # KiB, device terms (64-bit 205.9 x 0.70 = 144.1 with the TRIAD gates and zonal albedo; 32-bit 134.3 before them)
 # bumped 142 -> 144 deliberately: adcs.gyrobias + the app's bias-before-TRIAD step (+2.5 KiB, 64-bit
