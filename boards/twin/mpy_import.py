@@ -54,6 +54,41 @@ def exe64():
     return exe
 
 
+def exe32_frozen():
+    """A 32-bit MicroPython with the staged flight set frozen in ($ADCS_MICROPYTHON32F: the
+    adcs32f variant of boards/twin/README.md, manifest from ``python -m ground.firmware_stage``),
+    or None."""
+    exe = os.environ.get("ADCS_MICROPYTHON32F")
+    if exe and os.path.exists(exe):
+        return exe
+    return None
+
+
+FROZEN_ORDER = tuple("adcs_main" if m == "code" else m for m in DEVICE_ORDER)
+
+
+def frozen_resident(exe):
+    """:func:`resident` of the device order on a build with the flight set frozen in (code.py
+    frozen as adcs_main), with only the frozen modules and the ulab stand-in on the path (no
+    flight source can be imported instead).  -> (base, rows) as resident()."""
+    saved = PATH[:]
+    PATH[:] = [".frozen", ULAB_STANDIN]
+    try:
+        return resident(exe, FROZEN_ORDER)
+    finally:
+        PATH[:] = saved
+
+
+def frozen_sequence_heap(exe):
+    """Smallest heap (bytes) in which the frozen device order imports (see frozen_resident)."""
+    saved = PATH[:]
+    PATH[:] = [".frozen", ULAB_STANDIN]
+    try:
+        return min_heap(exe, import_code(FROZEN_ORDER))
+    finally:
+        PATH[:] = saved
+
+
 def exe32():
     """The 32-bit MicroPython from $ADCS_MICROPYTHON32, or None when unset or missing."""
     exe = os.environ.get("ADCS_MICROPYTHON32")

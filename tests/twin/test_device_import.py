@@ -34,7 +34,9 @@ sequence), slightly stricter than the calibration for files and resident.  With
 Status (32-bit build, after the splits): every file <= 36.5 KiB (was app.py 122, mekf.py 115,
 magcal.py 78 KiB); whole sequence 174 KiB (was 235-245); resident 134 KiB (was 137).  The resident
 size is bytecode, qstrs (~26 KiB) and module dicts: splitting cannot shrink it (each extra file
-costs ~0.5-1 KiB), so RESIDENT and SEQUENCE stay over budget (strict xfails below).
+costs ~0.5-1 KiB), so RESIDENT and SEQUENCE stay over budget as .py (strict xfails below).  The
+flight deployment freezes the code into the firmware (boards/pycubed/firmware): 21.8 KiB resident,
+28 KiB sequence at bd4129e, checked with ``ADCS_MICROPYTHON32F`` set (the adcs32f build).
 """
 import pytest
 
@@ -130,3 +132,17 @@ def test_32bit_build_against_the_device_budgets():
     assert not over, "over the %d KiB device budget per file on the 32-bit build: %s" % (FILE, over)
     rbase, _own, total = mi.own_resident(exe)
     assert (total - rbase) <= RESIDENT_RATCHET * KIB
+
+
+def test_frozen_flight_set_within_the_device_budgets():
+    """The flight deployment (boards/pycubed/firmware: the code frozen into the firmware) meets the
+    budgets the .py deployment misses: resident <= RESIDENT and the whole sequence <= SEQUENCE."""
+    exe = mi.exe32_frozen()
+    if exe is None:
+        pytest.skip("ADCS_MICROPYTHON32F not set (32-bit MicroPython with the flight set frozen in, "
+                    "variant adcs32f of boards/twin/README.md)")
+    base, rows = mi.frozen_resident(exe)
+    assert [r[0] for r in rows] == list(mi.FROZEN_ORDER)
+    net = (rows[-1][1] - base) / float(KIB)
+    assert net <= RESIDENT, "frozen resident %.1f KiB > %d" % (net, RESIDENT)
+    assert mi.frozen_sequence_heap(exe) <= SEQUENCE * KIB
