@@ -65,6 +65,8 @@ def add_arguments(p):
     p.add_argument("--magcal-samples", type=int, default=None, help="override magcal_samples (default 186 = 2 orbits)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="extra flight-config override (repeatable), e.g. --set diodecal_max_s=3600")
+    p.add_argument("--sim-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra simulator-scenario override (repeatable), e.g. --sim-set sensors.sun.albedo_cloud_sigma=0.3")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted Monte Carlo in OUT: keep its finished runs (same arguments and "
@@ -215,7 +217,8 @@ def one_run(job):
                             profile=job["profile"])
         res = run_mission(job["scenario"], seed=job["seed"], duration_s=job.get("duration_s"),
                           orbits=job["orbits"], config=cfg,
-                          sim_overrides={"sensors.profile": job["profile"], "epoch.utc": job["epoch"]})
+                          sim_overrides=dict(job.get("sim_extra") or {}, **{"sensors.profile": job["profile"],
+                                                                            "epoch.utc": job["epoch"]}))
         s = res["summary"]
         if s.get("config_errors"):
             raise RuntimeError("flight config rejected: %s" % "; ".join(s["config_errors"]))
@@ -360,11 +363,11 @@ def _git_state():
         return None
 
 
-def _parse_set(items):
+def _parse_set(items, flag="--set"):
     out = {}
     for it in items:
         if "=" not in it:
-            raise ValueError("--set %r: expected KEY=VALUE" % it)
+            raise ValueError("%s %r: expected KEY=VALUE" % (flag, it))
         k, v = it.split("=", 1)
         k, v = k.strip(), v.strip()
         for conv in (int, float):
@@ -390,6 +393,7 @@ def run(args):
         return 2
     try:
         extra = _parse_set(args.set)
+        sim_extra = _parse_set(getattr(args, "sim_set", []) or [], "--sim-set")
     except ValueError as e:
         print("montecarlo: %s" % e, file=sys.stderr)
         return 2
@@ -403,7 +407,7 @@ def run(args):
         os.makedirs(plot_dir, exist_ok=True)
     jobs = [{"run": i, "seed": run_seed(args.seed, i), "filter": args.filter, "profile": args.profile,
              "scenario": args.scenario, "epoch": args.epoch, "orbits": args.orbits, "duration_s": args.duration_s,
-             "cycle_ms": args.cycle_ms, "magcal_samples": args.magcal_samples, "extra": extra,
+             "cycle_ms": args.cycle_ms, "magcal_samples": args.magcal_samples, "extra": extra, "sim_extra": sim_extra,
              "plot_dir": plot_dir if i == 0 else None} for i in range(args.runs)]
     import concurrent.futures as cf
     import multiprocessing as mp
@@ -412,7 +416,7 @@ def run(args):
 
     git_state = _git_state()
     partial = os.path.join(args.out, "runs_partial.jsonl")
-    ident = _run_identity(args, extra, git_state)
+    ident = _run_identity(args, extra, git_state, sim_extra)
     results = []
     if getattr(args, "resume", False):
         try:
@@ -458,9 +462,11 @@ _IDENTITY_ARGS = ("orbits", "profile", "filter", "seed", "scenario", "epoch", "d
                   "magcal_samples")
 
 
-def _run_identity(args, extra, git_state):
+def _run_identity(args, extra, git_state, sim_extra=None):
     d = {k: getattr(args, k) for k in _IDENTITY_ARGS}
     d["extra"] = extra
+    if sim_extra:                       # only when given: older run_identity.json files stay comparable
+        d["sim_extra"] = sim_extra
     d["commit"] = (git_state or {}).get("head")
     d["dirty_files"] = (git_state or {}).get("dirty_files")
     return d
@@ -520,7 +526,8 @@ def _write_outputs(args, results, extra_meta, plot_dir):
     meta = {"command": "adcs " + " ".join(sys.argv[1:]) if sys.argv and "adcs" in sys.argv[0] else None,
             "runs": len(results), "orbits": args.orbits, "profile": args.profile, "filter": args.filter,
             "seed": args.seed, "scenario": args.scenario, "epoch": args.epoch, "duration_s": args.duration_s,
-            "cycle_ms": args.cycle_ms, "n_ok": sum(1 for r in results if r["ok"]),
+            "cycle_ms": args.cycle_ms, "set": list(args.set), "sim_set": list(getattr(args, "sim_set", []) or []),
+            "n_ok": sum(1 for r in results if r["ok"]),
             "n_failed": sum(1 for r in results if not r["ok"])}
     meta.update(extra_meta)
     with open(os.path.join(args.out, "table.json"), "w") as f:

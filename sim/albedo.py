@@ -450,6 +450,28 @@ def install_grid(src_path):
 # The model the simulator uses
 # --------------------------------------------------------------------------------------------
 
+def cloud_perturbed(refl, sigma, scale_deg, rng):
+    """A reflectivity grid with synthetic "weather": ``refl * exp(sigma f - sigma^2 / 2)``,
+    clipped to [0, 1], with ``f`` a unit-variance Gaussian random field smoothed over
+    ``scale_deg`` (1-sigma of the kernel, in grid degrees of latitude; periodic in longitude).
+    The lognormal factor keeps the map positive and its expectation unchanged.  The TOMS
+    annual mean has no day-to-day clouds, and the flight's zonal albedo table is derived from
+    the same data, so a sensitivity run with this perturbation separates the two."""
+    from scipy.ndimage import gaussian_filter
+
+    refl = _check_refl(refl)
+    if not (sigma >= 0.0 and math.isfinite(sigma)):
+        raise ValueError("cloud sigma must be a finite fraction >= 0, got %r" % (sigma,))
+    if not (scale_deg > 0.0 and math.isfinite(scale_deg)):
+        raise ValueError("cloud scale must be a positive angle in degrees, got %r" % (scale_deg,))
+    sy, sx = refl.shape
+    cells = scale_deg / (180.0 / sy)
+    f = gaussian_filter(rng.standard_normal((sy, sx)), sigma=(cells, cells * sx / (2.0 * sy)),
+                        mode=("nearest", "wrap"))
+    f = (f - f.mean()) / f.std()
+    return np.clip(refl * np.exp(sigma * f - 0.5 * sigma * sigma), 0.0, 1.0)
+
+
 class AlbedoModel:
     """Bhanderi cell model on one reflectivity grid, with a cached candidate-cell set.
 

@@ -109,6 +109,10 @@ SCHEMA = {
     "sensors.sun.angle_sigma_deg": ("float", 4.0, (0.0, 30.0)),
     "sensors.sun.albedo": ("bool", True, None),
     "sensors.sun.albedo_grid": ("str", "", None),
+    # synthetic weather on the truth reflectivity map (sim.albedo.cloud_perturbed), drawn per
+    # seed: lognormal factor sigma (0 = the TOMS annual mean as is) over a scale_deg length
+    "sensors.sun.albedo_cloud_sigma": ("float", 0.0, (0.0, 2.0)),
+    "sensors.sun.albedo_cloud_scale_deg": ("float", 10.0, (0.5, 90.0)),
     "sensors.sun.sun_distance_scaling": ("bool", True, None),
     "sensors.sun.saturation": ("float", 1.0, (0.05, 10.0)),
     "sensors.sun.lsb": ("float", 1.0 / 4096.0, (1e-7, 0.1)),

@@ -177,6 +177,13 @@ class Simulator:
             if key not in _ALBEDO_CACHE:
                 _ALBEDO_CACHE[key] = _load_albedo(sc)
             albedo_model = _ALBEDO_CACHE[key]
+            cs = float(sc["sensors"]["sun"]["albedo_cloud_sigma"])
+            if albedo_model is not None and cs > 0.0:
+                from .albedo import AlbedoModel, cloud_perturbed
+                rng = np.random.default_rng(ss.spawn(1)[0])     # a 9th stream: the 8 above unchanged
+                refl = cloud_perturbed(albedo_model.refl, cs, float(sc["sensors"]["sun"]["albedo_cloud_scale_deg"]), rng)
+                albedo_model = AlbedoModel(refl, source=albedo_model.source + " + clouds sigma %g" % cs,
+                                           margin_rad=albedo_model.margin_rad)
         self.albedo_model = albedo_model
         self._albedo_last = np.zeros(6)
         self._ensure_chunk(0)

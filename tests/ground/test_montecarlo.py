@@ -121,3 +121,19 @@ def test_resume_flies_only_missing_runs(tmp_path, monkeypatch):
     assert cli.main(["montecarlo", "--runs", "3", "--seed", "7", "--out", out, "--no-plots", "--resume"] + TINY) == 2
     assert cli.main(["montecarlo", "--runs", "3", "--seed", "7", "--out", str(tmp_path / "none"), "--resume"]
                     + TINY) == 2
+
+
+def test_sim_set_reaches_the_simulator_and_the_identity(tmp_path):
+    # --sim-set overrides the truth scenario (here: a bad value, so the run fails naming it) and
+    # is part of the run identity only when given (older run_identity.json files stay comparable)
+    rc = cli.main(["montecarlo", "--runs", "1", "--seed", "1", "--out", str(tmp_path), "--no-plots",
+                   "--duration-s", "5", "--workers", "1", "--sim-set", "sensors.sun.albedo_cloud_sigma=5"])
+    assert rc == 1
+    rows = _read_csv(os.path.join(tmp_path, "runs.csv"))
+    assert "albedo_cloud_sigma" in rows[0]["error"]
+    ident = json.load(open(os.path.join(tmp_path, "run_identity.json")))
+    assert ident["sim_extra"] == {"sensors.sun.albedo_cloud_sigma": 5}
+    assert json.load(open(os.path.join(tmp_path, "table.json")))["meta"]["sim_set"] == ["sensors.sun.albedo_cloud_sigma=5"]
+    assert cli.main(["montecarlo", "--runs", "1", "--out", str(tmp_path), "--sim-set", "novalue"]) == 2
+    args = type("A", (), {k: None for k in MC._IDENTITY_ARGS})()
+    assert "sim_extra" not in MC._run_identity(args, {}, None)

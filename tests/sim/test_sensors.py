@@ -218,3 +218,30 @@ def test_magnetometer_range_clips_per_axis():
     sim.step(0.1, [0.05, -0.05, 0.05])        # leak 2500 uT per axis
     m = sim.read_sensors().mag_uT
     assert np.allclose(m, [100.0, -100.0, 150.0])
+
+
+def test_cloud_perturbation_of_the_albedo_map():
+    """sensors.sun.albedo_cloud_sigma draws a seeded lognormal "weather" factor on the truth
+    reflectivity map: positive, <= 1, mean-preserving before the clip, spatially smooth, the same
+    for the same seed, and without touching any other random stream of the simulator."""
+    from sim.albedo import cloud_perturbed
+    base = np.full((180, 288), 0.3)
+    a = cloud_perturbed(base, 0.3, 10.0, np.random.default_rng(7))
+    b = cloud_perturbed(base, 0.3, 10.0, np.random.default_rng(7))
+    assert np.array_equal(a, b) and np.all(a >= 0.0) and np.all(a <= 1.0)
+    ratio = np.log(a / 0.3)
+    assert abs(ratio.std() - 0.3) < 0.02 and abs(np.exp(ratio).mean() - 1.0) < 0.05
+    # smooth over ~10 deg: neighbouring cells nearly equal, far cells independent
+    assert np.corrcoef(ratio[:, :-1].ravel(), ratio[:, 1:].ravel())[0, 1] > 0.95
+    assert np.array_equal(cloud_perturbed(base, 0.0, 10.0, np.random.default_rng(1)), base)
+    with pytest.raises(ValueError, match="cloud sigma"):
+        cloud_perturbed(base, -0.1, 10.0, np.random.default_rng(1))
+    s0 = Simulator(load_scenario("pycubed_1u"), seed=3)
+    s1 = Simulator(load_scenario("pycubed_1u", {"sensors.sun.albedo_cloud_sigma": 0.3}), seed=3)
+    if s0.albedo_model is None or s0.albedo_model.is_fallback:
+        pytest.skip("TOMS grid not available (../shared/data/albedo or $ADCS_ALBEDO_GRID)")
+    assert not np.array_equal(s0.albedo_model.refl, s1.albedo_model.refl)
+    assert "clouds" in s1.albedo_model.source
+    r0, r1 = s0.read_sensors(), s1.read_sensors()
+    assert np.array_equal(r0.gyro_rad_s, r1.gyro_rad_s) and np.array_equal(r0.mag_uT, r1.mag_uT)
+    assert np.array_equal(r0.pos_eci_km, r1.pos_eci_km)
