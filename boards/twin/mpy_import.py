@@ -67,26 +67,29 @@ def exe32_frozen():
 FROZEN_ORDER = tuple("adcs_main" if m == "code" else m for m in DEVICE_ORDER)
 
 
+class _FrozenPath:
+    """Context: only the frozen modules and the ulab stand-in on MICROPYPATH (no flight source
+    can be imported instead of the frozen code)."""
+
+    def __enter__(self):
+        self.saved = PATH[:]
+        PATH[:] = [".frozen", ULAB_STANDIN]
+
+    def __exit__(self, *exc):
+        PATH[:] = self.saved
+
+
 def frozen_resident(exe):
     """:func:`resident` of the device order on a build with the flight set frozen in (code.py
-    frozen as adcs_main), with only the frozen modules and the ulab stand-in on the path (no
-    flight source can be imported instead).  -> (base, rows) as resident()."""
-    saved = PATH[:]
-    PATH[:] = [".frozen", ULAB_STANDIN]
-    try:
+    frozen as adcs_main).  -> (base, rows) as resident()."""
+    with _FrozenPath():
         return resident(exe, FROZEN_ORDER)
-    finally:
-        PATH[:] = saved
 
 
 def frozen_sequence_heap(exe):
-    """Smallest heap (bytes) in which the frozen device order imports (see frozen_resident)."""
-    saved = PATH[:]
-    PATH[:] = [".frozen", ULAB_STANDIN]
-    try:
+    """Smallest heap (bytes) in which the frozen device order imports."""
+    with _FrozenPath():
         return min_heap(exe, import_code(FROZEN_ORDER))
-    finally:
-        PATH[:] = saved
 
 
 def exe32():
