@@ -13,9 +13,8 @@ from ulab import numpy as np
 _MIN_SIN = 1e-3      # |b1 x b2| / (|b1||b2|) below this: vectors (anti)parallel, no attitude
 
 
-def _triad_frame(v1, v2, min_sin=_MIN_SIN):
-    # orthonormal triad t1 = v1/|v1|, t2 = (v1 x v2)/|v1 x v2|, t3 = t1 x t2 (tuples);
-    # None when sin(angle(v1, v2)) <= min_sin
+def _triad_frame(v1, v2):
+    # orthonormal triad t1 = v1/|v1|, t2 = (v1 x v2)/|v1 x v2|, t3 = t1 x t2 (tuples)
     x1 = v1[0]
     y1 = v1[1]
     z1 = v1[2]
@@ -36,7 +35,7 @@ def _triad_frame(v1, v2, min_sin=_MIN_SIN):
     cy = z1 * x2 - x1 * z2
     cz = x1 * y2 - y1 * x2
     nc = math.sqrt(cx * cx + cy * cy + cz * cz)
-    if not (nc > min_sin):
+    if not (nc > _MIN_SIN):
         return None
     cx /= nc
     cy /= nc
@@ -93,21 +92,18 @@ def dcm_to_quat(M, out=None):
     return out
 
 
-def triad(b1_body, b2_body, r1_ref, r2_ref, out=None, min_sin=_MIN_SIN):
+def triad(b1_body, b2_body, r1_ref, r2_ref, out=None):
     # Quaternion body -> inertial from two body vectors and their inertial references.
     #
     # ``b1``/``r1`` is the primary pair (matched exactly in direction), ``b2``/``r2``
     # the secondary (only its component normal to the primary is used). The
     # vectors need not be unit. Returns ``out`` (4,) or None when either pair is
-    # (anti)parallel (sin of their angle <= ``min_sin``), zero or non-finite.
-    # The error about the primary grows as (secondary error)/sin(angle), and
-    # the primary's own error enters t2 the same way: callers whose vectors
-    # are a few degrees wrong pass a larger ``min_sin``.
+    # (anti)parallel, zero or non-finite.
     #
     # ``Q(q) = [r1 r2 r3] [b1 b2 b3]^T`` with the TRIAD frames ``t1 = v1``,
     # ``t2 = v1 x v2 / |.|``, ``t3 = t1 x t2``.
-    fb = _triad_frame(b1_body, b2_body, min_sin)
-    fr = _triad_frame(r1_ref, r2_ref, min_sin)
+    fb = _triad_frame(b1_body, b2_body)
+    fr = _triad_frame(r1_ref, r2_ref)
     if fb is None or fr is None:
         return None
     M = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
