@@ -187,6 +187,7 @@ def build_record(res):
                  "mag_bias_uT": np.asarray(tr.mag_bias_uT), "mag_T": np.asarray(tr.mag_T)}
         rec["diode_C_true"], rec["diode_alpha_true"], rec["diode_eps_true"] = (
             truth["diode_C"], truth["diode_alpha"], truth["diode_eps"])
+        rec["mag_params_true"], rec["mag_bias_true_uT"] = truth["mag_params"], truth["mag_bias_uT"]
     return rec, truth
 
 

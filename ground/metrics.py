@@ -66,6 +66,7 @@ The record (a dict; arrays are numpy, n = number of cycles, units in names)::
     sun_eci_model     (n,3)   the flight's satellite->Sun unit vector model, inertial
     bias_est_rad_s, bias_true_rad_s (n,3); sigma (n,k) per-state 1-sigma (att rad, bias rad/s, ...)
     diode_C_true, diode_alpha_true, diode_eps_true (6,)  truth: gives the diagnostic sun_truecal_deg
+    mag_params_true (6: a, b, c, rho, lam, phi), mag_bias_true_uT (3)  truth, for Figs. 5.7-5.9
     orbit_period_s    float   (default 5578 s)
 
 Quaternion algebra here uses scipy.spatial.transform.Rotation, not the flight

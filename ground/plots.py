@@ -198,9 +198,11 @@ def mag_parameters(rec, truth, path, title=""):
     estimated by the simultaneous filter, with truth and 3-sigma bands."""
     if "mag_s_est" not in rec or truth is None:
         return None
-    ready = np.asarray(rec["est_ready"], bool)
     s_est = np.asarray(rec["mag_s_est"], float)
-    if not ready.any() or not np.all(np.isfinite(s_est[ready])) or np.allclose(s_est[ready], 1.0):
+    # The magnetometer states exist only while the 33-state filter runs; the record holds
+    # NaN before and after (the 6-state filter carries on with the adopted calibration).
+    ready = np.asarray(rec["est_ready"], bool) & np.all(np.isfinite(s_est), axis=1)
+    if not ready.any() or np.allclose(s_est[ready], 1.0):
         return None
     t = np.asarray(rec["t_s"], float) / 60.0
     sig = np.asarray(rec["sigma"], float) if "sigma" in rec else None

@@ -191,6 +191,14 @@ def test_plots_from_synthetic_record(tmp_path):
     for p in paths:
         with open(p, "rb") as f:
             assert f.read(4) == b"\x89PNG"
+    # as in a mission record: the magnetometer states are NaN outside the 33-state span (before
+    # the first TRIAD and after the calibration is adopted); the figure plots the span
+    for k in ("mag_s_est", "mag_zeta_est", "mag_bias_est_uT"):
+        rec[k][: n // 5] = np.nan
+        rec[k][-n // 5:] = np.nan
+    assert plots.mag_parameters(rec, truth, str(tmp_path / "c" / "f.png")) is not None
+    rec["mag_s_est"][:] = np.nan              # never ran: no figure
+    assert plots.mag_parameters(rec, truth, str(tmp_path / "d" / "f.png")) is None
     del rec["mag_s_est"]                      # not the simultaneous filter: no Figs. 5.7-5.9
     assert len(plots.all_plots(rec, truth, str(tmp_path / "b"))) == 3
 

@@ -60,6 +60,17 @@ def test_end_to_end_outputs(tiny_run):
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
 
 
+def test_simultaneous_run_writes_the_magnetometer_figure(tmp_path):
+    """The simultaneous filter's run 0 gets Figs. 5.7-5.9 (magnetometer parameters vs truth)."""
+    rc = cli.main(["montecarlo", "--runs", "1", "--seed", "7", "--filter", "simultaneous",
+                   "--out", str(tmp_path)] + TINY)
+    assert rc == 0
+    pngs = os.listdir(os.path.join(tmp_path, "plots"))
+    assert "fig5_7-9_mag_params.png" in pngs, pngs
+    with open(os.path.join(tmp_path, "plots", "fig5_7-9_mag_params.png"), "rb") as fh:
+        assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
+
+
 def test_same_seed_same_results(tiny_run, tmp_path):
     _, out = tiny_run
     rc = cli.main(["montecarlo", "--runs", "1", "--seed", "7", "--out", str(tmp_path), "--no-plots"] + TINY)
