@@ -68,6 +68,9 @@ def add_arguments(p):
     p.add_argument("--sim-set", action="append", default=[], metavar="KEY=VALUE",
                    help="extra simulator-scenario override (repeatable), e.g. --sim-set sensors.sun.albedo_cloud_sigma=0.3")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
+    p.add_argument("--only-run", type=int, default=None, metavar="K",
+                   help="fly only run K of the N-run set (same seed, same result as in the set), with its plots "
+                        "and record; to look into one run of a finished Monte Carlo")
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted Monte Carlo in OUT: keep its finished runs (same arguments and "
                         "same code commit, else refused), fly the missing and the failed ones")
@@ -400,8 +403,16 @@ def run(args):
         return 2
     if getattr(args, "summarize", False):
         return _summarize_partial(args)
+    only = getattr(args, "only_run", None)
+    if only is not None and not 0 <= only < args.runs:
+        print("montecarlo: --only-run %d is not a run of --runs %d (0..%d)" % (only, args.runs, args.runs - 1),
+              file=sys.stderr)
+        return 2
+    if only is not None and getattr(args, "resume", False):
+        print("montecarlo: --only-run and --resume do not go together", file=sys.stderr)
+        return 2
     workers = args.workers or os.cpu_count() or 1
-    workers = max(1, min(workers, args.runs))
+    workers = max(1, min(workers, args.runs if only is None else 1))
     os.makedirs(args.out, exist_ok=True)
     plot_dir = None if args.no_plots else os.path.join(args.out, "plots")
     if plot_dir:
@@ -409,7 +420,9 @@ def run(args):
     jobs = [{"run": i, "seed": run_seed(args.seed, i), "filter": args.filter, "profile": args.profile,
              "scenario": args.scenario, "epoch": args.epoch, "orbits": args.orbits, "duration_s": args.duration_s,
              "cycle_ms": args.cycle_ms, "magcal_samples": args.magcal_samples, "extra": extra, "sim_extra": sim_extra,
-             "plot_dir": plot_dir if i == 0 else None} for i in range(args.runs)]
+             "plot_dir": plot_dir if i == (only or 0) else None} for i in range(args.runs)]
+    if only is not None:
+        jobs = [jobs[only]]
     import concurrent.futures as cf
     import multiprocessing as mp
 
@@ -454,8 +467,10 @@ def run(args):
                 bar.set_postfix(failed=sum(1 for x in results if not x["ok"]))
                 bar.update(1)
     results.sort(key=lambda r: r["run"])
-    return _write_outputs(args, results, {"workers": workers, "extra_config": extra,
-                                          "wall_total_s": time.perf_counter() - t0, "git": git_state}, plot_dir)
+    meta = {"workers": workers, "extra_config": extra, "wall_total_s": time.perf_counter() - t0, "git": git_state}
+    if only is not None:
+        meta["only_run"] = only
+    return _write_outputs(args, results, meta, plot_dir)
 
 
 # what must match for runs of two invocations to belong to one Monte Carlo
@@ -468,6 +483,8 @@ def _run_identity(args, extra, git_state, sim_extra=None):
     d["extra"] = extra
     if sim_extra:                       # only when given: older run_identity.json files stay comparable
         d["sim_extra"] = sim_extra
+    if getattr(args, "only_run", None) is not None:
+        d["only_run"] = args.only_run
     d["commit"] = (git_state or {}).get("head")
     d["dirty_files"] = (git_state or {}).get("dirty_files")
     return d

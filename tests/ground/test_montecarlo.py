@@ -60,6 +60,26 @@ def test_end_to_end_outputs(tiny_run):
             assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
 
 
+def test_only_run_reflies_one_run_of_the_set(tiny_run, tmp_path):
+    """--only-run K flies run K alone, with the seed and the result it has in the full set, and its plots."""
+    _, out = tiny_run
+    full = json.load(open(os.path.join(out, "runs.json")))
+    assert cli.main(["montecarlo", "--runs", "2", "--seed", "7", "--only-run", "1", "--out", str(tmp_path)] + TINY) == 0
+    one = json.load(open(os.path.join(tmp_path, "runs.json")))
+    assert [r["run"] for r in one] == [1] and one[0]["seed"] == full[1]["seed"]
+    for k in MC.PER_RUN_KEYS:
+        assert one[0][k] == full[1][k], k
+    assert "fig5_5_attitude_bias.png" in os.listdir(os.path.join(tmp_path, "plots"))
+    assert os.path.exists(os.path.join(tmp_path, "plots", "run1_record.npz"))
+    assert json.load(open(os.path.join(tmp_path, "table.json")))["meta"]["only_run"] == 1
+
+
+@pytest.mark.parametrize("extra", [["--only-run", "2"], ["--only-run", "-1"], ["--only-run", "0", "--resume"]])
+def test_only_run_outside_the_set_refused(tmp_path, extra, capsys):
+    assert cli.main(["montecarlo", "--runs", "2", "--out", str(tmp_path)] + extra + TINY) == 2
+    assert "--only-run" in capsys.readouterr().err
+
+
 def test_simultaneous_run_writes_the_magnetometer_figure(tmp_path):
     """The simultaneous filter's run 0 gets Figs. 5.7-5.9 (magnetometer parameters vs truth)."""
     rc = cli.main(["montecarlo", "--runs", "1", "--seed", "7", "--filter", "simultaneous",
