@@ -17,8 +17,8 @@
 #
 # Files: this one (MEKF: configuration, modes, covariance resets, calibration I/O, outputs),
 # adcs/mekf_models.py (time update and measurement models) and adcs/mekf_update.py (TRIAD
-# initialisation, gated square-root measurement update); MEKF inherits their methods.  Split so
-# that no single file's compile peak is large on the device.
+# initialisation, gated square-root measurement update): plain functions of the filter, which
+# MEKF's methods of the same names call.  adcs/mekf_config.py holds the defaults and profiles.
 #
 # Attitude error: full-angle rotation vector ``dphi`` applied on the right (body
 # frame), ``q_true = q (x) exp(dphi)``; the quaternion is updated
@@ -105,11 +105,13 @@ from adcs import sqrkf
 from adcs import sunsensor
 from adcs.mekf_config import (  # noqa: F401 - MODES, PROFILES, profile, n_states, UPD_* are this module's API
     _DEG, DEFAULTS, INFLATED, MODES, PROFILES, REASONS, n_states, profile)
+from adcs import mekf_models as _models
+from adcs import mekf_update as _update
 from adcs.mekf_models import _finite, _finite_vec
-from adcs.mekf_update import UPD_INIT, UPD_NONE, UPD_OK, _Update  # noqa: F401
+from adcs.mekf_update import UPD_INIT, UPD_NONE, UPD_OK  # noqa: F401 - update()'s return values
 
 
-class MEKF(_Update):
+class MEKF:
     # Square-root MEKF; see the comments at the top of this file for states, units and numerics.
     #
     # ``MEKF(config)``: ``config`` is a dict overriding :data:`DEFAULTS` (unknown
@@ -224,6 +226,27 @@ class MEKF(_Update):
         self.n = 0
         self.F = None
         self.set_mode(cfg["mode"], reset="all")
+
+    # ------------------------------------------------- time and measurement update
+    def predict(self, gyro_rad_s, dt_s):
+        # Time update (mekf_models.predict): True if applied.
+        return _models.predict(self, gyro_rad_s, dt_s)
+
+    def dynamics_jacobian(self, gyro_rad_s, dt_s):
+        # Physical error-state transition A of Eqs. 5.12/5.33 (mekf_models.dynamics_jacobian).
+        return _models.dynamics_jacobian(self, gyro_rad_s, dt_s)
+
+    def measurement_model(self, B_eci_uT, s_eci_unit, lit_fraction=1.0, albedo=None, mag_uT=None, sun=None):
+        # Predicted measurements and Jacobian rows (mekf_models.measurement_model; tests, ground).
+        return _models.measurement_model(self, B_eci_uT, s_eci_unit, lit_fraction, albedo, mag_uT, sun)
+
+    def init_triad(self, mag_uT, sun, B_eci_uT, s_eci_unit, albedo=None):
+        # (Re)initialise the attitude by TRIAD (mekf_update.init_triad): True on success.
+        return _update.init_triad(self, mag_uT, sun, B_eci_uT, s_eci_unit, albedo)
+
+    def update(self, mag_uT, sun, B_eci_uT, s_eci_unit, lit_fraction, albedo=None):
+        # Gated square-root measurement update (mekf_update.update): UPD_NONE / UPD_OK / UPD_INIT.
+        return _update.update(self, mag_uT, sun, B_eci_uT, s_eci_unit, lit_fraction, albedo)
 
     # ------------------------------------------------------------------ modes
     def set_mode(self, mode, reset="attitude"):

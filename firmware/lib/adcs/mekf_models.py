@@ -1,10 +1,9 @@
-# Square-root MEKF (adcs/mekf.py), part 1 of 3: the models.  Time update (thesis Eqs. 5.6-5.12,
-# Algorithm 1 lines 4-5: attitude propagation and the factor's QR predict with the dynamics
-# Jacobian of Eqs. 5.12/5.33) and the measurement models (magnetometer Eqs. 5.13-5.14 and, in the
-# simultaneous mode, 2.10-2.12 / 5.34-5.36; diodes Eqs. 5.15-5.21, clipped, with albedo).
-# adcs.mekf.MEKF inherits these methods (MEKF -> mekf_update._Update -> _Models); states, units
-# and numerics are described in adcs/mekf.py.  Split so that no file's compile peak is large on
-# the device.
+# The square-root MEKF's models, as plain functions of the filter ``flt`` (an adcs.mekf.MEKF):
+# the time update (thesis Eqs. 5.6-5.12, Algorithm 1 lines 4-5: attitude propagation and the
+# factor's QR predict with the dynamics Jacobian of Eqs. 5.12/5.33) and the measurement models
+# (magnetometer Eqs. 5.13-5.14 and, in the simultaneous mode, 2.10-2.12 / 5.34-5.36; diodes
+# Eqs. 5.15-5.21, clipped, with albedo).  MEKF.predict / dynamics_jacobian / measurement_model
+# call these; states, units and numerics are described in adcs/mekf.py.
 import math
 
 from ulab import numpy as np
@@ -25,256 +24,261 @@ def _finite_vec(a, n):
     return True
 
 
-class _Models:
-    # -------------------------------------------------------------- prediction
-    def dynamics_jacobian(self, gyro_rad_s, dt_s):
-        # Physical error-state transition A (n x n, new array), thesis Eqs. 5.12/5.33:
-        # ``[[exp(-[w - beta]x dt), -dt I, 0], [0, I, 0], [0, 0, I]]``.
-        n = self.n
-        A = np.eye(n)
-        g = self._tmp3
-        for i in range(3):
-            g[i] = (gyro_rad_s[i] - self.bias_rad_s[i]) * dt_s
-        dq = quat.exp_rv(g, self._dq)
-        PhiT = quat.Q(dq)
-        for i in range(3):
-            for j in range(3):
-                A[i, j] = PhiT[j, i]
-            A[i, 3 + i] = -dt_s
-        return A
+# -------------------------------------------------------------- prediction
+def dynamics_jacobian(flt, gyro_rad_s, dt_s):
+    # Physical error-state transition A (n x n, new array), thesis Eqs. 5.12/5.33:
+    # ``[[exp(-[w - beta]x dt), -dt I, 0], [0, I, 0], [0, 0, I]]``.
+    n = flt.n
+    A = np.eye(n)
+    g = flt._tmp3
+    for i in range(3):
+        g[i] = (gyro_rad_s[i] - flt.bias_rad_s[i]) * dt_s
+    dq = quat.exp_rv(g, flt._dq)
+    PhiT = quat.Q(dq)
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = PhiT[j, i]
+        A[i, 3 + i] = -dt_s
+    return A
 
-    def predict(self, gyro_rad_s, dt_s):
-        # Time update (thesis Eqs. 5.6-5.12, Algorithm 1 lines 4-5). Returns True if applied.
-        #
-        # ``q <- q (x) exp((w~ - beta) dt)``; parameters constant; the factor is
-        # propagated with ``A`` of Eq. 5.12 (attitude/bias block ``-dt I``) and the
-        # process noise ``sqrt(W) = density * sqrt(dt)`` (Eq. 5.29 as densities).
-        # On a linear-algebra failure the attitude is still propagated (the
-        # factor is kept, the failure counted).
-        try:
-            dt = float(dt_s)
-        except (TypeError, ValueError):
-            self.rejected["bad_dt"] += 1
-            return False
-        if not (_finite(dt) and 0.0 < dt <= float(self.cfg["max_dt_s"])):
-            self.rejected["bad_dt"] += 1
-            return False
-        if gyro_rad_s is None or len(gyro_rad_s) != 3 or not _finite_vec(gyro_rad_s, 3):
-            self.rejected["nonfinite_input"] += 1
-            return False
-        g = self._tmp3
-        rmax = float(self.cfg["max_rate_rad_s"])
-        for i in range(3):
-            g[i] = gyro_rad_s[i] - self.bias_rad_s[i]
-            if abs(g[i]) > rmax:
-                self.rejected["nonfinite_input"] += 1
-                return False
-        for i in range(3):
-            g[i] = g[i] * dt
-        dq = quat.exp_rv(g, self._dq)                 # Eqs. 5.7-5.9
-        qc = quat.qmul(self.q, dq, self._qc)
-        try:
-            quat.normalize(qc)
-        except ValueError:
-            self.rejected["nonfinite_result"] += 1
-            return False
-        ok = True
-        try:
-            self._predict_factor(dq, dt)
-        except (ValueError, ZeroDivisionError):
-            self.rejected["linalg"] += 1
-            ok = False
-        except MemoryError:
-            self.rejected["memory"] += 1
-            ok = False
-        if not ok:
-            self._check_factor()
-        for i in range(4):
-            self.q[i] = qc[i]
-        self.n_predict += 1
-        return ok
 
-    def _check_factor(self):
-        # After a failed in-place predict: keep F if it is still a valid factor
-        # (the normal case: the failure happened before F was written), else
-        # fall back to the initial covariance (never keep a broken factor).
-        F = self.F
-        good = _finite(np.sum(F))
-        if good:
-            for i in range(self.n):
-                if not (F[i, i] > 0.0):
-                    good = False
-                    break
-        if not good:
-            self.reset_covariance("all")
-            self.rejected["nonfinite_result"] += 1
+def predict(flt, gyro_rad_s, dt_s):
+    # Time update (thesis Eqs. 5.6-5.12, Algorithm 1 lines 4-5). Returns True if applied.
+    #
+    # ``q <- q (x) exp((w~ - beta) dt)``; parameters constant; the factor is
+    # propagated with ``A`` of Eq. 5.12 (attitude/bias block ``-dt I``) and the
+    # process noise ``sqrt(W) = density * sqrt(dt)`` (Eq. 5.29 as densities).
+    # On a linear-algebra failure the attitude is still propagated (the
+    # factor is kept, the failure counted).
+    try:
+        dt = float(dt_s)
+    except (TypeError, ValueError):
+        flt.rejected["bad_dt"] += 1
+        return False
+    if not (_finite(dt) and 0.0 < dt <= float(flt.cfg["max_dt_s"])):
+        flt.rejected["bad_dt"] += 1
+        return False
+    if gyro_rad_s is None or len(gyro_rad_s) != 3 or not _finite_vec(gyro_rad_s, 3):
+        flt.rejected["nonfinite_input"] += 1
+        return False
+    g = flt._tmp3
+    rmax = float(flt.cfg["max_rate_rad_s"])
+    for i in range(3):
+        g[i] = gyro_rad_s[i] - flt.bias_rad_s[i]
+        if abs(g[i]) > rmax:
+            flt.rejected["nonfinite_input"] += 1
+            return False
+    for i in range(3):
+        g[i] = g[i] * dt
+    dq = quat.exp_rv(g, flt._dq)                 # Eqs. 5.7-5.9
+    qc = quat.qmul(flt.q, dq, flt._qc)
+    try:
+        quat.normalize(qc)
+    except ValueError:
+        flt.rejected["nonfinite_result"] += 1
+        return False
+    ok = True
+    try:
+        _predict_factor(flt, dq, dt)
+    except (ValueError, ZeroDivisionError):
+        flt.rejected["linalg"] += 1
+        ok = False
+    except MemoryError:
+        flt.rejected["memory"] += 1
+        ok = False
+    if not ok:
+        _check_factor(flt)
+    for i in range(4):
+        flt.q[i] = qc[i]
+    flt.n_predict += 1
+    return ok
 
-    def _predict_factor(self, dq, dt):
-        # F- = qr_r([F A^T; sqrt(W)]) (Algorithm 1 line 5) in normalised units, into
-        # the spare buffer; raises on failure (self.F untouched).
-        n = self.n
-        A = self._Fb
-        A[:, :] = 0.0
-        for i in range(n):
-            A[i, i] = 1.0
-        c = -dt * self.D[3] / self.D[0]          # -dt I of Eq. 5.12 in normalised units
-        Phi = quat.Q(dq, A[0:3, 0:3])            # Q(dq) = exp([w]x dt), written in place ...
+
+def _check_factor(flt):
+    # After a failed in-place predict: keep F if it is still a valid factor
+    # (the normal case: the failure happened before F was written), else
+    # fall back to the initial covariance (never keep a broken factor).
+    F = flt.F
+    good = _finite(np.sum(F))
+    if good:
+        for i in range(flt.n):
+            if not (F[i, i] > 0.0):
+                good = False
+                break
+    if not good:
+        flt.reset_covariance("all")
+        flt.rejected["nonfinite_result"] += 1
+
+
+def _predict_factor(flt, dq, dt):
+    # F- = qr_r([F A^T; sqrt(W)]) (Algorithm 1 line 5) in normalised units, into
+    # the spare buffer; raises on failure (flt.F untouched).
+    n = flt.n
+    A = flt._Fb
+    A[:, :] = 0.0
+    for i in range(n):
+        A[i, i] = 1.0
+    c = -dt * flt.D[3] / flt.D[0]          # -dt I of Eq. 5.12 in normalised units
+    Phi = quat.Q(dq, A[0:3, 0:3])            # Q(dq) = exp([w]x dt), written in place ...
+    for i in range(3):
+        for j in range(i + 1, 3):            # ... and transposed: exp(-[w]x dt) = Q(dq)^T
+            t = Phi[i, j]
+            Phi[i, j] = Phi[j, i]
+            Phi[j, i] = t
+        A[i, 3 + i] = c
+    rdt = math.sqrt(dt)
+    sw = flt._sw
+    wd = flt._wd
+    for i in range(n):
+        sw[i] = wd[i] * rdt                  # sqrt(W): density * sqrt(dt)
+    wg = flt._wg * dt                       # held gyro sample: sigma * dt per step
+    if wg > 0.0:
         for i in range(3):
-            for j in range(i + 1, 3):            # ... and transposed: exp(-[w]x dt) = Q(dq)^T
-                t = Phi[i, j]
-                Phi[i, j] = Phi[j, i]
-                Phi[j, i] = t
-            A[i, 3 + i] = c
-        rdt = math.sqrt(dt)
-        sw = self._sw
-        wd = self._wd
-        for i in range(n):
-            sw[i] = wd[i] * rdt                  # sqrt(W): density * sqrt(dt)
-        wg = self._wg * dt                       # held gyro sample: sigma * dt per step
-        if wg > 0.0:
-            for i in range(3):
-                sw[i] = math.sqrt(sw[i] * sw[i] + wg * wg)
-        # in place: SqrtKF.predict reads F and A first and writes F only at the end
-        self._kf.predict(self.F, A, sw, out=self.F)
+            sw[i] = math.sqrt(sw[i] * sw[i] + wg * wg)
+    # in place: SqrtKF.predict reads F and A first and writes F only at the end
+    flt._kf.predict(flt.F, A, sw, out=flt.F)
 
-    # ------------------------------------------------------ measurement models
-    def _mag_rows(self, mag_uT, B_eci_uT):
-        # Magnetometer rows (thesis Eqs. 5.13-5.14; simultaneous: 2.10-2.12, 5.34-5.36).
-        # Fills self._y, self._h (uT), self._H rows 0..2 (physical). Returns |B_N|.
-        H = self._H
-        n = self.n
-        b = quat.rotate_inv(self.q, B_eci_uT, self._tmp3)      # B_B = Q(q)^T B_N
-        bx = b[0]
-        by = b[1]
-        bz = b[2]
+
+# ------------------------------------------------------ measurement models
+def mag_rows(flt, mag_uT, B_eci_uT):
+    # Magnetometer rows (thesis Eqs. 5.13-5.14; simultaneous: 2.10-2.12, 5.34-5.36).
+    # Fills flt._y, flt._h (uT), flt._H rows 0..2 (physical). Returns |B_N|.
+    H = flt._H
+    n = flt.n
+    b = quat.rotate_inv(flt.q, B_eci_uT, flt._tmp3)      # B_B = Q(q)^T B_N
+    bx = b[0]
+    by = b[1]
+    bz = b[2]
+    for r in range(3):
+        H[r, :] = 0.0
+    if flt.mode == "simultaneous":
+        a = flt.mag_s[0]
+        bs = flt.mag_s[1]
+        c = flt.mag_s[2]
+        sr = math.sin(flt.mag_zeta[0])
+        cr = math.cos(flt.mag_zeta[0])
+        sl = math.sin(flt.mag_zeta[1])
+        cl = math.cos(flt.mag_zeta[1])
+        sp = math.sin(flt.mag_zeta[2])
+        cp = math.cos(flt.mag_zeta[2])
+        T = ((a, 0.0, 0.0), (bs * sr, bs * cr, 0.0), (c * sl, c * sp * cl, c * cp * cl))
         for r in range(3):
-            H[r, :] = 0.0
-        if self.mode == "simultaneous":
-            a = self.mag_s[0]
-            bs = self.mag_s[1]
-            c = self.mag_s[2]
-            sr = math.sin(self.mag_zeta[0])
-            cr = math.cos(self.mag_zeta[0])
-            sl = math.sin(self.mag_zeta[1])
-            cl = math.cos(self.mag_zeta[1])
-            sp = math.sin(self.mag_zeta[2])
-            cp = math.cos(self.mag_zeta[2])
-            T = ((a, 0.0, 0.0), (bs * sr, bs * cr, 0.0), (c * sl, c * sp * cl, c * cp * cl))
-            for r in range(3):
-                self._h[r] = T[r][0] * bx + T[r][1] * by + T[r][2] * bz + self.mag_bias_uT[r]
-                self._y[r] = mag_uT[r]
-                # d/d dphi = T [B_B]x
-                H[r, 0] = T[r][1] * bz - T[r][2] * by
-                H[r, 1] = -T[r][0] * bz + T[r][2] * bx
-                H[r, 2] = T[r][0] * by - T[r][1] * bx
-            i = self.i_s                                          # Eq. 5.34
-            H[0, i] = bx
-            H[1, i + 1] = bx * sr + by * cr
-            H[2, i + 2] = bx * sl + by * cl * sp + bz * cl * cp
-            i = self.i_zeta                                       # Eq. 5.35
-            H[1, i] = bs * (bx * cr - by * sr)
-            H[2, i + 1] = c * (bx * cl - by * sl * sp - bz * sl * cp)
-            H[2, i + 2] = c * (by * cl * cp - bz * cl * sp)
-            i = self.i_bmag                                       # Eq. 5.36
-            H[0, i] = 1.0
-            H[1, i + 1] = 1.0
-            H[2, i + 2] = 1.0
-        else:
-            yc = self.correct_mag(mag_uT, self._tmp3b)
-            for r in range(3):
-                self._y[r] = yc[r]
-            self._h[0] = bx
-            self._h[1] = by
-            self._h[2] = bz
-            # d/d dphi = [B_B]x (Eq. 5.14)
-            H[0, 1] = -bz
-            H[0, 2] = by
-            H[1, 0] = bz
-            H[1, 2] = -bx
-            H[2, 0] = -by
-            H[2, 1] = bx
-        Bn = math.sqrt(B_eci_uT[0] * B_eci_uT[0] + B_eci_uT[1] * B_eci_uT[1]
-                       + B_eci_uT[2] * B_eci_uT[2])
-        return Bn
+            flt._h[r] = T[r][0] * bx + T[r][1] * by + T[r][2] * bz + flt.mag_bias_uT[r]
+            flt._y[r] = mag_uT[r]
+            # d/d dphi = T [B_B]x
+            H[r, 0] = T[r][1] * bz - T[r][2] * by
+            H[r, 1] = -T[r][0] * bz + T[r][2] * bx
+            H[r, 2] = T[r][0] * by - T[r][1] * bx
+        i = flt.i_s                                          # Eq. 5.34
+        H[0, i] = bx
+        H[1, i + 1] = bx * sr + by * cr
+        H[2, i + 2] = bx * sl + by * cl * sp + bz * cl * cp
+        i = flt.i_zeta                                       # Eq. 5.35
+        H[1, i] = bs * (bx * cr - by * sr)
+        H[2, i + 1] = c * (bx * cl - by * sl * sp - bz * sl * cp)
+        H[2, i + 2] = c * (by * cl * cp - bz * cl * sp)
+        i = flt.i_bmag                                       # Eq. 5.36
+        H[0, i] = 1.0
+        H[1, i + 1] = 1.0
+        H[2, i + 2] = 1.0
+    else:
+        yc = flt.correct_mag(mag_uT, flt._tmp3b)
+        for r in range(3):
+            flt._y[r] = yc[r]
+        flt._h[0] = bx
+        flt._h[1] = by
+        flt._h[2] = bz
+        # d/d dphi = [B_B]x (Eq. 5.14)
+        H[0, 1] = -bz
+        H[0, 2] = by
+        H[1, 0] = bz
+        H[1, 2] = -bx
+        H[2, 0] = -by
+        H[2, 1] = bx
+    Bn = math.sqrt(B_eci_uT[0] * B_eci_uT[0] + B_eci_uT[1] * B_eci_uT[1]
+                   + B_eci_uT[2] * B_eci_uT[2])
+    return Bn
 
-    def _sun_rows(self, sun, s_eci_unit, lit, albedo, r0=0):
-        # Diode rows (thesis Eqs. 5.15-5.21, clipped, albedo per diode in AM0 units).
-        # Rows of dark diodes (predicted n^T s_B <= dark_margin) are dropped.
-        # Fills self._y, self._h, self._H rows r0..r0+m-1 (physical). Returns m.
-        H = self._H
-        n = self.n
-        N = self.N
-        nrm = self.normals
-        sn = math.sqrt(s_eci_unit[0] * s_eci_unit[0] + s_eci_unit[1] * s_eci_unit[1]
-                       + s_eci_unit[2] * s_eci_unit[2])
-        if not (sn > 0.5):
-            return 0
-        s = quat.rotate_inv(self.q, s_eci_unit, self._tmp3)    # s_B = Q(q)^T s_N
-        sx = s[0] / sn
-        sy = s[1] / sn
-        sz = s[2] / sn
-        margin = float(self.cfg["dark_margin"])
-        sd2 = float(self.cfg["sigma_diode"])
-        sd2 = sd2 * sd2
-        ea_rel = float(self.cfg["albedo_rel_err"])
-        cal = n > 6
-        m = r0
-        for j in range(N):
-            nx = nrm[j, 0]
-            ny = nrm[j, 1]
-            nz = nrm[j, 2]
-            cos_j = nx * sx + ny * sy + nz * sz
-            if cos_j <= margin:
-                continue
-            Cj = self.C[j]
-            aj = 0.0 if albedo is None else albedo[j]
-            ea = ea_rel * Cj * aj                                   # albedo-model error (1 sigma)
-            self._sig[m] = math.sqrt(sd2 + self.diode_var_cal[j] + ea * ea)
-            H[m, :] = 0.0
-            self._y[m] = sun[j]
-            self._h[m] = Cj * (lit * cos_j + aj)                   # Eq. 5.15 (clipped)
-            k = Cj * lit
-            # d/d dphi = C n^T [s_B]x = C (n x s_B)^T   (Eq. 5.17)
-            H[m, 0] = k * (ny * sz - nz * sy)
-            H[m, 1] = k * (nz * sx - nx * sz)
-            H[m, 2] = k * (nx * sy - ny * sx)
-            if cal:
-                H[m, self.i_C + j] = lit * cos_j + aj              # Eq. 5.19 (+ albedo)
-                a = self.alpha[j]
-                e = self.eps[j]
-                da = sunsensor.dnormal_dalpha(a, e)
-                de = sunsensor.dnormal_deps(a, e)
-                H[m, self.i_alpha + j] = k * (da[0] * sx + da[1] * sy + da[2] * sz)   # Eq. 5.20
-                H[m, self.i_eps + j] = k * (de[0] * sx + de[1] * sy + de[2] * sz)     # Eq. 5.21 (correct)
-            m += 1
-        return m - r0
 
-    def measurement_model(self, B_eci_uT, s_eci_unit, lit_fraction=1.0, albedo=None,
-                          mag_uT=None, sun=None):
-        # Predicted measurements and Jacobians at the current state, physical units
-        # (for tests and ground tools; allocates). Returns
-        # ``(h_mag (3,), H_mag (3 x n), h_sun (m,), H_sun (m x n), rows)`` where ``rows``
-        # lists the diode index of each sun row (the lit ones). Jacobians are with
-        # respect to the physical error state (dphi rad, beta rad/s, C, alpha rad,
-        # eps rad, s, zeta rad, beta_B uT). ``h_mag`` is the predicted *raw* reading
-        # in 'simultaneous' mode and the predicted body field otherwise.
-        n = self.n
-        mg = mag_uT if mag_uT is not None else np.zeros(3)
-        self._mag_rows(mg, B_eci_uT)
-        hm = self._h[0:3].copy()
-        Hm = self._H[0:3, :].copy()
-        sv = sun if sun is not None else np.zeros(self.N)
-        m = self._sun_rows(sv, s_eci_unit, float(lit_fraction), albedo)
-        hs = np.zeros(m)
-        Hs = np.zeros((m, n))
-        rows = []
-        if m > 0:
-            hs[:] = self._h[0:m]
-            Hs[:, :] = self._H[0:m, :]
-        # recover which diodes were used
-        s = quat.rotate_inv(self.q, s_eci_unit)
-        for j in range(self.N):
-            c = self.normals[j, 0] * s[0] + self.normals[j, 1] * s[1] + self.normals[j, 2] * s[2]
-            if c > float(self.cfg["dark_margin"]):
-                rows.append(j)
-        return hm, Hm, hs, Hs, rows
+def sun_rows(flt, sun, s_eci_unit, lit, albedo, r0=0):
+    # Diode rows (thesis Eqs. 5.15-5.21, clipped, albedo per diode in AM0 units).
+    # Rows of dark diodes (predicted n^T s_B <= dark_margin) are dropped.
+    # Fills flt._y, flt._h, flt._H rows r0..r0+m-1 (physical). Returns m.
+    H = flt._H
+    n = flt.n
+    N = flt.N
+    nrm = flt.normals
+    sn = math.sqrt(s_eci_unit[0] * s_eci_unit[0] + s_eci_unit[1] * s_eci_unit[1]
+                   + s_eci_unit[2] * s_eci_unit[2])
+    if not (sn > 0.5):
+        return 0
+    s = quat.rotate_inv(flt.q, s_eci_unit, flt._tmp3)    # s_B = Q(q)^T s_N
+    sx = s[0] / sn
+    sy = s[1] / sn
+    sz = s[2] / sn
+    margin = float(flt.cfg["dark_margin"])
+    sd2 = float(flt.cfg["sigma_diode"])
+    sd2 = sd2 * sd2
+    ea_rel = float(flt.cfg["albedo_rel_err"])
+    cal = n > 6
+    m = r0
+    for j in range(N):
+        nx = nrm[j, 0]
+        ny = nrm[j, 1]
+        nz = nrm[j, 2]
+        cos_j = nx * sx + ny * sy + nz * sz
+        if cos_j <= margin:
+            continue
+        Cj = flt.C[j]
+        aj = 0.0 if albedo is None else albedo[j]
+        ea = ea_rel * Cj * aj                                   # albedo-model error (1 sigma)
+        flt._sig[m] = math.sqrt(sd2 + flt.diode_var_cal[j] + ea * ea)
+        H[m, :] = 0.0
+        flt._y[m] = sun[j]
+        flt._h[m] = Cj * (lit * cos_j + aj)                   # Eq. 5.15 (clipped)
+        k = Cj * lit
+        # d/d dphi = C n^T [s_B]x = C (n x s_B)^T   (Eq. 5.17)
+        H[m, 0] = k * (ny * sz - nz * sy)
+        H[m, 1] = k * (nz * sx - nx * sz)
+        H[m, 2] = k * (nx * sy - ny * sx)
+        if cal:
+            H[m, flt.i_C + j] = lit * cos_j + aj              # Eq. 5.19 (+ albedo)
+            a = flt.alpha[j]
+            e = flt.eps[j]
+            da = sunsensor.dnormal_dalpha(a, e)
+            de = sunsensor.dnormal_deps(a, e)
+            H[m, flt.i_alpha + j] = k * (da[0] * sx + da[1] * sy + da[2] * sz)   # Eq. 5.20
+            H[m, flt.i_eps + j] = k * (de[0] * sx + de[1] * sy + de[2] * sz)     # Eq. 5.21 (correct)
+        m += 1
+    return m - r0
+
+
+def measurement_model(flt, B_eci_uT, s_eci_unit, lit_fraction=1.0, albedo=None,
+                      mag_uT=None, sun=None):
+    # Predicted measurements and Jacobians at the current state, physical units
+    # (for tests and ground tools; allocates). Returns
+    # ``(h_mag (3,), H_mag (3 x n), h_sun (m,), H_sun (m x n), rows)`` where ``rows``
+    # lists the diode index of each sun row (the lit ones). Jacobians are with
+    # respect to the physical error state (dphi rad, beta rad/s, C, alpha rad,
+    # eps rad, s, zeta rad, beta_B uT). ``h_mag`` is the predicted *raw* reading
+    # in 'simultaneous' mode and the predicted body field otherwise.
+    n = flt.n
+    mg = mag_uT if mag_uT is not None else np.zeros(3)
+    mag_rows(flt, mg, B_eci_uT)
+    hm = flt._h[0:3].copy()
+    Hm = flt._H[0:3, :].copy()
+    sv = sun if sun is not None else np.zeros(flt.N)
+    m = sun_rows(flt, sv, s_eci_unit, float(lit_fraction), albedo)
+    hs = np.zeros(m)
+    Hs = np.zeros((m, n))
+    rows = []
+    if m > 0:
+        hs[:] = flt._h[0:m]
+        Hs[:, :] = flt._H[0:m, :]
+    # recover which diodes were used
+    s = quat.rotate_inv(flt.q, s_eci_unit)
+    for j in range(flt.N):
+        c = flt.normals[j, 0] * s[0] + flt.normals[j, 1] * s[1] + flt.normals[j, 2] * s[2]
+        if c > float(flt.cfg["dark_margin"]):
+            rows.append(j)
+    return hm, Hm, hs, Hs, rows
