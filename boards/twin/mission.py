@@ -144,15 +144,16 @@ class Recorder:
             self.t0_ns = int(tr.t_ns)
         i = self.n
         d = self.data
+        m = adcs.meas
         d["t_s"][i] = (int(tr.t_ns) - self.t0_ns) / 1e9
         d["mode"][i] = adcs.mode
-        d["rate_deg_s"][i] = adcs.rate_deg_s
+        d["rate_deg_s"][i] = m.rate_deg_s
         d["sigma_att_deg"][i] = adcs.sigma_att_deg
-        d["sigma_bias_deg_s"][i] = adcs.sigma_bias_deg_s
+        d["sigma_bias_deg_s"][i] = adcs.est.sigma_bias_deg_s
         d["mem_free"][i] = adcs.mem_free
-        d["est_ready"][i] = 1.0 if adcs.est_ready else 0.0
-        d["in_sun"][i] = 1.0 if adcs.in_sun else 0.0
-        d["sun_valid"][i] = 1.0 if adcs.sun_valid else 0.0
+        d["est_ready"][i] = 1.0 if adcs.est.ready else 0.0
+        d["in_sun"][i] = 1.0 if m.in_sun else 0.0
+        d["sun_valid"][i] = 1.0 if m.sun_valid else 0.0
         d["lit_true"][i] = tr.lit_fraction
         d["magcal_n"][i] = adcs.magcal.n if adcs.magcal is not None else 0
         d["q_est"][i] = _arr(adcs.q_est)
@@ -160,19 +161,19 @@ class Recorder:
         d["bias_est"][i] = _arr(adcs.bias_est)
         d["bias_true"][i] = tr.gyro_bias_rad_s
         d["omega_true"][i] = tr.omega_rad_s
-        d["gyro"][i] = _arr(adcs.gyro)
-        d["mag_raw"][i] = _arr(adcs.mag_raw)
-        d["mag_body"][i] = _arr(adcs.mag_body)
+        d["gyro"][i] = _arr(m.gyro)
+        d["mag_raw"][i] = _arr(m.mag_raw)
+        d["mag_body"][i] = _arr(m.mag_body)
         d["B_body_true"][i] = tr.B_body_uT
-        d["sun_raw"][i] = _arr(adcs.sun_raw)
-        d["sun_body_est"][i] = _arr(adcs.sun_body) if adcs.sun_valid else np.nan
+        d["sun_raw"][i] = _arr(m.sun_raw)
+        d["sun_body_est"][i] = _arr(m.sun_body) if m.sun_valid else np.nan
         d["sun_body_true"][i] = tr.sun_body
         d["dipole_cmd"][i] = _arr(adcs.dipole)
         d["dipole_true"][i] = tr.dipole_Am2
         d["albedo_true"][i] = tr.albedo
-        d["albedo_est"][i] = _arr(adcs.sun_albedo) if getattr(adcs, "sun_albedo_removed", False) else np.nan
-        d["sun_eci_model"][i] = _arr(adcs.s_eci)
-        d["pointing_err_deg"][i] = adcs.pointing_err_deg if adcs.mode == 6 else np.nan
+        d["albedo_est"][i] = _arr(m.sun_albedo) if m.sun_albedo_removed else np.nan
+        d["sun_eci_model"][i] = _arr(adcs.env.s_eci)
+        d["pointing_err_deg"][i] = adcs.ctl.pointing_err_deg if adcs.mode == 6 else np.nan
         if adcs.C_est is not None:
             d["C_est"][i] = _arr(adcs.C_est)
             d["alpha_est"][i] = _arr(adcs.alpha_est)
@@ -184,8 +185,8 @@ class Recorder:
         d = self.data
         d["sigma"][i] = np.nan
         d["mag_s_est"][i] = d["mag_zeta_est"][i] = d["mag_bias_est"][i] = np.nan
-        est = getattr(adcs, "est", None)
-        if est is None or not getattr(adcs, "est_ready", False):
+        est = adcs.est.filter
+        if est is None or not adcs.est.ready:
             return
         try:
             F = np.asarray(est.F, float)
@@ -343,9 +344,10 @@ def summarize(a, adcs, sim, cfg):
         s["events"] = [{"t_s": (e[0] - adcs.t_boot_ns) / 1e9, "text": e[2]} for e in adcs.events]
         s["faults"] = adcs.faults
         s["mem_errors"] = adcs.mem_errors
-        if getattr(adcs, "simcal_rms_uT", -1.0) >= 0.0 or getattr(adcs, "simcal_rejected", False):
-            s["simcal"] = {"rejected": bool(adcs.simcal_rejected), "rms_uT": float(adcs.simcal_rms_uT),
-                           "batch_rms_uT": float(adcs.simcal_ref_rms_uT)}
+        cal = adcs.cal
+        if cal.simcal_rms_uT >= 0.0 or cal.simcal_rejected:
+            s["simcal"] = {"rejected": bool(cal.simcal_rejected), "rms_uT": float(cal.simcal_rms_uT),
+                           "batch_rms_uT": float(cal.simcal_ref_rms_uT)}
         s["read_errors"] = adcs.read_errors
         s["final_mode"] = adcs.mode_name
         _ = t0
@@ -398,7 +400,7 @@ def summarize(a, adcs, sim, cfg):
         tb = np.asarray(tr.mag_bias_uT, float)
         s["magcal"] = {
             "converged": bool(r.converged), "reason": r.reason, "n_samples": int(r.n_samples),
-            "tries": adcs.magcal_tries, "residual_rms_uT": float(r.residual_rms_uT),
+            "tries": adcs.cal.magcal_tries, "residual_rms_uT": float(r.residual_rms_uT),
             "scale_err": (p[0:3] - tp[0:3]).tolist(), "angle_err_deg": np.degrees(p[3:6] - tp[3:6]).tolist(),
             "bias_err_uT": (p[6:9] - tb).tolist(),
             "scale_err_max": float(np.max(np.abs(p[0:3] - tp[0:3]))),
@@ -440,7 +442,7 @@ def summarize(a, adcs, sim, cfg):
                 [NOMINAL_ALPHA - tr.diode_alpha, NOMINAL_EPS - tr.diode_eps]))))),
         }
     s["mem_free_min"] = float(np.min(a["mem_free"])) if len(t) else None
-    est = getattr(adcs, "est", None) if adcs is not None else None
+    est = adcs.est.filter if adcs is not None else None
     if est is not None:
         s["mekf"] = {"mode": est.mode, "n_predict": int(getattr(est, "n_predict", 0)),
                      "n_update": int(getattr(est, "n_update", 0)), "reinits": int(getattr(est, "reinits", 0)),

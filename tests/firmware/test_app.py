@@ -117,7 +117,7 @@ def test_module_fault_is_isolated_then_safe_then_recovers():
     assert any("bus stuck" in e[2] for e in adcs.events)
     del b.fail["gyro"]
     adcs.run(max_cycles=8)
-    assert adcs.mode == A.DETUMBLE and adcs._bad_cycles == 0
+    assert adcs.mode == A.DETUMBLE and adcs.modes.bad_cycles == 0
     modes = [m for _, m in adcs.timeline]
     assert modes[-2:] == [A.SAFE, A.DETUMBLE]
 
@@ -148,11 +148,11 @@ def test_actuator_and_wait_failures_never_stop_the_loop():
 def test_memory_error_drops_estimator_to_safe():
     b = ScriptedBoard()
     adcs = make(b)
-    adcs.est = object()
-    adcs.est_ready = True
+    adcs.est.filter = object()
+    adcs.est.ready = True
     b.fail["mag"] = MemoryError()
     adcs.step(b.time_ns())
-    assert adcs.mem_errors == 1 and adcs.mode == A.SAFE and adcs.est is None
+    assert adcs.mem_errors == 1 and adcs.mode == A.SAFE and adcs.est.filter is None and not adcs.est.ready
     assert any("MemoryError" in e[2] for e in adcs.events)
 
 
@@ -163,7 +163,7 @@ def test_magcal_failure_is_retried_with_reason_then_given_up():
     adcs.run(max_cycles=40)
     fails = [e[2] for e in adcs.events if e[1] == telemetry.event_id("MAGCAL_FAILED")]
     assert len(fails) == 2 and "variation" in fails[0]
-    assert adcs.magcal_failed and not adcs.magcal_done and adcs.magcal_tries == 2
+    assert adcs.cal.magcal_failed and not adcs.cal.magcal_done and adcs.cal.magcal_tries == 2
     assert adcs.mode != A.MAG_CAL                                # moved on with the raw magnetometer
     assert any("gave up" in e[2] for e in adcs.events)
 
@@ -184,7 +184,7 @@ def test_detumble_ends_on_field_rate_when_gyro_bias_exceeds_tau1():
     b = ScriptedBoard(rate_deg_s=30.0, mag_const=True)
     adcs = make(b, detumble_exit_deg_s=15.0, detumble_hold_s=5)
     adcs.run(max_cycles=10)
-    assert adcs.mode == A.MAG_CAL and adcs.mag_rate_deg_s < 1e-3
+    assert adcs.mode == A.MAG_CAL and adcs.meas.mag_rate_deg_s < 1e-3
     assert any("|db/dt|" in e[2] for e in adcs.events)
     adcs.run(max_cycles=5)
     assert adcs.mode == A.MAG_CAL                    # no bounce back: the field rate is low
@@ -198,17 +198,17 @@ def test_field_rate_measures_rotation():
     b = ScriptedBoard()                               # field turns 0.01 rad/s about body z
     adcs = make(b)
     adcs.run(max_cycles=3)
-    assert adcs.mag_rate_deg_s == pytest.approx(math.degrees(0.01) * 30 / math.hypot(30, 10), rel=1e-3)
+    assert adcs.meas.mag_rate_deg_s == pytest.approx(math.degrees(0.01) * 30 / math.hypot(30, 10), rel=1e-3)
 
 
 def test_pointing_rate_envelope_falls_back_then_disables():
     b = ScriptedBoard(rate_deg_s=10.0)
     adcs = make(b, start_mode="POINTING", pointing_max_rate_deg_s=3.0, pointing_max_aborts=2)
     adcs.run(max_cycles=1)
-    assert adcs.mode == A.FINE_DETUMBLE and adcs.pointing_aborts == 1 and not adcs.pointing_failed
-    adcs.set_mode(A.POINTING, "test")
+    assert adcs.mode == A.FINE_DETUMBLE and adcs.modes.pointing_aborts == 1 and not adcs.modes.pointing_failed
+    adcs.modes.set_mode(A.POINTING, "test")
     adcs.run(max_cycles=1)
-    assert adcs.mode == A.FINE_DETUMBLE and adcs.pointing_failed
+    assert adcs.mode == A.FINE_DETUMBLE and adcs.modes.pointing_failed
     assert sum("POINTING rate" in e[2] for e in adcs.events) == 2
 
 
@@ -228,22 +228,23 @@ def test_calibration_store_round_trip_skips_finished_phases(tmp_path):
     path = str(tmp_path / "adcs_cal.json")
     b = ScriptedBoard(rate_deg_s=5.0)
     adcs = make(b, cal_path=path)
-    assert not adcs.magcal_done
-    adcs.magcal_done = True
-    adcs.mag_params = [1.1, 0.9, 1.05, 0.02, -0.01, 0.03, 1.5, -2.0, 0.5]
-    adcs.diodecal_done = True
+    cal = adcs.cal
+    assert not cal.magcal_done
+    cal.magcal_done = True
+    cal.mag_params = [1.1, 0.9, 1.05, 0.02, -0.01, 0.03, 1.5, -2.0, 0.5]
+    cal.diodecal_done = True
     for j in range(6):
-        adcs.C_est[j] = 0.9 + 0.02 * j
-    adcs._save_cal()
+        cal.C_est[j] = 0.9 + 0.02 * j
+    cal.save(adcs.clock.t_ns)
     assert not os.path.exists(path + ".tmp")
     b2 = ScriptedBoard(rate_deg_s=5.0)
     a2 = make(b2, cal_path=path, detumble_exit_deg_s=10.0, detumble_hold_s=0)
-    assert a2.magcal_done and a2.diodecal_done
+    assert a2.cal.magcal_done and a2.cal.diodecal_done
     assert a2.mag_params == pytest.approx(adcs.mag_params)
     assert float(a2.C_est[5]) == pytest.approx(1.0, abs=1e-6)
     # the restored magnetometer calibration is applied: x = (B~x - x0) / a
     a2.run(max_cycles=2)
-    assert float(a2.mag_body[0]) == pytest.approx((float(a2.mag_raw[0]) - 1.5) / 1.1, rel=1e-5)
+    assert float(a2.meas.mag_body[0]) == pytest.approx((float(a2.meas.mag_raw[0]) - 1.5) / 1.1, rel=1e-5)
     assert a2.mode == A.FINE_DETUMBLE                   # MAG_CAL and DIODE_CAL skipped
 
 
@@ -251,7 +252,7 @@ def test_calibration_store_malformed_is_ignored(tmp_path):
     path = tmp_path / "adcs_cal.json"
     path.write_text("{not json")
     adcs = make(ScriptedBoard(), cal_path=str(path))
-    assert not adcs.magcal_done and any("recalibrating" in e[2] for e in adcs.events)
+    assert not adcs.cal.magcal_done and any("recalibrating" in e[2] for e in adcs.events)
 
 
 def test_status_line_printed_every_n_cycles():
@@ -271,18 +272,19 @@ def _simcal_app(params):
     app = make(ScriptedBoard(stop_after_s=5), diodecal_filter="simultaneous", start_mode="DIODE_CAL")
     with pytest.raises(Stop):
         app.run()
-    assert app.mode == A.DIODE_CAL and app.est_kind == "simultaneous"
+    assert app.mode == A.DIODE_CAL and app.est.kind == "simultaneous"
     case = synth_orbit_case(7, noise_uT=0.3)
-    app.magcal = run_flight(case)
+    app.cal.magcal = run_flight(case)
     return app, [float(v) for v in case["params"]]
 
 
 def test_simultaneous_result_accepted_when_the_field_magnitude_agrees():
     app, truth = _simcal_app(None)
-    assert app._simcal_check(truth) is True
-    assert not app.simcal_rejected and 0.2 < app.simcal_rms_uT < 0.4
-    assert app.simcal_ref_rms_uT == pytest.approx(app.simcal_rms_uT, abs=0.05)
-    assert app.mode == A.DIODE_CAL and not app.magcal.calibrated   # the caller adopts it
+    cal = app.cal
+    assert cal.simcal_check(truth, app.clock.t_ns, app.health) is True
+    assert not cal.simcal_rejected and 0.2 < cal.simcal_rms_uT < 0.4
+    assert cal.simcal_ref_rms_uT == pytest.approx(cal.simcal_rms_uT, abs=0.05)
+    assert app.mode == A.DIODE_CAL and not cal.magcal.calibrated   # finish_diodecal adopts it
 
 
 def test_simultaneous_result_rejected_falls_back_to_batch_and_diode_cal():
@@ -290,15 +292,22 @@ def test_simultaneous_result_rejected_falls_back_to_batch_and_diode_cal():
     |B| check: the batch fit of the same samples is adopted, the diodes go back to nominal and
     DIODE_CAL restarts with the 24-state filter."""
     app, truth = _simcal_app(None)
-    app.C_est[0] = 1.4
+    cal = app.cal
+    cal.C_est[0] = 1.4
     bad = list(truth)
     bad[0] *= 1.3
-    assert app._simcal_check(bad) is False
-    assert app.simcal_rejected and app.simcal_rms_uT > 2.0
-    assert app.magcal_done and app.magcal.calibrated
-    assert np.allclose(app.mag_params[:3], truth[:3], atol=0.02)     # the batch fit, not the bad one
-    assert app.C_est[0] == 1.0 and not app.diodecal_done
-    assert app.mode == A.DIODE_CAL and app.est_kind == "diode-cal" and app.est.mode == "diode-cal"
+    flt = app.est.filter
+    for i in range(3):                          # the filter's (diverged) magnetometer estimate
+        flt.mag_s[i] = bad[i]
+        flt.mag_zeta[i] = bad[3 + i]
+        flt.mag_bias_uT[i] = bad[6 + i]
+    app.est.ready = True
+    app._finish_diodecal("time cap")            # what the DIODE_CAL exit does
+    assert cal.simcal_rejected and cal.simcal_rms_uT > 2.0
+    assert cal.magcal_done and cal.magcal.calibrated
+    assert np.allclose(cal.mag_params[:3], truth[:3], atol=0.02)     # the batch fit, not the bad one
+    assert cal.C_est[0] == 1.0 and not cal.diodecal_done
+    assert app.mode == A.DIODE_CAL and app.est.kind == "diode-cal" and app.est.filter.mode == "diode-cal"
     texts = " | ".join(e[2] for e in app.events)
     assert "rejected" in texts and "batch fit of the DIODE_CAL samples" in texts
 
@@ -338,22 +347,25 @@ def test_diode_cal_minimum_time_counts_from_the_first_triad(short_mission):
     from adcs import mekf
 
     app = make(ScriptedBoard(), start_mode="DIODE_CAL", diodecal_min_s=100, diodecal_max_s=1000)
-    app.est = mekf.MEKF({"mode": "diode-cal"})
-    app.est.set_attitude(np.array([1.0, 0.0, 0.0, 0.0]))
-    app.est_ready = True
-    app.sig_groups = {"att_deg": 0.1, "bias_deg_s": 0.01, "C": 0.001, "alpha_deg": 0.1, "eps_deg": 0.1}
-    app.est_t0_ns = app.t_ns - 50 * NS              # TRIAD 50 s ago, mode entered 300 s ago
-    app._diodecal_exit(300)
+    est = app.est
+    est.filter = mekf.MEKF({"mode": "diode-cal"})
+    est.filter.set_attitude(np.array([1.0, 0.0, 0.0, 0.0]))
+    est.ready = True
+    est.sig_groups = {"att_deg": 0.1, "bias_deg_s": 0.01, "C": 0.001, "alpha_deg": 0.1, "eps_deg": 0.1}
+    t = app.clock.t_ns
+    app.modes.mode_t0_ns = t - 300 * NS             # mode entered 300 s ago ...
+    est.t0_ns = t - 50 * NS                         # ... TRIAD 50 s ago
+    app._switch(app.modes.check(A.EXIT))
     assert app.mode == A.DIODE_CAL                  # converged, but the filter ran only 50 s
-    app.est_t0_ns = app.t_ns - 100 * NS
-    app._diodecal_exit(350)
-    assert app.mode == A.FINE_DETUMBLE and app.diodecal_done
+    est.t0_ns = t - 100 * NS
+    app._switch(app.modes.check(A.EXIT))
+    assert app.mode == A.FINE_DETUMBLE and app.cal.diodecal_done
     # on the twin: the first TRIAD came after the mode entry; the on-board albedo is the zonal model
     s = short_mission["summary"]
     t_init = [e["t_s"] for e in s["events"] if "initialised by TRIAD" in e["text"]]
     t_enter = [e["t_s"] for e in s["timeline"] if e["mode"] == "DIODE_CAL"]
     assert t_init and t_enter and t_init[0] > t_enter[0]
-    alb = short_mission["adcs"].albedo
+    alb = short_mission["adcs"].env.albedo
     assert alb is not None and alb.zonal
 
 
@@ -445,13 +457,13 @@ def test_mekf_noise_figures_from_the_flight_config():
              mekf_gyro_noise_rad_s=2.73e-4, mekf_gyro_walk_rad_s_rts=1.45e-5, mekf_att_noise_rad_rts=2e-5,
              mekf_mag_noise_uT=0.3, mekf_diode_noise=0.01, mekf_diode_resid=0.02,
              mekf_diode_cal_consider=True)
-    mc = a.mekf_config("diode-cal")
+    mc = a.est.mekf_config("diode-cal")
     assert abs(mc["sigma_mag_frac"] - frac_ref) < 0.1 * frac_ref
     assert mc["gyro_noise_rad_s"] == 2.73e-4 and mc["q_bias_rad_s_rts"] == 1.45e-5
     assert mc["q_att_rad_rts"] == 2e-5 and mc["sigma_mag_uT"] == 0.3 and mc["consider_diode_cal"] is True
     assert abs(mc["sigma_diode"] - math.hypot(0.01, 0.02)) < 1e-12
     a2 = make(ScriptedBoard(), mekf_pos_sigma_km=20.0, mekf_mag_ref_frac=0.004)
-    assert abs(a2.mekf_config("mekf")["sigma_mag_frac"] - math.hypot(frac_ref, 0.004)) < 0.1 * frac_ref
+    assert abs(a2.est.mekf_config("mekf")["sigma_mag_frac"] - math.hypot(frac_ref, 0.004)) < 0.1 * frac_ref
     from adcs import mekf
     f = mekf.MEKF(mc)                     # every key is an MEKF key with a valid value
     assert f.n == 24 and f.cfg["sigma_mag_frac"] == mc["sigma_mag_frac"]
@@ -466,8 +478,9 @@ def test_gyro_bias_estimated_from_the_magnetometer_before_triad():
     from scipy.spatial.transform import Rotation
 
     app = make(ScriptedBoard(), start_mode="DIODE_CAL")
-    app.magcal_done = True
-    app._bias_init_reset()
+    est = app.est
+    m = app.meas
+    est.reset_bias_init()
     rng = np.random.default_rng(4)
     w = np.array([0.05, -0.03, 0.04])                  # rad/s, body
     beta = np.radians([10.4, 2.9, -1.7])
@@ -479,16 +492,15 @@ def test_gyro_bias_estimated_from_the_magnetometer_before_triad():
         mb = R.inv().apply(BN) + 0.3 * rng.standard_normal(3)
         g = w + beta + 2.7e-4 * rng.standard_normal(3)
         for i in range(3):
-            app.mag_body[i] = float(mb[i])
-            app.gyro[i] = float(g[i])
-        app.ok_mag = app.ok_gyro = True
-        app.t_ns = T0 + k * NS
-        collecting.append(app._bias_init_step())
+            m.mag_body[i] = float(mb[i])
+            m.gyro[i] = float(g[i])
+        m.ok_mag = m.ok_gyro = True
+        m.t_ns = T0 + k * NS
+        collecting.append(est._bias_init_step(m, True))
     assert all(collecting[:60]) and not collecting[-1]      # waits bias_init_s = 60 s, then done
-    b = np.array(app.bias_init)
+    b = np.array(est.bias_init)
     assert np.degrees(np.max(np.abs(b - beta))) < 0.3, np.degrees(b - beta)
     # no calibrated magnetometer (e.g. the simultaneous filter): nothing to wait for
     app2 = make(ScriptedBoard(), start_mode="DIODE_CAL")
-    app2.magcal_done = False
-    app2._bias_init_reset()
-    assert app2._bias_init_step() is False and app2.bias_init is None
+    app2.est.reset_bias_init()
+    assert app2.est._bias_init_step(app2.meas, False) is False and app2.est.bias_init is None

@@ -1,141 +1,233 @@
-# The ADCS application: state machine and main loop (thesis Fig. 5.1, Sec. 5).
+# The ADCS application: wires the components and runs the flight loop (thesis Fig. 5.1, Sec. 5).
 #
 #     from adcs.app import ADCS
 #     ADCS(board, cfg).run()          # never returns on the device
 #
-# Modes (numbers in telemetry.MODES)::
+# Components (firmware/README.md has the map), each owning its state; what crosses between
+# them is a record or a return value:
 #
-#     DETUMBLE --|w~| < tau_1--> MAG_CAL --solve ok--> DIODE_CAL --sigmas ok--> FINE_DETUMBLE
-#        ^                          | fail: extend/retry (reason logged)            | |w~ - b^| < tau_2
-#        |                                                                         v
-#      SAFE <--- repeated faults / MemoryError (from any mode)            MEKF --sigmas ok--> POINTING
+#     Sensing      adcs/sensing.py      board -> Measurement record; the coil duty cycle
+#     Environment  adcs/environment.py  position, IGRF B_N, Sun, eclipse, albedo (lazy, once per cycle)
+#     Estimation   adcs/estimation.py   the MEKF, gyro bias before TRIAD, the exported estimate
+#     Calibration  adcs/calibration.py  batch magnetometer calibration, diode parameters, the store
+#     Control      adcs/control.py      detumble, damping and pointing laws -> dipole
+#     ModeManager  adcs/modes.py        the transition table; SAFE entry and re-entry
+#     EventLog, Health, Clock  adcs/events.py;  Beacon  adcs/beacon.py (telemetry, status line)
 #
-# Fixes against the thesis code (thesis-reference-code.md Sec. 5, 8 #7, #8, #14):
-# the fine detumble and the post-calibration MEKF do run; covariance exits use
-# per-quantity 1-sigma values in their own units (deg, deg/s, unitless C) from
-# the square-root factor (sigma_i = norm of column i of S, P = S^T S), not the
-# Frobenius norm of a mixed-unit block; POINTING runs when pointing.py exists.
-# Flags decide re-entry after SAFE: calibrations already achieved are kept.
-#
-# One cycle (period ``cycle_ms``, integer-ns tick arithmetic):
-#   1. coils off, wait ``settle_ms`` (the coils leak into the magnetometer);
-#   2. read gyro, magnetometer, diodes, position (board.read_*);
-#   3. on-board models when the mode needs them: position (board fix, else the
-#      on-board propagator), IGRF B_N, Sun direction, cylindrical eclipse;
-#   4. mode logic: estimator / controller -> dipole;
-#   5. board.set_dipole (held until the next cycle's coils_off);
-#   6. telemetry record (beacon every ``beacon_every``), status line, hook;
-#   7. gc.collect() (fixed point), mem_free recorded;
-#   8. board.wait_until(next tick).
-# Module exceptions and MemoryError are caught per stage, counted and logged;
-# ``fault_limit`` consecutive faulted cycles (or a MemoryError in the
-# estimator) drop to SAFE.  The loop itself never stops.
-#
-# Files: this one (ADCS: construction, the main loop and one cycle, mode switching, fault and
-# MemoryError handling), adcs/app_modes.py (mode entry and the per-mode logic, estimator adapter,
-# pointing), adcs/app_cal.py (MAG_CAL, the DIODE_CAL exit, the simultaneous calibration's
-# check), adcs/app_sense.py (arrays, flight modules, sensors, on-board
-# models) and adcs/app_support.py (mode numbers, event ids, event log, telemetry, calibration
-# store); ADCS inherits their methods.  Split so that no single file's compile peak is large on
-# the device.
+# One cycle (period ``cycle_ms``, integer-ns tick arithmetic), in one direction:
+#   1. sense: coils off, wait ``settle_ms`` (the coils leak into the magnetometer), read every
+#      sensor, calibrated field, diode Sun vector (the on-board albedo at the last estimate
+#      removed once the filter runs);
+#   2. estimate (modes after MAG_CAL), then the mode's GUARD rows;
+#   3. calibrate (MAG_CAL sampling and solve; the simultaneous filter's check samples);
+#   4. control -> dipole, then the mode's EXIT rows (a transition cycle commands no dipole);
+#   5. actuate: board.set_dipole (held until the next cycle's settle);
+#   6. telemeter: beacon every ``beacon_every``, status line, the board's on_cycle hook;
+#   7. gc.collect() (fixed point), mem_free recorded; 8. board.wait_until(next tick).
+# Exceptions and MemoryError are caught per stage, counted and logged; ``fault_limit``
+# consecutive faulted cycles, or a MemoryError, drop to SAFE.  The loop itself never stops.
 #
 # CircuitPython + ulab 6.5.3 only.
 import gc
 import time
 
+from ulab import numpy as np
+
 from adcs import config as _config
-from adcs.app_modes import _Modes
-from adcs.app_support import (  # noqa: F401 - the mode numbers and MODE_NAMES are this module's API
-    BOOT, D2R, DETUMBLE, DIODE_CAL, FINE_DETUMBLE, MAG_CAL, MEKF, MODE_NAMES, NS, POINTING, R2D, SAFE,
-    _EV_BOOT, _EV_CONFIG, _EV_FAULT, _EV_MEM, _EV_MODE, _EV_SAFE, _finite3)
+from adcs.beacon import Beacon, flags, status_line
+from adcs.calibration import Calibration
+from adcs.control import Control
+from adcs.environment import Environment
+from adcs.estimation import Estimation
+from adcs.events import EV_BOOT, EV_CONFIG, EV_MEM, EV_MISSING, Clock, EventLog, Health
+from adcs.modes import (  # noqa: F401 - the mode numbers and MODE_NAMES are this module's API too
+    BOOT, DETUMBLE, DIODE_CAL, EXIT, FINE_DETUMBLE, FINISH_DIODECAL, GUARD, MAG_CAL, MEKF, MODE_NAMES,
+    POINTING, SAFE, ModeManager)
+from adcs.sensing import Sensing
+
+_MODULES = ("igrf", "sun", "orbit", "magcal", "sunsensor", "triad", "quat", "detumble", "mekf", "pointing",
+            "albedo")
 
 
-class ADCS(_Modes):
-    # The flight ADCS.  State the twin reads: ``mode`` (int), ``mode_name``,
-    # ``q_est`` (4), ``bias_est`` (3, rad/s), ``omega_est`` (3, rad/s),
-    # ``mag_body`` (3, calibrated uT), ``sun_body`` (3) + ``sun_valid``,
-    # ``B_eci`` (3, uT), ``s_eci`` (3), ``lit_model``, ``in_sun``, ``dipole``,
-    # ``magcal`` (MagCal, ``magcal.result``), ``C_est``/``alpha_est``/``eps_est``
-    # (6 each), ``sigma_att_deg``, ``sigma_bias_deg_s``, ``sig_groups`` (dict
-    # from MEKF.sigma_groups or None), ``est`` (the MEKF), counters ``cycle``, ``faults``, ``mem_errors``, ``read_errors``,
-    # ``slips``, ``events`` (list of (t_ns, id, text)), ``timeline`` (list of
-    # (t_ns, mode)).
+def _import(name):
+    # Import adcs.<name> -> (module or None, error text or None).
+    try:
+        return __import__("adcs." + name, None, None, ["x"]), None
+    except ImportError as e:
+        return None, "module adcs.%s not found (%s)" % (name, e)
+    except Exception as e:  # noqa: BLE001 - a broken module must not stop the ADCS
+        return None, "module adcs.%s failed to import: %s %s" % (name, type(e).__name__, e)
+
+
+def _finite3(v):
+    for i in range(3):
+        x = v[i]
+        if x != x or x > 1e30 or x < -1e30:
+            return False
+    return True
+
+
+class ADCS:
+    # The flight ADCS.  Components: ``sense`` (its record ``meas``), ``env``, ``est``, ``cal``,
+    # ``ctl``, ``modes``, ``log``, ``health``, ``beacon``, ``clock``.  The ground's view (read
+    # only): ``mode``, ``mode_name``, ``q_est``, ``bias_est``, ``dipole``, ``sigma_att_deg``,
+    # ``mag_params``, ``C_est``/``alpha_est``/``eps_est``, ``magcal``, ``events``, ``timeline``,
+    # ``t_boot_ns``, counters ``cycle``, ``faults``, ``mem_errors``, ``read_errors``, ``slips``,
+    # ``mem_free``, ``cycle_ms``, ``last_beacon``.
 
     def __init__(self, board, cfg=None, log=None):
         self.board = board
         if cfg is None:
             cfg = _config.load()
         self.cfg = cfg
-        self._print = log if log is not None else print
-        self.events = []
-        self.n_events = 0
-        self.last_event = 0
-        self.timeline = []
+        self.clock = clock = Clock(board.time_ns())
+        self.log = EventLog(clock, log if log is not None else print)
+        self.health = Health(self.log)
         self.cycle = 0
-        self.faults = 0
-        self.mem_errors = 0
-        self.read_errors = 0
         self.slips = 0
-        self._bad_cycles = 0
         self.mem_free = 0
         self.cycle_ms = 0
-        self.t_ns = board.time_ns()
-        self.t_boot_ns = self.t_ns
         self.period_ns = int(cfg.cycle_ms) * 1000000
-        self.settle_ns = int(cfg.settle_ms) * 1000000
-        self.event(_EV_BOOT, "ADCS start, board %s, config %s" % (getattr(board, "name", "?"), cfg.source))
+        self.log.event(EV_BOOT, "ADCS start, board %s, config %s" % (getattr(board, "name", "?"), cfg.source))
         for msg in cfg.errors:
-            self.event(_EV_CONFIG, msg)
-
-        self._init_arrays()
-        self._bias_init_reset()
-        self._init_modules()
-        self._init_telemetry()
-        self._load_cal()
-        self.mode = BOOT
-        self.mode_t0_ns = self.t_ns
+            self.log.event(EV_CONFIG, msg)
+        self.dipole = np.zeros(3)        # the cycle's command, A m^2 (body)
+        self.sense = Sensing(board, cfg)
+        self.meas = self.sense.m
+        mods = {}
+        for name in _MODULES:
+            m, err = _import(name)
+            mods[name] = m
+            if err is not None and name != "albedo":
+                self.log.event(EV_MISSING, err)
+        self.mods = mods
+        h = self.health
+        self.env = Environment(cfg, mods["igrf"], mods["sun"], mods["orbit"], mods["albedo"], mods["quat"],
+                               self.log, h)
+        self.cal = Calibration(cfg, mods["magcal"], mods["sunsensor"], self.log, h)
+        self.ctl = Control(cfg, mods["detumble"], mods["pointing"], mods["quat"], h)
+        self.env.init_albedo(h)
+        self.est = Estimation(cfg, mods["mekf"], self.log, h, self.env.albedo is not None)
+        self.beacon = Beacon(cfg, self.log)
+        mf = getattr(board, "mem_free", None)
+        if mf is None:
+            mf = getattr(gc, "mem_free", None)
+        self._mem_free_fn = mf
+        if mf is not None:
+            gc.collect()
+            self.mem_free = mf()
+        self._hook = getattr(board, "on_cycle", None)
+        self._feed = getattr(board, "feed_watchdog", None)   # optional: a board-level watchdog
+        self.cal.load()
+        self.modes = ModeManager(cfg, clock, self.log, self.meas, self.est, self.cal, self.ctl,
+                                 mods["mekf"] is not None, mods["pointing"] is not None, self._enter)
         start = cfg.start_mode
-        self.set_mode(MODE_NAMES.index(start) if start in MODE_NAMES else DETUMBLE, "boot")
+        self.modes.set_mode(MODE_NAMES.index(start) if start in MODE_NAMES else DETUMBLE, "boot")
 
-    # ------------------------------------------------------------------ utilities
+    # ------------------------------------------------------------------ the ground's view
+    @property
+    def mode(self):
+        return self.modes.mode
+
     @property
     def mode_name(self):
-        return MODE_NAMES[self.mode]
+        return self.modes.mode_name
 
-    def set_mode(self, new, why):
-        old = self.mode
-        if new == old:
-            return
-        self.event(_EV_MODE, "mode %s -> %s (%s)" % (MODE_NAMES[old], MODE_NAMES[new], why))
-        self.mode = new
-        self.mode_t0_ns = self.t_ns
-        self._hold_t0 = None
-        self.timeline.append((self.t_ns, new))
-        self._enter(new)
+    @property
+    def q_est(self):
+        return self.est.q_est
 
-    def _mode_s(self):
-        return (self.t_ns - self.mode_t0_ns) // NS
+    @property
+    def bias_est(self):
+        return self.est.bias_est
 
-    def _held(self, cond, hold_s):
-        # True once cond has been True continuously for hold_s seconds.
-        if not cond:
-            self._hold_t0 = None
-            return False
-        if self._hold_t0 is None:
-            self._hold_t0 = self.t_ns
-        return (self.t_ns - self._hold_t0) >= int(hold_s) * NS
+    @property
+    def sigma_att_deg(self):
+        return self.est.sigma_att_deg
 
-    def _next_after_detumble(self):
-        if not self.magcal_done and not self.magcal_failed and self.magcal is not None:
-            return MAG_CAL
-        if not self.diodecal_done and self.mods["mekf"] is not None:
-            return DIODE_CAL
-        return FINE_DETUMBLE
+    @property
+    def magcal(self):
+        return self.cal.magcal
+
+    @property
+    def mag_params(self):
+        return self.cal.mag_params
+
+    @property
+    def C_est(self):
+        return self.cal.C_est
+
+    @property
+    def alpha_est(self):
+        return self.cal.alpha_est
+
+    @property
+    def eps_est(self):
+        return self.cal.eps_est
+
+    @property
+    def events(self):
+        return self.log.events
+
+    @property
+    def timeline(self):
+        return self.modes.timeline
+
+    @property
+    def t_boot_ns(self):
+        return self.clock.t_boot_ns
+
+    @property
+    def faults(self):
+        return self.health.faults
+
+    @property
+    def mem_errors(self):
+        return self.health.mem_errors
+
+    @property
+    def read_errors(self):
+        return self.sense.read_errors
+
+    @property
+    def last_beacon(self):
+        return self.beacon.last
+
+    def flags(self):
+        return flags(self.meas, self.env, self.cal, self.sense.coils_on)
+
+    def status_line(self):
+        return status_line(self.clock, self.modes, self.meas, self.env, self.est, self.cal, self.health,
+                           self.mem_free)
+
+    # ------------------------------------------------------------------ mode entry
+    def _enter(self, mode):
+        # The entry action of each mode: set up the components it uses.
+        if mode == MAG_CAL:
+            self.cal.start_sampling()
+        elif mode == DIODE_CAL:
+            kind = "diode-cal" if self.cal.simcal_rejected else self.cfg.diodecal_filter
+            self._est_new(kind)                     # 'diode-cal' or 'simultaneous' (thesis 5.2)
+            self.est.reset_bias_init()
+            if kind == "simultaneous":
+                self.cal.start_simcal_sampling()    # samples for the attitude-independent check
+        elif mode in (FINE_DETUMBLE, MEKF):
+            self._est_new("mekf")
+        elif mode == POINTING:
+            self.ctl.start_pointing(self.health)
+        elif mode == SAFE:
+            self.est.drop()
+            self.ctl.stop_pointing()
+            gc.collect()
+
+    def _est_new(self, kind):
+        cal = self.cal
+        self.est.new(kind, cal.mag_params, cal.C_est, cal.alpha_est, cal.eps_est)
 
     # ------------------------------------------------------------------ main loop
     def run(self, max_cycles=None):
-        # The loop.  Returns only after max_cycles (tests) or when the board
-        # raises a BaseException (the twin's end of mission, Ctrl-C).
+        # The loop.  Returns only after max_cycles (tests) or when the board raises a
+        # BaseException (the twin's end of mission, Ctrl-C).
         tick = self.board.time_ns()
         n = 0
         while max_cycles is None or n < max_cycles:
@@ -150,7 +242,7 @@ class ADCS(_Modes):
             try:
                 self.board.wait_until(tick)
             except Exception as e:  # noqa: BLE001 - keep pacing with a plain sleep
-                self._on_fault("wait_until", e)
+                self.health.fault("wait_until", e)
                 time.sleep(self.period_ns / 1e9)
             feed = self._feed
             if feed is not None:
@@ -158,61 +250,50 @@ class ADCS(_Modes):
 
     def step(self, tick_ns):
         # One control cycle starting at tick_ns (the numbered steps at the top of this file).
-        b = self.board
         c0 = time.monotonic_ns()
         faulted = False
-        # 1. duty cycle: coils off -> settle -> measure
-        # (the settle wait is kept even with the coils already off, so every
-        # measurement sits at the same phase of the cycle and dt stays uniform)
+        h = self.health
+        dip = self.dipole
+        # 1. sense: coils off -> settle -> read
         try:
-            if self._coils_on:
-                b.coils_off()
-                self._coils_on = False
-            if self.settle_ns > 0:
-                b.wait_until(tick_ns + self.settle_ns)
+            self.sense.settle(tick_ns)
         except Exception as e:  # noqa: BLE001
-            faulted = self._on_fault("coils_off/settle", e)
-        t = b.time_ns()
-        dt_s = (t - self.t_ns) / 1e9 if self.cycle > 0 else 0.0
-        self.t_ns = t
-        # 2. sensors
+            faulted = h.fault("coils_off/settle", e)
+        t = self.board.time_ns()
+        dt_s = (t - self.clock.t_ns) / 1e9 if self.cycle > 0 else 0.0
+        self.clock.t_ns = t
         try:
-            self._read()
+            self._sense(t)
         except MemoryError:
             faulted = self._on_memory_error("read")
         except Exception as e:  # noqa: BLE001
-            faulted = self._on_fault("read", e)
-        # 3-4. models and mode logic
-        self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
-        mode_before = self.mode
+            faulted = h.fault("read", e)
+        # 2-4. estimate, calibrate, control, with the mode table's checks
+        dip[0] = dip[1] = dip[2] = 0.0
+        mode_before = self.modes.mode
         try:
             self._mode_step(dt_s)
         except MemoryError:
             faulted = self._on_memory_error("mode %s" % self.mode_name)
-            self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
+            dip[0] = dip[1] = dip[2] = 0.0
         except Exception as e:  # noqa: BLE001
-            faulted = self._on_fault("mode %s" % self.mode_name, e)
-            self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
+            faulted = h.fault("mode %s" % self.mode_name, e)
+            dip[0] = dip[1] = dip[2] = 0.0
         # 5. actuate (not on a transition cycle: the new mode decides from the next one)
-        if self.mode != mode_before or not _finite3(self.dipole):
-            self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
-        if self.dipole[0] != 0.0 or self.dipole[1] != 0.0 or self.dipole[2] != 0.0:
-            self._coils_on = True        # set first: a half-done write must still be switched off
+        if self.modes.mode != mode_before or not _finite3(dip):
+            dip[0] = dip[1] = dip[2] = 0.0
+        if dip[0] != 0.0 or dip[1] != 0.0 or dip[2] != 0.0:
             try:
-                b.set_dipole(self.dipole)
+                self.sense.actuate(dip)
             except Exception as e:  # noqa: BLE001
-                faulted = self._on_fault("set_dipole", e)
+                faulted = h.fault("set_dipole", e)
         # 6. telemetry, status, hook
         try:
-            self._telemetry()
+            self.beacon.update(self.cycle, self.clock, self.modes, self.meas, self.env, self.est, self.cal, h,
+                               self, dip, self.sense.coils_on)
         except Exception as e:  # noqa: BLE001
-            faulted = self._on_fault("telemetry", e)
-        if faulted:
-            self._bad_cycles += 1
-            if self._bad_cycles >= int(self.cfg.fault_limit) and self.mode != SAFE:
-                self._enter_safe("%d consecutive faulted cycles" % self._bad_cycles)
-        else:
-            self._bad_cycles = 0
+            faulted = h.fault("telemetry", e)
+        self.modes.cycle_done(faulted)
         self.cycle += 1
         if self._hook is not None:
             self._hook(self)
@@ -222,26 +303,91 @@ class ADCS(_Modes):
             self.mem_free = self._mem_free_fn()
         self.cycle_ms = (time.monotonic_ns() - c0) // 1000000
 
-    def _on_fault(self, where, e):
-        self.faults += 1
-        self.event(_EV_FAULT, "%s: %s %s" % (where, type(e).__name__, e))
+    def _sense(self, t):
+        # Stage 1: the measurement record, then the diode Sun vector with the calibration in use
+        # and, once the filter runs, the on-board albedo at its last estimate removed.
+        cal = self.cal
+        env = self.env
+        m = self.sense.read(t, cal.magcal, self.est.bias_est)
+        ss = self.mods["sunsensor"]
+        if not self.sense.sun_flag(ss is not None, cal.C_est):
+            return
+        alb = None
+        flt = self.est.filter
+        if env.albedo is not None and flt is not None and flt.initialized and env.update(m):
+            alb = env.albedo_at(flt.q, flt.normals)
+        self.sense.sun_vector(ss, cal.C_est, cal.normals, alb)
+
+    def _mode_step(self, dt_s):
+        # Stages 2-4 of the current mode.
+        modes = self.modes
+        mode = modes.mode
+        m = self.meas
+        est = self.est
+        cal = self.cal
+        ctl = self.ctl
+        dip = self.dipole
+        # 2. estimate
+        if mode == DIODE_CAL or mode == FINE_DETUMBLE or mode == MEKF or mode == POINTING:
+            exported = est.step(dt_s, m, self.env, cal.magcal_done)
+            if exported and mode == DIODE_CAL:
+                cal.take_diodes(est.filter)
+        if self._switch(modes.check(GUARD)):
+            return
+        # 3. calibrate
+        if mode == MAG_CAL:
+            cal.magcal_step(m, self.env)
+        elif mode == DIODE_CAL and est.kind == "simultaneous":
+            cal.simcal_sample(m, self.env)
+        # 4. control
+        if mode == DETUMBLE:
+            ctl.detumble(m, dt_s, dip)
+        elif mode == FINE_DETUMBLE:
+            if m.ok_gyro and m.ok_mag:
+                ctl.damp(m.omega_est, m.mag_body, dip)
+        elif mode == POINTING and ctl.pointer is not None and est.ready:
+            if est.sigma_att_deg <= float(self.cfg.pointing_max_sigma_deg):
+                ctl.point(est.q_est, self.env.s_eci, m.omega_est, m.mag_body, dip)
+            elif m.ok_gyro and m.ok_mag:
+                # attitude too uncertain to point (eclipse): damp the rate instead
+                ctl.damp(m.omega_est, m.mag_body, dip)
+                ctl.pointing_err_deg = float("nan")
+        self._switch(modes.check(EXIT))
+
+    def _switch(self, decision):
+        # Carry out a decision of the mode table (None: stay).  -> True if the mode changed.
+        if decision is None:
+            return False
+        nxt, why = decision
+        if nxt == FINISH_DIODECAL:
+            self._finish_diodecal(why)
+        else:
+            self.modes.set_mode(nxt, why)
         return True
+
+    def _finish_diodecal(self, why):
+        # End of DIODE_CAL: the calibration decides whether the result stands; a rejected
+        # simultaneous result means a new (24-state) filter, TRIAD from the calibrated field,
+        # in DIODE_CAL again (or MAG_CAL when no magnetometer calibration exists).
+        est = self.est
+        cal = self.cal
+        if cal.finish_diodecal(est.filter, est.ready, est.sigma_att_deg, why, self.clock.t_ns, self.health):
+            self.modes.set_mode(FINE_DETUMBLE, "diode calibration %s" % why.split(":")[0])
+            return
+        est.drop(forget_kind=True)
+        gc.collect()
+        if cal.magcal_done and self.modes.mode == DIODE_CAL:
+            self.modes.reenter("simultaneous calibration rejected")
+        else:
+            self.modes.set_mode(DIODE_CAL if cal.magcal_done else MAG_CAL, "simultaneous calibration rejected")
 
     def _on_memory_error(self, where):
-        self.mem_errors += 1
-        # free the big consumer first, then collect, then degrade
-        self.est = None
-        self.est_ready = False
-        self.est_t0_ns = None
-        self.pointer = None
+        # Free the big consumers first, then collect, then degrade to SAFE.
+        self.health.mem_errors += 1
+        self.est.drop()
+        self.ctl.stop_pointing()
         gc.collect()
-        self.event(_EV_MEM, "MemoryError in %s" % where)
-        if self.mode != SAFE:
-            self._enter_safe("MemoryError in %s" % where)
+        self.log.event(EV_MEM, "MemoryError in %s" % where)
+        if self.modes.mode != SAFE:
+            self.modes.enter_safe("MemoryError in %s" % where)
         return True
-
-    def _enter_safe(self, why):
-        self.event(_EV_SAFE, "entering SAFE: %s" % why)
-        self.set_mode(SAFE, why)
-
-

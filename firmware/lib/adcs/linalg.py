@@ -1,8 +1,16 @@
-# Small input checks shared by the flight linear algebra (ulab only).
+# Small helpers shared by the flight code (ulab only): the 3-vector norm on Python scalars and
+# input checks for the linear algebra.
 #
 # Every check raises a clear error that names the offending argument; none of
 # them allocates more than a boolean mask of its input.
+import math
+
 from ulab import numpy as np
+
+
+def norm3(v):
+    # |v| of a 3-vector, in Python floats (no array allocated).
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 def shape_of(a, name):

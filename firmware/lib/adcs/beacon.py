@@ -1,0 +1,115 @@
+# The telemetry beacon and the REPL status line: every ``beacon_every`` cycles the beacon's
+# channels (the versioned dictionary in adcs/telemetry.py) are filled from the components'
+# records and packed; every ``status_every`` cycles one status line is printed.
+#
+#     bc = Beacon(cfg, log)
+#     bc.update(cycle, clock, modes, meas, env, est, cal, health, counters, dipole, coils_on)
+#     bc.last                                  # the last packed beacon (bytes) or None
+#
+# CircuitPython only.
+from adcs import telemetry as tlm
+from adcs.events import NS
+from adcs.linalg import norm3
+
+_NAMES = ("t_s", "cycle", "mode", "mode_time_s", "flags", "dipole_Am2", "rate_deg_s", "q_est",
+          "bias_est_rad_s", "sigma_att_deg", "sigma_bias_deg_s", "mag_body_uT", "sun_body",
+          "magcal_tries", "magcal_samples", "magcal_bias_uT", "diode_C_mean", "faults",
+          "mem_errors", "read_errors", "mem_free", "cycle_ms", "slips", "last_event")
+
+
+def flags(meas, env, cal, coils_on):
+    # Channel 'flags' (telemetry.CHANNELS 0x0104): bit 0 sun (diodes), 1 lit (model),
+    # 2 magcal ok, 3 diodecal ok, 4 position ok, 5 gyro ok, 6 mag ok, 7 sun read ok, 8 coils on.
+    f = 0
+    if meas.in_sun:
+        f |= 1
+    if env.lit_model:
+        f |= 2
+    if cal.magcal_done:
+        f |= 4
+    if cal.diodecal_done:
+        f |= 8
+    if env.pos_valid:
+        f |= 16
+    if meas.ok_gyro:
+        f |= 32
+    if meas.ok_mag:
+        f |= 64
+    if meas.ok_sun:
+        f |= 128
+    if coils_on:
+        f |= 256
+    return f
+
+
+class Beacon:
+    def __init__(self, cfg, log):
+        self.cfg = cfg
+        self.log = log
+        self.packer = tlm.BeaconPacker()
+        self.last = None
+        bi = self.packer.index
+        self._ti = {}
+        for name in _NAMES:
+            self._ti[name] = bi(name)
+
+    def update(self, n, clock, modes, meas, env, est, cal, health, counters, dipole, coils_on):
+        # Cycle ``n``: fill and pack the beacon when due, print the status line when due.
+        # ``counters``: read_errors, mem_free, cycle_ms and slips as attributes (the application).
+        cfg = self.cfg
+        be = int(cfg.beacon_every)
+        if be > 0 and n % be == 0:
+            v = self.packer.values
+            ti = self._ti
+            mc = cal.magcal
+            v[ti["t_s"]] = clock.t_ns // NS
+            v[ti["cycle"]] = n
+            v[ti["mode"]] = modes.mode
+            v[ti["mode_time_s"]] = modes.mode_s()
+            v[ti["flags"]] = flags(meas, env, cal, coils_on)
+            i = ti["dipole_Am2"]
+            for k in range(3):
+                v[i + k] = float(dipole[k])
+            v[ti["rate_deg_s"]] = meas.rate_deg_s
+            i = ti["q_est"]
+            for k in range(4):
+                v[i + k] = float(est.q_est[k])
+            i = ti["bias_est_rad_s"]
+            for k in range(3):
+                v[i + k] = float(est.bias_est[k])
+            v[ti["sigma_att_deg"]] = est.sigma_att_deg
+            v[ti["sigma_bias_deg_s"]] = est.sigma_bias_deg_s
+            i = ti["mag_body_uT"]
+            for k in range(3):
+                v[i + k] = float(meas.mag_body[k])
+            i = ti["sun_body"]
+            for k in range(3):
+                v[i + k] = float(meas.sun_body[k])
+            v[ti["magcal_tries"]] = cal.magcal_tries
+            v[ti["magcal_samples"]] = mc.n if mc is not None else 0
+            i = ti["magcal_bias_uT"]
+            for k in range(3):
+                v[i + k] = float(mc.bias[k]) if mc is not None else 0.0
+            v[ti["diode_C_mean"]] = cal.C_mean()
+            v[ti["faults"]] = health.faults
+            v[ti["mem_errors"]] = health.mem_errors
+            v[ti["read_errors"]] = counters.read_errors
+            v[ti["mem_free"]] = counters.mem_free
+            v[ti["cycle_ms"]] = counters.cycle_ms
+            v[ti["slips"]] = counters.slips
+            v[ti["last_event"]] = self.log.last_event
+            self.last = self.packer.pack()
+        se = int(cfg.status_every)
+        if se > 0 and n % se == 0 and self.log.printing():
+            self.log.say(status_line(clock, modes, meas, env, est, cal, health, counters.mem_free))
+
+
+def status_line(clock, modes, meas, env, est, cal, health, mem_free):
+    # One line for the USB REPL.
+    mc = cal.magcal
+    return ("[%d] %s t=%ds rate=%.2fdeg/s |B|=%.1fuT sun=%d lit=%d sig_att=%.2fdeg "
+            "mag=%d/%d faults=%d mem=%d free=%d" % (
+                clock.since_boot_s(), modes.mode_name, modes.mode_s(), meas.rate_deg_s,
+                norm3(meas.mag_body), 1 if meas.in_sun else 0, 1 if env.lit_model else 0,
+                est.sigma_att_deg, mc.n if mc is not None else 0, cal.magcal_target,
+                health.faults, health.mem_errors, mem_free))

@@ -1,0 +1,116 @@
+# Environment: the on-board models that give the cycle's reference vectors (thesis 3.1.3):
+# position (the board's fix, else the on-board RK4-J2 propagator from an uplinked state),
+# IGRF field B_N, Sun direction, cylindrical eclipse, and the Earth albedo on each diode.
+#
+#     env = Environment(cfg, igrf_mod, sun_mod, orbit_mod, albedo_mod, quat_mod, log, health)
+#     if env.update(meas):        # evaluated at most once per cycle (memo on meas.t_ns)
+#         env.B_eci, env.s_eci, env.s_earth, env.lit_model, env.pos
+#     alb = env.albedo_at(q, normals)   # per-diode albedo (AM0 units) at attitude q
+#
+# The models are evaluated lazily, by the stages that need them in the current mode (the
+# propagator steps from its last state and IGRF costs ~1 ms per call, so DETUMBLE never pays
+# for them); every later call in the same cycle returns the memo.
+#
+# CircuitPython + ulab 6.5.3 only.
+from ulab import numpy as np
+
+from adcs.events import EV_INIT
+from adcs.linalg import norm3
+
+
+class Environment:
+    # Record: ``pos`` (3, km, r_N used by the models), ``pos_valid``, ``B_eci`` (3, uT),
+    # ``s_earth`` (3, Earth->Sun unit, ECI), ``s_eci`` (3, satellite->Sun unit, ECI),
+    # ``lit_model`` (geometric: not in the Earth's shadow).  Models: ``igrf``, ``orbit``,
+    # ``sun`` (module), ``albedo`` (adcs.albedo.Albedo or None when off).
+    def __init__(self, cfg, igrf_mod, sun_mod, orbit_mod, albedo_mod, quat_mod, log, health):
+        self.log = log
+        self.sun = sun_mod
+        self.quat = quat_mod
+        self.igrf = health.call(lambda: igrf_mod.IGRF(int(cfg.igrf_degree)), "igrf init") if igrf_mod else None
+        self.orbit = None
+        if orbit_mod:
+            self.orbit = health.call(lambda: self._orbit_from_file(orbit_mod), "orbit init")
+        self.albedo = None
+        self._albedo_mod = albedo_mod if cfg.use_albedo else None
+        self._albedo_zonal = bool(cfg.albedo_zonal)
+        self.pos = np.zeros(3)
+        self.pos_valid = False
+        self.B_eci = np.zeros(3)
+        self.s_earth = np.zeros(3)
+        self.s_eci = np.zeros(3)
+        self.lit_model = True
+        self._t_ns = None
+        self._nadir_N = np.zeros(3)
+        self._nadir_B = np.zeros(3)
+        self._sun_B = np.zeros(3)
+        self._pole_N = np.array([0.0, 0.0, 1.0])   # Earth's spin axis (ECI z; the CIP is < 0.2 deg off)
+        self._pole_B = np.zeros(3)
+        self._alb = np.zeros(6)
+
+    def init_albedo(self, health):
+        # The on-board albedo model (made after the other flight objects, as it is the largest
+        # optional one).
+        am = self._albedo_mod
+        if am is not None:
+            zonal = self._albedo_zonal
+            self.albedo = health.call(lambda: am.Albedo(zonal=zonal), "albedo init")
+
+    def _orbit_from_file(self, orbit_mod, path="/adcs_orbit.json"):
+        # On-board propagator from an uplinked state {r_km, v_km_s, t_ns}; None when no such
+        # file exists (then only board fixes are used).
+        try:
+            import json
+            with open(path, "r") as f:
+                d = json.load(f)
+        except (OSError, ValueError):
+            return None
+        o = orbit_mod.Orbit(dt_s=10)
+        o.set_state(d["r_km"], d["v_km_s"], int(d["t_ns"]))
+        self.log.event(EV_INIT, "orbit state loaded from %s" % path)
+        return o
+
+    def _position(self, meas):
+        if meas.ok_pos:
+            self.pos[:] = meas.pos
+            self.pos_valid = True
+            return True
+        if self.orbit is not None:
+            self.pos_valid = bool(self.orbit.position(meas.t_ns, self.pos))
+            return self.pos_valid
+        self.pos_valid = False
+        return False
+
+    def update(self, meas):
+        # IGRF field and Sun direction at the reading's time and position (once per cycle).
+        # -> True when a position is known (the references are then valid).
+        t = meas.t_ns
+        if self._t_ns == t:
+            return self.pos_valid
+        self._t_ns = t
+        if not self._position(meas):
+            return False
+        if self.igrf is not None:
+            self.igrf.field_eci(self.pos, t, self.B_eci)
+        sm = self.sun
+        if sm is not None:
+            sm.sun_eci(t, self.s_earth)
+            sm.sun_from_sat(self.pos, t, self.s_eci)
+            self.lit_model = bool(sm.in_sunlight(self.pos, self.s_earth))
+        return True
+
+    def albedo_at(self, q, normals):
+        # Per-diode albedo (AM0 units) at attitude q (body -> inertial) for diode normals (N x 3,
+        # body).  Valid after update() returned True.  -> a reused array.
+        qm = self.quat
+        n = self._nadir_N
+        rn = norm3(self.pos)
+        for i in range(3):
+            n[i] = -self.pos[i] / rn
+        qm.rotate_inv(q, n, self._nadir_B)
+        qm.rotate_inv(q, self.s_earth, self._sun_B)
+        pole = None
+        if self.albedo.zonal:
+            pole = qm.rotate_inv(q, self._pole_N, self._pole_B)
+        self.albedo.diode_albedo(normals, self._nadir_B, self._sun_B, rn, self._alb, pole)
+        return self._alb

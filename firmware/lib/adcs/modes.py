@@ -1,0 +1,309 @@
+# The mode manager: the ADCS state machine (thesis Fig. 5.1) as one transition table, and the
+# one place that decides modes, SAFE entry and re-entry.
+#
+#     DETUMBLE --detumbled--> MAG_CAL --solved--> DIODE_CAL --diodes done--> FINE_DETUMBLE
+#        ^                      | spun up: back       | simultaneous result rejected:  | rate settled
+#        |                      v                     v  DIODE_CAL again / MAG_CAL     v
+#      SAFE <--- fault_limit faulted cycles / MemoryError (any mode)    MEKF --ready--> POINTING
+#        hold over -> DETUMBLE; calibrations already achieved are kept (NEXT_PHASE skips them)
+#
+# Each cycle the application (adcs/app.py) runs the current mode's work in stages and asks
+# ``check(stage)`` after the estimator (GUARD rows: a spin-up aborts the phase before it
+# calibrates or actuates) and after the controller (EXIT rows).  The first row of the current
+# mode and stage whose condition returns a reason switches the mode, with that reason in the
+# MODE_CHANGE event.  A condition reads the components' records (never writes them); the time
+# caps also log a TIMEOUT event.
+#
+# Fixes against the thesis code (thesis-reference-code.md Sec. 5, 8 #7, #8, #14): the fine
+# detumble and the post-calibration MEKF do run; covariance exits use per-quantity 1-sigma values
+# in their own units (deg, deg/s, unitless C) from the square-root factor, not the Frobenius norm
+# of a mixed-unit block.
+#
+# CircuitPython only.
+import math
+
+from adcs.events import EV_MODE, EV_SAFE, EV_TIMEOUT, NS
+
+BOOT = 0
+DETUMBLE = 1
+MAG_CAL = 2
+DIODE_CAL = 3
+FINE_DETUMBLE = 4
+MEKF = 5
+POINTING = 6
+SAFE = 7
+MODE_NAMES = ("BOOT", "DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING", "SAFE")
+
+GUARD = 0               # checked after the estimator, before calibration and control
+EXIT = 1                # checked at the end of the cycle's work
+NEXT_PHASE = -1         # the first phase after DETUMBLE not yet achieved (ModeManager.next_phase)
+FINISH_DIODECAL = -2    # the application ends the diode calibration (it may be rejected)
+
+R2D = 180.0 / math.pi
+
+# outcomes of Calibration.magcal_step (adcs/calibration.py MAGCAL_*)
+_SOLVED = 1
+_GAVE_UP = 2
+_MISSING = 3
+
+
+def _raw_rate_deg_s(meas):
+    g = meas.gyro
+    return math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * R2D
+
+
+# -- conditions: (manager) -> reason text, or None ------------------------------------------
+def _detumbled(mm):
+    # |w~| below tau_1 (raw gyro), or, for B-dot, the field direction's rate below tau_1,
+    # held for detumble_hold_s.
+    cfg = mm.cfg
+    m = mm.meas
+    raw = _raw_rate_deg_s(m)
+    tau1 = float(cfg.detumble_exit_deg_s)
+    slow = (m.ok_gyro and raw < tau1) or (cfg.detumble_law == "bdot" and m.mag_rate_deg_s < tau1)
+    if mm.held(slow, cfg.detumble_hold_s):
+        return "|w~| = %.2f deg/s, |db/dt| = %.2f deg/s < tau_1" % (raw, m.mag_rate_deg_s)
+    return None
+
+
+def _detumble_time_cap(mm):
+    ms = mm.mode_s()
+    if ms >= int(mm.cfg.detumble_max_s):
+        mm.log.event(EV_TIMEOUT, "DETUMBLE time cap %d s (|w~| = %.2f deg/s)" % (ms, _raw_rate_deg_s(mm.meas)))
+        return "time cap"
+    return None
+
+
+def _spun_up(mm):
+    # MAG_CAL needs a slow spin: back to DETUMBLE above 2 tau_1 (gyro and field rate agree).
+    m = mm.meas
+    raw = _raw_rate_deg_s(m)
+    tau1 = float(mm.cfg.detumble_exit_deg_s)
+    if mm.cal.magcal is not None and m.ok_gyro and raw > 2.0 * tau1 and m.mag_rate_deg_s > tau1:
+        return "rate %.1f deg/s > 2 tau_1 during MAG_CAL" % raw
+    return None
+
+
+def _magcal_solved(mm):
+    return "magcal converged" if mm.cal.outcome == _SOLVED else None
+
+
+def _magcal_gave_up(mm):
+    return "magcal gave up, raw magnetometer" if mm.cal.outcome == _GAVE_UP else None
+
+
+def _magcal_missing(mm):
+    return "no magcal module" if mm.cal.outcome == _MISSING else None
+
+
+def _no_calibrating_filter(mm):
+    if mm.est.filter is None and mm.mode_s() >= 10:
+        return "no calibrating MEKF"
+    return None
+
+
+def _diodes_converged(mm):
+    # The filter ran diodecal_min_s since its first TRIAD and every calibration sigma is below
+    # its threshold (the simultaneous filter also: simcal_min_s in the mode and the
+    # magnetometer sigmas).
+    cfg = mm.cfg
+    est = mm.est
+    g = est.sig_groups
+    if est.filter is None or not est.ready or g is None or "C" not in g:
+        return None
+    run_s = (mm.clock.t_ns - est.t0_ns) // NS if est.t0_ns is not None else -1
+    if run_s < int(cfg.diodecal_min_s):
+        return None
+    done = (g["C"] < float(cfg.diodecal_sigma_C)
+            and g["alpha_deg"] < float(cfg.diodecal_sigma_ang_deg)
+            and g["eps_deg"] < float(cfg.diodecal_sigma_ang_deg)
+            and g["att_deg"] < float(cfg.diodecal_sigma_att_deg))
+    if done and "s" in g:
+        # simultaneous (thesis 5.2): T and beta_B need the field to turn in the body frame over
+        # a good part of an orbit, and their sigmas must be small too
+        done = (mm.mode_s() >= int(cfg.simcal_min_s)
+                and g["s"] < float(cfg.simcal_sigma_s)
+                and g["zeta_deg"] < float(cfg.simcal_sigma_zeta_deg)
+                and g["bmag_uT"] < float(cfg.simcal_sigma_bmag_uT))
+    if done:
+        return "converged: sigma C %.4f, alpha %.2f deg, eps %.2f deg" % (g["C"], g["alpha_deg"], g["eps_deg"])
+    return None
+
+
+def _diodecal_time_cap(mm):
+    ms = mm.mode_s()
+    if mm.est.filter is not None and ms >= int(mm.cfg.diodecal_max_s):
+        mm.log.event(EV_TIMEOUT, "DIODE_CAL time cap %d s" % ms)
+        return "time cap"
+    return None
+
+
+def _rate_settled(mm):
+    # |w~ - b^| below tau_2, held for fine_hold_s.
+    m = mm.meas
+    if mm.held(m.ok_gyro and m.rate_deg_s < float(mm.cfg.fine_exit_deg_s), mm.cfg.fine_hold_s):
+        return "|w~ - b^| = %.3f deg/s < tau_2" % m.rate_deg_s
+    return None
+
+
+def _fine_time_cap(mm):
+    ms = mm.mode_s()
+    if ms >= int(mm.cfg.fine_max_s):
+        mm.log.event(EV_TIMEOUT, "FINE_DETUMBLE time cap %d s (%.3f deg/s)" % (ms, mm.meas.rate_deg_s))
+        return "time cap"
+    return None
+
+
+def _ready_to_point(mm):
+    cfg = mm.cfg
+    est = mm.est
+    if (cfg.pointing_enable and mm.have_pointing and not mm.pointing_failed
+            and mm.mode_s() >= int(cfg.mekf_min_s)
+            and est.ready and est.sigma_att_deg < float(cfg.mekf_sigma_att_deg)
+            and est.sigma_bias_deg_s < float(cfg.mekf_sigma_bias_deg_s)):
+        return "sigma att %.2f deg, bias %.4f deg/s" % (est.sigma_att_deg, est.sigma_bias_deg_s)
+    return None
+
+
+def _pointing_too_fast(mm):
+    # Safety envelope: magnetic pointing can pump energy in; damp first.  After
+    # pointing_max_aborts, pointing is off for the rest of the run.
+    cfg = mm.cfg
+    m = mm.meas
+    if m.ok_gyro and m.rate_deg_s > float(cfg.pointing_max_rate_deg_s):
+        mm.pointing_aborts += 1
+        if mm.pointing_aborts >= int(cfg.pointing_max_aborts):
+            mm.pointing_failed = True
+        mm.log.event(EV_TIMEOUT, "POINTING rate %.2f deg/s above %.2f (abort %d)"
+                     % (m.rate_deg_s, float(cfg.pointing_max_rate_deg_s), mm.pointing_aborts))
+        return "rate too high for POINTING"
+    return None
+
+
+def _no_pointer(mm):
+    if mm.ctl.pointer is None:
+        mm.pointing_failed = True
+        return "no pointing controller"
+    return None
+
+
+def _safe_hold_over(mm):
+    return "SAFE hold over" if mm.mode_s() >= int(mm.cfg.safe_hold_s) else None
+
+
+# The transition table: (mode, stage, condition, next mode), checked in this order.
+TABLE = (
+    (MAG_CAL, GUARD, _spun_up, DETUMBLE),
+    (POINTING, GUARD, _pointing_too_fast, FINE_DETUMBLE),
+    (DETUMBLE, EXIT, _detumbled, NEXT_PHASE),
+    (DETUMBLE, EXIT, _detumble_time_cap, NEXT_PHASE),
+    (MAG_CAL, EXIT, _magcal_missing, NEXT_PHASE),
+    (MAG_CAL, EXIT, _magcal_solved, NEXT_PHASE),
+    (MAG_CAL, EXIT, _magcal_gave_up, NEXT_PHASE),
+    (DIODE_CAL, EXIT, _no_calibrating_filter, FINE_DETUMBLE),
+    (DIODE_CAL, EXIT, _diodes_converged, FINISH_DIODECAL),
+    (DIODE_CAL, EXIT, _diodecal_time_cap, FINISH_DIODECAL),
+    (FINE_DETUMBLE, EXIT, _rate_settled, MEKF),
+    (FINE_DETUMBLE, EXIT, _fine_time_cap, MEKF),
+    (MEKF, EXIT, _ready_to_point, POINTING),
+    (POINTING, EXIT, _no_pointer, MEKF),
+    (SAFE, EXIT, _safe_hold_over, DETUMBLE),
+)
+
+
+class ModeManager:
+    # ``mode`` (int), ``mode_t0_ns`` (entry time), ``timeline`` (list of (t_ns, mode)),
+    # ``pointing_aborts``, ``pointing_failed``.  ``on_enter(mode)`` is the application's entry
+    # action (it sets up the components the new mode uses).
+    def __init__(self, cfg, clock, log, meas, est, cal, ctl, have_mekf, have_pointing, on_enter):
+        self.cfg = cfg
+        self.clock = clock
+        self.log = log
+        self.meas = meas
+        self.est = est
+        self.cal = cal
+        self.ctl = ctl
+        self.have_mekf = have_mekf
+        self.have_pointing = have_pointing
+        self.on_enter = on_enter
+        self.mode = BOOT
+        self.mode_t0_ns = clock.t_ns
+        self.timeline = []
+        self.pointing_aborts = 0
+        self.pointing_failed = False
+        self.bad_cycles = 0              # consecutive faulted cycles
+        self._hold_t0 = None
+
+    @property
+    def mode_name(self):
+        return MODE_NAMES[self.mode]
+
+    def mode_s(self):
+        return (self.clock.t_ns - self.mode_t0_ns) // NS
+
+    def held(self, cond, hold_s):
+        # True once cond has been True continuously for hold_s seconds.
+        t = self.clock.t_ns
+        if not cond:
+            self._hold_t0 = None
+            return False
+        if self._hold_t0 is None:
+            self._hold_t0 = t
+        return (t - self._hold_t0) >= int(hold_s) * NS
+
+    def next_phase(self):
+        # After DETUMBLE: the first calibration not yet achieved, else FINE_DETUMBLE.
+        cal = self.cal
+        if not cal.magcal_done and not cal.magcal_failed and cal.magcal is not None:
+            return MAG_CAL
+        if not cal.diodecal_done and self.have_mekf:
+            return DIODE_CAL
+        return FINE_DETUMBLE
+
+    def set_mode(self, new, why):
+        old = self.mode
+        if new == old:
+            return
+        self.log.event(EV_MODE, "mode %s -> %s (%s)" % (MODE_NAMES[old], MODE_NAMES[new], why))
+        self._switch(new)
+
+    def reenter(self, why):
+        # Restart the current mode (its clock and entry action), e.g. DIODE_CAL with a new filter.
+        m = MODE_NAMES[self.mode]
+        self.log.event(EV_MODE, "mode %s -> %s (%s)" % (m, m, why))
+        self._switch(self.mode)
+
+    def _switch(self, new):
+        self.mode = new
+        self.mode_t0_ns = self.clock.t_ns
+        self._hold_t0 = None
+        self.timeline.append((self.clock.t_ns, new))
+        self.on_enter(new)
+
+    def enter_safe(self, why):
+        self.log.event(EV_SAFE, "entering SAFE: %s" % why)
+        self.set_mode(SAFE, why)
+
+    def cycle_done(self, faulted):
+        # fault_limit consecutive faulted cycles drop to SAFE.
+        if faulted:
+            self.bad_cycles += 1
+            if self.bad_cycles >= int(self.cfg.fault_limit) and self.mode != SAFE:
+                self.enter_safe("%d consecutive faulted cycles" % self.bad_cycles)
+        else:
+            self.bad_cycles = 0
+
+    def check(self, stage):
+        # Evaluate the current mode's rows of ``stage``; -> (next, reason) of the first that
+        # fires (next may be NEXT_PHASE resolved, or FINISH_DIODECAL), else None.
+        mode = self.mode
+        for row in TABLE:
+            if row[0] != mode or row[1] != stage:
+                continue
+            why = row[2](self)
+            if why is not None:
+                nxt = row[3]
+                if nxt == NEXT_PHASE:
+                    nxt = self.next_phase()
+                return nxt, why
+        return None
