@@ -156,6 +156,27 @@ def test_memory_error_drops_estimator_to_safe():
     assert any("MemoryError" in e[2] for e in adcs.events)
 
 
+def test_a_step_the_mekf_skips_for_memory_is_not_silent():
+    """The MEKF catches MemoryError itself (it keeps its last good state and counts
+    rejected['memory']); the estimator raises it on, so it is counted in mem_errors, logged as a
+    MEMORY_ERROR event and sends the ADCS to SAFE, where the filter is freed."""
+    b = ScriptedBoard()
+    adcs = make(b, start_mode="FINE_DETUMBLE")
+    flt = adcs.est.filter
+    assert flt is not None and adcs.mode == A.FINE_DETUMBLE
+    adcs.run(max_cycles=2)
+    assert adcs.mem_errors == 0 and adcs.mode == A.FINE_DETUMBLE
+
+    def starved_update(*args):
+        flt.rejected["memory"] += 1          # what MEKF.update does on a MemoryError
+        return 0
+    flt.update = starved_update
+    adcs.run(max_cycles=1)
+    assert adcs.mem_errors == 1 and adcs.mode == A.SAFE and adcs.est.filter is None
+    ev = [e for e in adcs.events if e[1] == telemetry.event_id("MEMORY_ERROR")]
+    assert ev and "mode FINE_DETUMBLE" in ev[-1][2]
+
+
 def test_magcal_failure_is_retried_with_reason_then_given_up():
     b = ScriptedBoard(rate_deg_s=1.0, mag_const=True)          # no field variation at all
     adcs = make(b, start_mode="MAG_CAL", magcal_sample_s=1, magcal_samples=20, magcal_extend_samples=10,

@@ -36,6 +36,7 @@ class Estimation:
         self.health = health
         self.albedo_on = albedo_on
         self.filter = None
+        self._mem_seen = 0                   # the filter's rejected['memory'] already reported
         self.kind = None
         self.ready = False
         self.t0_ns = None
@@ -69,6 +70,7 @@ class Estimation:
             self.kind = None
             return
         self.filter = flt
+        self._mem_seen = 0
         self.kind = kind
         p = mag_params
         if p is not None:
@@ -162,7 +164,17 @@ class Estimation:
     def step(self, dt_s, meas, env, magcal_done):
         # Predict with the gyro, update with the magnetometer and the lit diodes against the
         # on-board references (TRIAD first, once the gyro bias is in).  -> True when the
-        # estimate was exported (the filter is initialised).
+        # estimate was exported (the filter is initialised).  A MemoryError the filter caught
+        # (a skipped predict or update, MEKF.rejected['memory']) is raised here, so that it is
+        # never silent: the application counts it, logs it and goes to SAFE.
+        r = self._step(dt_s, meas, env, magcal_done)
+        flt = self.filter
+        if flt is not None and flt.rejected["memory"] != self._mem_seen:
+            self._mem_seen = flt.rejected["memory"]
+            raise MemoryError("the MEKF skipped a step for want of memory")
+        return r
+
+    def _step(self, dt_s, meas, env, magcal_done):
         flt = self.filter
         if flt is None:
             return False
