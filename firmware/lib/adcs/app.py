@@ -105,7 +105,7 @@ class ADCS:
         self.env = Environment(cfg, mods["igrf"], mods["sun"], mods["orbit"], mods["albedo"], mods["quat"],
                                self.log, h)
         self.cal = Calibration(cfg, mods["magcal"], mods["sunsensor"], self.log, h)
-        self.ctl = Control(cfg, mods["detumble"], mods["pointing"], mods["quat"], h)
+        self.ctl = Control(cfg, mods["detumble"], mods["pointing"], h)
         self.env.init_albedo(h)
         self.est = Estimation(cfg, mods["mekf"], self.log, h, self.env.albedo is not None)
         self.beacon = Beacon(cfg, self.log)
@@ -347,7 +347,7 @@ class ADCS:
                 ctl.damp(m.omega_est, m.mag_body, dip)
         elif mode == POINTING and ctl.pointer is not None and est.ready:
             if est.sigma_att_deg <= float(self.cfg.pointing_max_sigma_deg):
-                ctl.point(est.q_est, self.env.s_eci, m.omega_est, m.mag_body, dip)
+                ctl.point(self.env.sun_in_body(est.q_est), m.omega_est, m.mag_body, dip)
             elif m.ok_gyro and m.ok_mag:
                 # attitude too uncertain to point (eclipse): damp the rate instead
                 ctl.damp(m.omega_est, m.mag_body, dip)

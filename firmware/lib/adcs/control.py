@@ -3,10 +3,10 @@
 # when none is configured), rate damping with the bias-corrected gyro, and pointing of a body
 # axis at the Sun (adcs.pointing).
 #
-#     ctl = Control(cfg, detumble_mod, pointing_mod, quat_mod, health)
+#     ctl = Control(cfg, detumble_mod, pointing_mod, health)
 #     ctl.detumble(meas, dt_s, out)                 # DETUMBLE's law
 #     ctl.damp(omega, B, out)                       # B-cross on a rate (fine detumble, eclipse)
-#     ctl.start_pointing(health); ctl.point(q_est, s_eci, omega, B, out)
+#     ctl.start_pointing(health); ctl.point(env.sun_in_body(q_est), omega, B, out)
 #
 # CircuitPython + ulab 6.5.3 only.
 import math
@@ -21,10 +21,9 @@ R2D = 180.0 / math.pi
 class Control:
     # Record: ``pointer`` (the pointing law or None), ``pointing_err_deg`` (axis to Sun, last
     # POINTING command; NaN while only damping).
-    def __init__(self, cfg, detumble_mod, pointing_mod, quat_mod, health):
+    def __init__(self, cfg, detumble_mod, pointing_mod, health):
         self.cfg = cfg
         self.pointing_mod = pointing_mod
-        self.quat = quat_mod
         self.detumbler = None            # B-cross with the bias-corrected gyro (FINE_DETUMBLE)
         self.detumbler_rough = None      # the DETUMBLE law (B-dot by default)
         if detumble_mod:
@@ -39,7 +38,6 @@ class Control:
         ax = cfg.pointing_axis
         an = norm3(ax) or 1.0
         self._axis_B = np.array([ax[0] / an, ax[1] / an, ax[2] / an])
-        self._sun_B = np.zeros(3)
 
     def _make_detumbler(self, mod, law="bcross"):
         # B-cross (thesis Eq. 5.1) or B-dot, with the configured gain, or the
@@ -104,9 +102,8 @@ class Control:
         cfg = self.cfg
         return cls(cfg.inertia_kg_m2, float(cfg.dipole_max_Am2), omega_n_rad_s=float(cfg.pointing_wn_rad_s))
 
-    def point(self, q_est, s_eci, omega, B, out):
-        # Point the configured body axis at the Sun (estimated attitude and the on-board Sun
-        # model, so it also works in eclipse).
-        self.quat.rotate_inv(q_est, s_eci, self._sun_B)
-        self.pointer.command_direction(omega, B, self._axis_B, self._sun_B, out)
+    def point(self, sun_B, omega, B, out):
+        # Point the configured body axis at the Sun direction sun_B (body frame: the on-board
+        # Sun model at the estimated attitude, so it also works in eclipse).
+        self.pointer.command_direction(omega, B, self._axis_B, sun_B, out)
         self.pointing_err_deg = self.pointer.error_rad * R2D

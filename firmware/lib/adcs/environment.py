@@ -6,6 +6,7 @@
 #     if env.update(meas):        # evaluated at most once per cycle (memo on meas.t_ns)
 #         env.B_eci, env.s_eci, env.s_earth, env.lit_model, env.pos
 #     alb = env.albedo_at(q, normals)   # per-diode albedo (AM0 units) at attitude q
+#     s_B = env.sun_in_body(q)          # s_eci in the body frame at attitude q
 #
 # The models are evaluated lazily, by the stages that need them in the current mode (the
 # propagator steps from its last state and IGRF costs ~1 ms per call, so DETUMBLE never pays
@@ -19,7 +20,8 @@ from adcs.linalg import norm3
 
 
 class Environment:
-    # Record: ``pos`` (3, km, r_N used by the models), ``pos_valid``, ``B_eci`` (3, uT),
+    # Record: ``pos`` (3, km, r_N used by the models: the board's fix or the propagator's),
+    # ``pos_valid``, ``B_eci`` (3, uT),
     # ``s_earth`` (3, Earth->Sun unit, ECI), ``s_eci`` (3, satellite->Sun unit, ECI),
     # ``lit_model`` (geometric: not in the Earth's shadow).  Models: ``igrf``, ``orbit``,
     # ``sun`` (module), ``albedo`` (adcs.albedo.Albedo or None when off).
@@ -34,7 +36,8 @@ class Environment:
         self.albedo = None
         self._albedo_mod = albedo_mod if cfg.use_albedo else None
         self._albedo_zonal = bool(cfg.albedo_zonal)
-        self.pos = np.zeros(3)
+        self.pos = None                  # meas.pos when the board has a fix, else the propagator's
+        self._pos_prop = np.zeros(3) if self.orbit is not None else None
         self.pos_valid = False
         self.B_eci = np.zeros(3)
         self.s_earth = np.zeros(3)
@@ -72,10 +75,11 @@ class Environment:
 
     def _position(self, meas):
         if meas.ok_pos:
-            self.pos[:] = meas.pos
+            self.pos = meas.pos
             self.pos_valid = True
             return True
         if self.orbit is not None:
+            self.pos = self._pos_prop
             self.pos_valid = bool(self.orbit.position(meas.t_ns, self.pos))
             return self.pos_valid
         self.pos_valid = False
@@ -98,6 +102,11 @@ class Environment:
             sm.sun_from_sat(self.pos, t, self.s_eci)
             self.lit_model = bool(sm.in_sunlight(self.pos, self.s_earth))
         return True
+
+    def sun_in_body(self, q):
+        # The satellite->Sun unit vector s_eci in the body frame at attitude q (valid after
+        # update() returned True).  -> a reused array.
+        return self.quat.rotate_inv(q, self.s_eci, self._sun_B)
 
     def albedo_at(self, q, normals):
         # Per-diode albedo (AM0 units) at attitude q (body -> inertial) for diode normals (N x 3,
