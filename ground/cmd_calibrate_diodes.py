@@ -80,9 +80,9 @@ def run(args):
           "%d saturated/unreadable (0 after bright) left out" % (
               args.data, int((~train.dropout).sum()), R.n_fit_rows, R.n_fit_readings, R.n_invalid))
     print(how)
-    if R.lag_costs:
-        print("reading lag: %d samples = %.2f s (mean robust cost by lag: %s)" % (
-            R.lag, R.lag_s, ", ".join("%d: %.2e" % (l, c) for l, c in sorted(R.lag_costs.items()))))
+    if R.lag_table:
+        print("reading lag: %d samples = %.2f s (by lag: fit cost per reading / normals' tilt rms: %s)" % (
+            R.lag, R.lag_s, ", ".join("%d: %.3f/%.1f deg" % (l, c, t) for l, (c, t) in sorted(R.lag_table.items()))))
     else:
         print("reading lag: %d samples = %.2f s (given)" % (R.lag, R.lag_s))
     for path, h in R.held_out_lag.items():
@@ -122,7 +122,7 @@ def run(args):
         ", mag_params kept" if "mag_params" in d else ""))
     if args.json:
         out = {"before": R.figures["before"], "after": R.figures["after"],
-               "lag_samples": R.lag, "lag_s": R.lag_s, "lag_costs": {str(k): v for k, v in R.lag_costs.items()},
+               "lag_samples": R.lag, "lag_s": R.lag_s, "lag_table": {str(k): {"cost_per_reading": v[0], "tilt_rms_deg": v[1]} for k, v in R.lag_table.items()},
                "unit_lux": R.unit_lux, "n_fit_rows": R.n_fit_rows, "n_invalid": R.n_invalid,
                "no_lag_in_sample": R.no_lag, "no_lag_held_out": R.no_lag_held_out, "held_out_lag": R.held_out_lag,
                "params": {"C_lux": [float(x) for x in p.C], "alpha_rad": [float(x) for x in p.alpha],

@@ -40,8 +40,9 @@ What the recordings contain, and how it is handled:
   lit threshold.
 * **lag**: the satellite slept 0.3 s a loop, the TSL2561 integrates 402 ms and the host
   stepped every 0.2 s, so a reading describes the Sun vector of a few rows earlier.  The lag
-  ``L`` (whole samples) is estimated on the calibration data as the one, among 0..``max_lag``,
-  whose fit has the smallest mean robust cost; reading row k is then paired with the Sun
+  ``L`` (whole samples) is estimated on the calibration data (:func:`estimate_lag`: the full
+  fit at every lag 0..``max_lag`` on the same readings; among the lags it cannot tell apart,
+  the one with the normals closest to nominal); reading row k is then paired with the Sun
   vector of row k - L.  The same lag (in seconds) is applied to held-out data.
 
 The Sun vector is scored with the flight's own ``adcs.sunsensor.sun_vector`` (brighter diode of
@@ -56,6 +57,7 @@ Calibration store: :func:`write_cal_store` is the one function that writes the f
 stored ``C`` is relative (mean 1 over the six diodes), because an LED box has no AM0 reference;
 ``unit_lux`` can be given to store ``C_j / unit_lux`` instead.
 """
+import copy
 import csv
 import json
 import math
@@ -318,7 +320,8 @@ def fit(samples, unit_lux, init=None, prior=True, fix_angles=False):
     residuals ``(alpha_j - alpha_nom_j) / SIGMA_ANGLE`` and the same for eps (the thesis's initial
     uncertainty, Table 5.1), so a diode the recording seldom lights stays near nominal and a
     reading lag is not absorbed by tilting the normals.  alpha, eps bounded to +-30 deg of
-    nominal, C > 0.  ``fix_angles``: fit C only, normals nominal (used to find the lag).
+    nominal, C > 0.  ``fix_angles``: fit C only, with the nominal normals (True) or those of
+    the given Params (used to find the lag).
     Returns (Params, scipy result); ``result.n_data`` = data residuals."""
     from scipy.optimize import least_squares
 
@@ -359,8 +362,9 @@ def fit(samples, unit_lux, init=None, prior=True, fix_angles=False):
         Jp[:, 6:] = np.eye(12) * (wp / SIGMA_ANGLE)
         return np.concatenate([Jfull[M] / SIGMA_I, Jp])
 
-    if fix_angles:
-        ga = S @ normals(ALPHA_NOMINAL, EPS_NOMINAL).T
+    if fix_angles is not False:
+        fa = (ALPHA_NOMINAL, EPS_NOMINAL) if fix_angles is True else (fix_angles.alpha, fix_angles.eps)
+        ga = S @ normals(fa[0], fa[1]).T
         gp = np.maximum(0.0, ga)
 
         def resid_c(c):
@@ -375,7 +379,7 @@ def fit(samples, unit_lux, init=None, prior=True, fix_angles=False):
         res = least_squares(resid_c, np.maximum(p0[:6], 1e-3), jac=jac_c, bounds=(1e-3, np.inf),
                             loss="soft_l1", f_scale=F_SCALE, x_scale="jac", max_nfev=200)
         res.n_data = nd
-        return Params(res.x * unit_lux, ALPHA_NOMINAL.copy(), EPS_NOMINAL.copy()), res
+        return Params(res.x * unit_lux, np.array(fa[0], float), np.array(fa[1], float)), res
     lo = np.concatenate([np.full(6, 1e-3), ALPHA_NOMINAL - ANGLE_BOUND, EPS_NOMINAL - ANGLE_BOUND])
     hi = np.concatenate([np.full(6, np.inf), ALPHA_NOMINAL + ANGLE_BOUND, EPS_NOMINAL + ANGLE_BOUND])
     p0 = np.clip(p0, lo + 1e-9, np.where(np.isfinite(hi), hi - 1e-9, np.inf))
@@ -391,24 +395,63 @@ def mean_cost(res):
     return float(res.cost) / max(getattr(res, "n_data", len(res.fun)), 1)
 
 
-def estimate_lag(rec, unit_lux, max_lag=MAX_LAG, p99=None):
-    """(best lag, {lag: mean robust cost}) over lags 0..max_lag (whole samples).
+def _restrict(smp, rows):
+    """The samples of ``smp`` at the recording rows ``rows`` (a subset of smp.rows)."""
+    i = np.searchsorted(smp.rows, rows)
+    t = copy.copy(smp)
+    t.rows = smp.rows[i]
+    t.lux = smp.lux[i]
+    t.fit_mask = smp.fit_mask[i]
+    t.s_body = smp.s_body[i]
+    t.n_invalid = int(np.sum(~t.fit_mask))
+    return t
 
-    Each lag is scored by a fit of the scales C with the normals held nominal: a lag looks like
-    a rotation of the Sun vector by omega x lag, which free normals partly absorb by tilting
-    (on a slowly turning recording the full fit's cost is then nearly flat in the lag), while
-    the timing itself does not depend on the normals."""
-    costs = {}
+
+def tilt_rms_deg(params):
+    d = np.concatenate([params.alpha - ALPHA_NOMINAL, params.eps - EPS_NOMINAL])
+    return float(np.degrees(np.sqrt(np.mean(d * d))))
+
+
+LAG_DCHI2 = 4.0            # lags whose fit is within this chi^2 of the best cannot be told apart (2 sigma)
+
+
+def estimate_lag(rec, unit_lux, max_lag=MAX_LAG, p99=None):
+    """(lag, table) with the lag in whole samples and table = {lag: (cost per reading, tilt rms deg)}.
+
+    Every lag 0..max_lag is fitted in full (:func:`fit`) on the SAME readings (the rows usable
+    at every lag, so that a row dropped at one lag does not favour it).  A lag shifts the Sun
+    vector by about omega x s x lag; while the body rate omega_B stays nearly constant over
+    the recording, that is one fixed rotation of every Sun vector, which a common rotation of
+    the six normals absorbs exactly: lag and normal tilt are then not separable from the data
+    (on day-2 run 5 the fit's cost is flat over lags 0..6).  So the lags whose cost is within
+    LAG_DCHI2 (chi^2, with the noise scale estimated from the best fit) of the best are treated
+    as equally likely and the one whose normals stay closest to nominal is taken (the prior:
+    the diodes are mounted on the faces)."""
+    smps = {}
     for lag in range(max_lag + 1):
         smp = Samples(rec, lag, p99)
-        if len(smp) < MIN_ROWS:
-            continue
-        _, res = fit(smp, unit_lux, fix_angles=True)
-        costs[lag] = mean_cost(res)
-    if not costs:
+        if len(smp) >= MIN_ROWS:
+            smps[lag] = smp
+    if not smps:
         raise RecordingError("%s: too few rows with a known Sun vector to estimate the reading lag" % rec.path)
+    common = None
+    for smp in smps.values():
+        common = smp.rows if common is None else np.intersect1d(common, smp.rows)
+    if len(common) < MIN_ROWS:
+        raise RecordingError("%s: only %d rows usable at every lag 0..%d; give --lag or a smaller --max-lag"
+                             % (rec.path, len(common), max_lag))
+    table = {}
+    costs = {}
+    for lag, smp in smps.items():
+        P, res = fit(_restrict(smp, common), unit_lux)
+        costs[lag] = float(res.cost)
+        table[lag] = (mean_cost(res), tilt_rms_deg(P))
+        nd = res.n_data
     best = min(costs, key=lambda l: (costs[l], l))
-    return best, costs
+    s2 = max(2.0 * costs[best] / max(nd, 1), 1e-12)          # residual variance (SIGMA_I units)
+    cands = [l for l in costs if 2.0 * (costs[l] - costs[best]) / s2 <= LAG_DCHI2]
+    lag = min(cands, key=lambda l: (table[l][1], l))
+    return lag, table
 
 
 # ----------------------------------------------------------------------------- scoring
@@ -487,9 +530,9 @@ def calibrate(train, tests, max_lag=MAX_LAG, lag=None):
     R = Result()
     R.unit_lux = unit_lux
     if lag is None:
-        R.lag, R.lag_costs = estimate_lag(train, unit_lux, max_lag, p99)
+        R.lag, R.lag_table = estimate_lag(train, unit_lux, max_lag, p99)
     else:
-        R.lag, R.lag_costs = int(lag), {}
+        R.lag, R.lag_table = int(lag), {}
     dt = train.dt_s()
     R.dt_s = dt
     R.lag_s = R.lag * dt
