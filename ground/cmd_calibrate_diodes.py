@@ -34,6 +34,8 @@ def add_arguments(parser):
                              "Default: store C relative (mean 1), the box has no AM0 reference")
     parser.add_argument("--json", default=None, metavar="PATH",
                         help="write every figure: before/after x in_sample/held_out x mean_deg/p95_deg/max_deg")
+    parser.add_argument("--plot", default=None, metavar="PNG",
+                        help="write histograms of the Sun-vector error before/after (cf. thesis Fig. 5.6)")
     parser.add_argument("--unit-tol", type=float, default=1e-3,
                         help="tolerance on |s_body| = 1 (default 1e-3)")
 
@@ -136,4 +138,11 @@ def run(args):
         except OSError as e:
             return fail("cannot write %s (%s)" % (args.json, e.strerror or e), "the store %s was written" % args.out)
         print("figures -> %s" % args.json)
+    if args.plot:
+        try:
+            os.makedirs(os.path.dirname(os.path.abspath(args.plot)), exist_ok=True)
+            D.plot_errors(args.plot, R, "%s, lag %d samples" % (os.path.basename(args.data), R.lag))
+        except OSError as e:
+            return fail("cannot write %s (%s)" % (args.plot, e.strerror or e), "the store %s was written" % args.out)
+        print("error histograms -> %s" % args.plot)
     return 0

@@ -44,13 +44,17 @@ What the recordings contain, and how it is handled:
   fit at every lag 0..``max_lag`` on the same readings; among the lags it cannot tell apart,
   the one with the normals closest to nominal); reading row k is then paired with the Sun
   vector of row k - L.  The same lag (in seconds) is applied to held-out data.
+* **repeated readings**: about 9 % of the lit readings repeat the previous row's value (the
+  script's sample-and-hold); they are kept (leaving them out of the fit changed the held-out
+  mean of day-2 runs 4-5 by 0.01 deg).
 
 The Sun vector is scored with the flight's own ``adcs.sunsensor.sun_vector`` (brighter diode of
 each opposite pair, lit threshold 0.05, least squares, opposite-face fallback), run on the strict
 twin shim (``boards/twin/shimpath.activate()``), on readings converted to the flight's normalised
 signal by one common scale ``unit_lux`` (the median over the diodes of their 99th-percentile
 reading on the calibration data), i.e. ``I_j / unit_lux`` with ``C = 1`` before and
-``C_j / unit_lux`` after.
+``C_j / unit_lux`` after.  "Before" is the thesis's uncalibrated baseline: one common scale and
+the face normals (the un-rotated +-x, +-y, +-z of P are exactly the nominal alpha, eps in B).
 
 Calibration store: :func:`write_cal_store` is the one function that writes the flight's
 ``/adcs_cal.json`` (the format of ``_save_cal`` in ``firmware/lib/adcs/app_support.py``).  The
@@ -377,17 +381,25 @@ def fit(samples, unit_lux, init=None, prior=True, fix_angles=False):
             return Jf[M] / SIGMA_I
 
         res = least_squares(resid_c, np.maximum(p0[:6], 1e-3), jac=jac_c, bounds=(1e-3, np.inf),
-                            loss="soft_l1", f_scale=F_SCALE, x_scale="jac", max_nfev=200)
+                            loss="soft_l1", f_scale=F_SCALE, x_scale="jac", max_nfev=200, tr_solver="lsmr")
         res.n_data = nd
         return Params(res.x * unit_lux, np.array(fa[0], float), np.array(fa[1], float)), res
     lo = np.concatenate([np.full(6, 1e-3), ALPHA_NOMINAL - ANGLE_BOUND, EPS_NOMINAL - ANGLE_BOUND])
     hi = np.concatenate([np.full(6, np.inf), ALPHA_NOMINAL + ANGLE_BOUND, EPS_NOMINAL + ANGLE_BOUND])
     p0 = np.clip(p0, lo + 1e-9, np.where(np.isfinite(hi), hi - 1e-9, np.inf))
     res = least_squares(resid, p0, jac=jac, bounds=(lo, hi), loss="soft_l1", f_scale=F_SCALE,
-                        x_scale="jac", max_nfev=200)
+                        x_scale="jac", max_nfev=200, tr_solver="lsmr")
     res.n_data = nd
     p = res.x
     return Params(p[:6] * unit_lux, p[6:12], p[12:]), res
+
+
+def model_cost(samples, params, unit_lux):
+    """Mean soft-L1 cost per usable reading of fixed parameters on ``samples`` (as in :func:`fit`)."""
+    r = ((predict(params.C, params.alpha, params.eps, samples.s_body) - samples.lux)[samples.fit_mask]
+         / (SIGMA_I * unit_lux))
+    z = (r / F_SCALE) ** 2
+    return float(np.mean(F_SCALE ** 2 * (np.sqrt(1.0 + z) - 1.0))) if len(r) else float("nan")
 
 
 def mean_cost(res):
@@ -546,8 +558,10 @@ def calibrate(train, tests, max_lag=MAX_LAG, lag=None):
     R.n_fit_readings = int(np.sum(smp.fit_mask))
     R.n_invalid = smp.n_invalid
     R.figures = {"before": {}, "after": {}}
-    R.figures["before"]["in_sample"] = summarize(score(smp, R.nominal, unit_lux))
-    R.figures["after"]["in_sample"] = summarize(score(smp, R.params, unit_lux))
+    R.errors = {"before": {"in_sample": score(smp, R.nominal, unit_lux)},
+                "after": {"in_sample": score(smp, R.params, unit_lux)}}
+    R.figures["before"]["in_sample"] = summarize(R.errors["before"]["in_sample"])
+    R.figures["after"]["in_sample"] = summarize(R.errors["after"]["in_sample"])
     # the same figures without lag compensation (the thesis's pairing), for reference
     s0 = Samples(train, 0, p99)
     R.no_lag = {"before": summarize(score(s0, R.nominal, unit_lux)),
@@ -562,15 +576,13 @@ def calibrate(train, tests, max_lag=MAX_LAG, lag=None):
             eb.append(score(st, R.nominal, unit_lux))
             ea.append(score(st, R.params, unit_lux))
             # diagnostic only: which alignment the held-out data itself prefers with the
-            # calibrated parameters held fixed (not used for the figures)
-            best = None
+            # calibrated parameters held fixed (model cost; not used for the figures)
+            mc = {}
             for l2 in range(max_lag + 1):
                 s2 = Samples(t, l2, diode_p99(t))
-                if len(s2) == 0:
-                    continue
-                e2 = np.nanmean(score(s2, R.params, unit_lux))
-                if best is None or e2 < best[1]:
-                    best = (l2, float(e2))
+                if len(s2):
+                    mc[l2] = model_cost(s2, R.params, unit_lux)
+            best = (min(mc, key=mc.get), mc[min(mc, key=mc.get)]) if mc else None
             R.held_out_lag[t.path] = {"lag_used": tl, "rows": len(st), "best_lag_check": best[0] if best else None}
         e0b, e0a = [], []
         for t in tests:
@@ -578,9 +590,38 @@ def calibrate(train, tests, max_lag=MAX_LAG, lag=None):
             e0b.append(score(s0t, R.nominal, unit_lux))
             e0a.append(score(s0t, R.params, unit_lux))
         R.no_lag_held_out = {"before": summarize(np.concatenate(e0b)), "after": summarize(np.concatenate(e0a))}
-        R.figures["before"]["held_out"] = summarize(np.concatenate(eb))
-        R.figures["after"]["held_out"] = summarize(np.concatenate(ea))
+        R.errors["before"]["held_out"] = np.concatenate(eb)
+        R.errors["after"]["held_out"] = np.concatenate(ea)
+        R.figures["before"]["held_out"] = summarize(R.errors["before"]["held_out"])
+        R.figures["after"]["held_out"] = summarize(R.errors["after"]["held_out"])
     return R
+
+
+def plot_errors(path, R, title=""):
+    """PNG: histograms of the Sun-vector error before/after, in-sample and held-out (cf. thesis
+    Fig. 5.6, which is in-sample only)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    wheres = [w for w in ("in_sample", "held_out") if w in R.errors["after"]]
+    fig, axs = plt.subplots(1, len(wheres), figsize=(5.2 * len(wheres), 3.6), squeeze=False)
+    for a, w in zip(axs[0], wheres):
+        eb = R.errors["before"][w]
+        ea = R.errors["after"][w]
+        top = max(float(np.nanpercentile(eb, 99)), float(np.nanpercentile(ea, 99)), 1.0)
+        bins = np.linspace(0.0, top, 40)
+        a.hist(eb[np.isfinite(eb)], bins=bins, alpha=0.6, label="before (nominal): mean %.2f deg" % np.nanmean(eb))
+        a.hist(ea[np.isfinite(ea)], bins=bins, alpha=0.6, label="after: mean %.2f deg" % np.nanmean(ea))
+        a.set_xlabel("Sun-vector error [deg]")
+        a.set_ylabel("samples")
+        a.set_title("%s (%d samples)" % (w.replace("_", "-"), len(ea)), fontsize=9)
+        a.legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 # ----------------------------------------------------------------------------- the flight store

@@ -205,6 +205,9 @@ def deviation(pair, points, current=1.0):
     return np.linalg.norm(B - B0, axis=1) / np.linalg.norm(B0)
 
 
+_UR_CACHE = {}
+
+
 def uniform_region(pair, tol=0.01, n=28):
     """The region within ``tol`` of the centre field, connected to the centre.
 
@@ -213,6 +216,13 @@ def uniform_region(pair, tol=0.01, n=28):
     the coil's half width across it.  Returns a dict: ``volume_m3``, ``axial_m`` and
     ``radial_m`` (extents of the region along and across the axis, full widths), ``cube_m``
     (the largest centred axis-aligned cube inside it) and the grid (for plots)."""
+    key = (pair.shape, pair.size, pair.spacing, str(pair.axis), len(pair.coils[0].path), tol, n)
+    if key not in _UR_CACHE:          # the deviation depends on geometry only (not turns, current)
+        _UR_CACHE[key] = _uniform_region(pair, tol, n)
+    return _UR_CACHE[key]
+
+
+def _uniform_region(pair, tol, n):
     from scipy import ndimage
 
     _, _, w = _frame(pair.axis)
@@ -318,7 +328,7 @@ def heating(pair, current, awg):
 
 
 # ----------------------------------------------------------------------------- the thesis's coil
-def thesis_table_4_1(radius=0.20, turns=300, current=1e-3, target_T=125e-6, thesis_spacing=0.16):
+def thesis_table_4_1(radius=0.20, turns=300, current=1e-3, target_T=125e-6, thesis_spacing=0.16, n=28):
     """The Table 4.1 figures checked with Eq. 4.2 and Biot-Savart: the field that 1 mA gives,
     the current 125 uT needs, and what the 16 cm spacing of the table does instead of R."""
     b_eq = helmholtz_center_field(current, radius, turns)
@@ -328,12 +338,12 @@ def thesis_table_4_1(radius=0.20, turns=300, current=1e-3, target_T=125e-6, thes
     return {"B_1mA_eq42_T": b_eq, "B_1mA_biot_savart_T": p_R.center_field(current),
             "I_for_target_A": I_need, "target_T": target_T,
             "B_1mA_16cm_T": p_16.center_field(current),
-            "uniform_R": uniform_region(p_R), "uniform_16cm": uniform_region(p_16),
+            "uniform_R": uniform_region(p_R, n=n), "uniform_16cm": uniform_region(p_16, n=n),
             "pair_R": p_R, "pair_16cm": p_16}
 
 
 # ----------------------------------------------------------------------------- plot
-def plot_uniformity(path, pairs, box=None, tol=0.01, n=121):
+def plot_uniformity(path, pairs, box=None, tol=0.01, n=81):
     """PNG: for each (label, pair) the relative deviation |B - B0|/|B0| in the plane through the
     axis (log colour scale, 0.1 % / 1 % / 10 % contours, box outline), and the on-axis
     field profiles normalised to the centre."""

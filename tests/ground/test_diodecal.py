@@ -96,7 +96,9 @@ def test_synthetic_held_out_via_test_file(tmp_path):
     b = write_csv(tmp_path / "b.csv", synth_rows(seed=5, n_runs=1, lag=3))
     js = tmp_path / "f.json"
     out = tmp_path / "cal.json"
-    assert cli.main(["calibrate-diodes", a, "--test", b, "--json", str(js), "--out", str(out)]) == 0
+    png = tmp_path / "err.png"
+    assert cli.main(["calibrate-diodes", a, "--test", b, "--json", str(js), "--out", str(out), "--plot", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     d = json.loads(js.read_text())
     assert d["lag_samples"] == 3
     for when in ("before", "after"):

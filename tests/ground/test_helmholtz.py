@@ -48,7 +48,7 @@ def test_on_axis_closed_forms_and_eq_4_2():
 
 
 def test_table_4_1_inconsistency_is_reproduced():
-    t = H.thesis_table_4_1()
+    t = H.thesis_table_4_1(n=16)
     assert t["B_1mA_eq42_T"] * 1e6 == pytest.approx(1.35, abs=0.005)       # not 125 uT
     assert t["I_for_target_A"] * 1e3 == pytest.approx(92.7, abs=0.1)        # 125 uT needs ~93 mA
     assert t["B_1mA_biot_savart_T"] == pytest.approx(t["B_1mA_eq42_T"], rel=1e-4)
