@@ -315,3 +315,20 @@ def test_real_recording_meets_the_held_out_target(tmp_path, capsys):
         assert d["after"]["held_out"]["mean_deg"] <= 4.0
     a = _flight_load(out)
     assert a.diodecal_done
+
+
+def test_frame_mapping_matches_the_flight_and_the_board():
+    # testbed column j (faces +X, -X, +Y, -Y, +Z, -Z of the cube = PyCubed panel frame P) is
+    # flight diode j; B = R_y(+45 deg) P, so the face normals in B are the flight's nominal ones
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("pycubed_def", os.path.join(REPO, "boards", "pycubed", "pycubed_def.py"))
+    pd = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(pd)
+    np.testing.assert_allclose(D.DCM_BP, np.array(pd.DCM_BP), atol=1e-15)
+    faces = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    np.testing.assert_allclose(D.normals(D.ALPHA_NOMINAL, D.EPS_NOMINAL), faces @ D.DCM_BP.T, atol=1e-15)
+    from boards.twin import shimpath
+    shimpath.activate()
+    from adcs import sunsensor
+    np.testing.assert_allclose(D.ALPHA_NOMINAL, sunsensor.ALPHA_NOMINAL, atol=1e-15)
+    np.testing.assert_allclose(D.EPS_NOMINAL, sunsensor.EPS_NOMINAL, atol=1e-15)
