@@ -57,7 +57,8 @@ reading on the calibration data), i.e. ``I_j / unit_lux`` with ``C = 1`` before 
 the face normals (the un-rotated +-x, +-y, +-z of P are exactly the nominal alpha, eps in B).
 
 Calibration store: :func:`write_cal_store` is the one function that writes the flight's
-``/adcs_cal.json`` (the format of ``_save_cal`` in ``firmware/lib/adcs/app_support.py``).  The
+``/adcs_cal.json``, through the flight's own ``firmware/lib/adcs/calstore.py`` (record and
+atomic save), so ground and flight cannot disagree on the format.  The
 stored ``C`` is relative (mean 1 over the six diodes), because an LED box has no AM0 reference;
 ``unit_lux`` can be given to store ``C_j / unit_lux`` instead.
 """
@@ -625,20 +626,29 @@ def plot_errors(path, R, title=""):
 
 
 # ----------------------------------------------------------------------------- the flight store
+def _calstore():
+    """The flight's calibration-store module (plain Python), loaded by path."""
+    import importlib.util
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        "firmware", "lib", "adcs", "calstore.py")
+    spec = importlib.util.spec_from_file_location("adcs_calstore_ground", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def cal_store_dict(params, t_ns, unit_lux=None, base=None):
-    """The flight calibration store (``_save_cal`` in firmware/lib/adcs/app_support.py):
+    """The flight calibration store (``adcs.calstore.record``):
     ``{"version": 1, "t_ns": int, "diode_C": [6], "diode_alpha": [6 rad], "diode_eps": [6 rad]}``,
     plus the ``mag_params`` of ``base`` (an existing store) when it has them.  ``C`` is stored
     relative (mean 1) unless ``unit_lux`` is given (then ``C_j / unit_lux``)."""
     C = np.asarray(params.C, float)
     Cs = C / unit_lux if unit_lux else C / float(np.mean(C))
-    d = {"version": CAL_STORE_VERSION, "t_ns": int(t_ns)}
+    mp = None
     if base is not None and isinstance(base.get("mag_params"), list) and len(base["mag_params"]) == 9:
-        d["mag_params"] = [float(x) for x in base["mag_params"]]
-    d["diode_C"] = [float(x) for x in Cs]
-    d["diode_alpha"] = [float(x) for x in params.alpha]
-    d["diode_eps"] = [float(x) for x in params.eps]
-    return d
+        mp = [float(x) for x in base["mag_params"]]
+    return _calstore().record(int(t_ns), mp, [float(x) for x in Cs], [float(x) for x in params.alpha],
+                              [float(x) for x in params.eps])
 
 
 def write_cal_store(path, params, t_ns, unit_lux=None, merge=True):
@@ -656,10 +666,7 @@ def write_cal_store(path, params, t_ns, unit_lux=None, merge=True):
             base = None
     d = cal_store_dict(params, t_ns, unit_lux, base)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        f.write(json.dumps(d))
-    os.replace(tmp, path)
+    _calstore().save(path, d)
     return d
 
 

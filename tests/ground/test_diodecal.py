@@ -1,7 +1,7 @@
 """adcs calibrate-diodes: malformed recordings are refused (exit 2, the row named, nothing
 written); a synthetic recording made from known parameters, with a reading lag, dropouts,
 saturated and dark readings, is recovered; the real CubeSatBox recording meets the held-out
-target; the written store is accepted by the flight's own loader (adcs.app _load_cal)."""
+target; the written store is accepted by the flight's own loader (adcs.calibration Calibration.load)."""
 import csv
 import io
 import json
@@ -235,7 +235,7 @@ def test_saturated_zero_after_bright_is_held_not_dark(tmp_path):
 
 # ---------------------------------------------------------------------------- the flight store
 def _flight_load(path):
-    """The flight's own ADCS start-up (adcs.app, _load_cal) on the twin shim, with this store."""
+    """The flight's own ADCS start-up (adcs.app -> Calibration.load) on the twin shim, with this store."""
     from boards.twin import shimpath
     shimpath.activate()
     from adcs import app as A
@@ -261,7 +261,7 @@ def test_store_round_trip_through_the_flight_loader(tmp_path):
     assert abs(np.mean(d["diode_C"]) - 1.0) < 1e-12
     assert not os.path.exists(path + ".tmp")
     a = _flight_load(path)
-    assert a.diodecal_done and not a.magcal_done
+    assert a.cal.diodecal_done and not a.cal.magcal_done
     for j in range(6):
         assert float(a.C_est[j]) == pytest.approx(TRUE_C[j] / TRUE_C.mean(), rel=1e-6)
         assert float(a.alpha_est[j]) == pytest.approx(p.alpha[j], abs=1e-6)
@@ -270,7 +270,7 @@ def test_store_round_trip_through_the_flight_loader(tmp_path):
     n = D.normals(p.alpha, p.eps)
     for j in range(6):
         for i in range(3):
-            assert float(a.normals[j, i]) == pytest.approx(n[j, i], abs=1e-6)
+            assert float(a.cal.normals[j, i]) == pytest.approx(n[j, i], abs=1e-6)
     assert not any("invalid" in e[2] or "unreadable" in e[2] for e in a.events)
 
 
@@ -284,7 +284,7 @@ def test_store_keeps_an_existing_magnetometer_calibration(tmp_path):
     assert d["mag_params"] == mag and d["t_ns"] == 7
     assert d["diode_C"][0] == pytest.approx(15500.0 / 20000.0)
     a = _flight_load(path)
-    assert a.magcal_done and a.diodecal_done
+    assert a.cal.magcal_done and a.cal.diodecal_done
 
 
 # ---------------------------------------------------------------------------- the real recording
@@ -314,7 +314,7 @@ def test_real_recording_meets_the_held_out_target(tmp_path, capsys):
         d = json.loads(js.read_text())
         assert d["after"]["held_out"]["mean_deg"] <= 4.0
     a = _flight_load(out)
-    assert a.diodecal_done
+    assert a.cal.diodecal_done
 
 
 def test_frame_mapping_matches_the_flight_and_the_board():

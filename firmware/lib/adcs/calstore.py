@@ -5,7 +5,8 @@
 #     {"version": 1, "t_ns": int,
 #      "mag_params": [a, b, c, rho, lam, phi, x0, y0, z0],        # Eq. 3.11, rad and uT
 #      "diode_C": [6], "diode_alpha": [6, rad], "diode_eps": [6, rad]}
-# Either calibration may be absent.  Ground tools write the same record (ground/diodecal.py).
+# Either calibration may be absent.  Ground tools write the record with this module too
+# (ground/diodecal.py loads it by path).
 #
 # CircuitPython only.
 VERSION = 1
