@@ -57,6 +57,8 @@ class Config:
                 setattr(self, k, validate(k, values[k]))
             except ConfigError as e:
                 bad.append(str(e))
+            except (ValueError, TypeError, OverflowError) as e:  # never raises: a value validate missed
+                bad.append("config: key %r rejected (%s: %s)" % (k, type(e).__name__, e))
         self.errors.extend(bad)
         return bad
 
@@ -101,7 +103,7 @@ def validate(key, value):
         for x in value:
             if isinstance(x, bool) or not isinstance(x, (int, float)) or x != x:
                 raise ConfigError("config: key '%s' must be a list of 3 numbers, got %r" % (key, value))
-            x = float(x)
+            x = _float(key, x)
             if (lo is not None and x < lo) or (hi is not None and x > hi):
                 raise ConfigError("config: key '%s' element %r outside [%r, %r]" % (key, x, lo, hi))
             out.append(x)
@@ -127,13 +129,13 @@ def validate(key, value):
                 f = float(s)
             except ValueError:
                 raise ConfigError("config: key '%s' must be %s, got %r" % (key, typ.__name__, s))
-            if typ is int and f == int(f):
+            if typ is int and f - f == 0.0 and f == int(f):
                 value = int(f)
             else:
                 raise ConfigError("config: key '%s' must be an integer, got %r" % (key, s))
     if typ is int:
         if isinstance(value, float):
-            if value != value or value != int(value):
+            if value - value != 0.0 or value != int(value):
                 raise ConfigError("config: key '%s' must be an integer, got %r" % (key, value))
             value = int(value)
         if not isinstance(value, int):
@@ -141,14 +143,22 @@ def validate(key, value):
     else:
         if not isinstance(value, (int, float)):
             raise ConfigError("config: key '%s' must be a number, got %r" % (key, value))
-        value = float(value)
-        if value != value or value in (float("inf"), float("-inf")):
+        value = _float(key, value)
+        if value - value != 0.0:
             raise ConfigError("config: key '%s' must be finite, got %r" % (key, value))
     if lo is not None and value < lo:
         raise ConfigError("config: key '%s' = %r is below the minimum %r" % (key, value, lo))
     if hi is not None and value > hi:
         raise ConfigError("config: key '%s' = %r is above the maximum %r" % (key, value, hi))
     return value
+
+
+def _float(key, x):
+    # float(x), a too-large int (OverflowError on CPython) reported as a ConfigError
+    try:
+        return float(x)
+    except OverflowError:
+        raise ConfigError("config: key '%s' must be finite, got an integer too large for a float" % key)
 
 
 def parse_text(text):
@@ -201,12 +211,30 @@ def _exists(path):
         return False
 
 
+MAX_BYTES = 16384   # a config file holding every key is ~3 KB; a larger one is not read
+
+
 def load(path=None):
     # Build a Config from the file at ``path`` (or the first of
-    # DEFAULT_PATHS that exists).  Never raises: a missing file gives the
-    # defaults; a malformed file or bad keys give defaults for those keys and
-    # messages in ``cfg.errors``.
+    # DEFAULT_PATHS that exists).  Never raises, for any content of the file
+    # (non-UTF-8 bytes, NULs, deep nesting, huge numbers...): a missing file gives
+    # the defaults; a malformed file or bad keys give defaults for those keys and
+    # messages in ``cfg.errors`` (fuzzed: tests/firmware/test_config_fuzz.py).
     cfg = Config()
+    try:
+        _load_into(cfg, path)
+    except Exception as e:  # noqa: BLE001 - the last resort of "never raises": all defaults
+        cfg = Config()
+        cfg.errors.append("config: %s while loading (%s); all defaults kept" % (type(e).__name__, e))
+    try:
+        cross_check(cfg)
+    except Exception as e:  # noqa: BLE001
+        cfg = Config()
+        cfg.errors.append("config: %s in the cross-checks (%s); all defaults kept" % (type(e).__name__, e))
+    return cfg
+
+
+def _load_into(cfg, path):
     paths = (path,) if path else DEFAULT_PATHS
     for p in paths:
         if not _exists(p):
@@ -215,21 +243,29 @@ def load(path=None):
             else:
                 continue
         try:
-            with open(p, "r") as f:
-                text = f.read()
+            with open(p, "rb") as f:
+                raw = f.read(MAX_BYTES + 1)
         except OSError as e:
             cfg.errors.append("config: cannot read %s (%s)" % (p, e))
             continue
+        cfg.source = p
+        if len(raw) > MAX_BYTES:
+            cfg.errors.append("config: %s is larger than %d bytes; all defaults kept" % (p, MAX_BYTES))
+            break
+        try:
+            text = raw.decode("utf-8")
+        except ValueError:  # UnicodeDecodeError (CPython) / UnicodeError (MicroPython)
+            cfg.errors.append("config: %s is not UTF-8 text; all defaults kept" % p)
+            break
+        if text[:1] == "\ufeff":      # a byte-order mark some editors write
+            text = text[1:]
         d, errs = parse(text, p.endswith(".json") or p.endswith(".json.bak"))
         cfg.errors.extend(errs)
         cfg.update(d)
-        cfg.source = p
         break
-    _cross_check(cfg)
-    return cfg
 
 
-def _cross_check(cfg):
+def cross_check(cfg):
     # Relations between keys (reported, then repaired to defaults).
     if cfg.settle_ms >= cfg.cycle_ms:
         cfg.errors.append("config: key 'settle_ms' (%d) must be below cycle_ms (%d); default used"
@@ -245,6 +281,9 @@ def _cross_check(cfg):
         cfg.errors.append("config: key 'sun_off' must not exceed sun_on; defaults used")
         cfg.sun_on = SPEC["sun_on"][0]
         cfg.sun_off = SPEC["sun_off"][0]
+
+
+_cross_check = cross_check   # the older name
 
 
 def dumps(values):

@@ -32,7 +32,7 @@ NDARRAY_PROPERTIES = ["T", "shape", "size", "itemsize", "strides", "dtype", "fla
 
 # Helpful pointers for names people reach for (shown in the error message).
 HINTS = {
-    "matmul": "use np.dot(a, b)", "hstack": "use np.concatenate((a, b), axis=1)",
+    "matmul": "use np.dot(a, b)", "hstack": "use np.concatenate((a, b)) for 1-D arrays (axis=0, the default), np.concatenate((a, b), axis=1) for 2-D",
     "vstack": "use np.concatenate((a, b), axis=0)", "stack": "use np.concatenate",
     "arccos": "ulab spells it acos", "arcsin": "ulab spells it asin", "arctan": "ulab spells it atan (arctan2 exists)",
     "float32": "use np.float (float32 is the only float dtype)", "float64": "there is no double on the device",
