@@ -75,10 +75,10 @@ def test_load_malformed_json_keeps_defaults(tmp_path):
 
 def test_cross_checks_repair(tmp_path):
     cfg = config.Config({"cycle_ms": 200, "settle_ms": 300})
-    config._cross_check(cfg)
+    config.cross_check(cfg)
     assert cfg.settle_ms < cfg.cycle_ms and any("settle_ms" in e for e in cfg.errors)
     cfg = config.Config({"sun_on": 0.5, "sun_off": 0.6})
-    config._cross_check(cfg)
+    config.cross_check(cfg)
     assert cfg.sun_off <= cfg.sun_on
 
 

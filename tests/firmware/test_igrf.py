@@ -159,16 +159,18 @@ def test_secular_variation_and_extrapolation():
 def test_bad_inputs_raise():
     m = IGRF(8)
     out = np.zeros(3)
-    with pytest.raises(ValueError, match="before the first coefficient epoch"):
-        m.field_ecef(np.array([7000.0, 0, 0]), F.t_ns_from_utc(2019, 6, 1), out)
-    with pytest.raises(ValueError, match="years after the last epoch"):
-        m.field_ecef(np.array([7000.0, 0, 0]), F.t_ns_from_utc(2036, 6, 1), out)
+    # outside the coefficient table: no longer an error (issue 15), an extrapolation with a flag
+    # (tests/firmware/test_igrf_robust.py)
+    m.field_ecef(np.array([7000.0, 0, 0]), F.t_ns_from_utc(2019, 6, 1), out)
+    assert m.extrapolated and m.years_outside < 0
+    m.field_ecef(np.array([7000.0, 0, 0]), F.t_ns_from_utc(2036, 6, 1), out)
+    assert m.extrapolated and m.years_outside > 6
     with pytest.raises(ValueError, match="metres"):
         m.field_ecef(np.array([7.0e6, 0, 0]), F.t_ns_from_utc(2026, 6, 1), out)
     with pytest.raises(ValueError, match="> 1000 km"):
         m.field_ecef(np.array([0.0, 0, 0]), F.t_ns_from_utc(2026, 6, 1), out)
-    with pytest.raises(ValueError, match="degree 14 > 13"):
-        IGRF(14)
+    m14 = IGRF(14)                     # more than the file has: its degree, with the reason
+    assert m14.degree == 13 and "degree 14 > 13" in m14.load_error
     with pytest.raises(TypeError, match="t_ns must be an int"):
         m.field_ecef(np.array([7000.0, 0, 0]), 8.0e17, out)
 

@@ -158,7 +158,7 @@ def _float(key, x):
     try:
         return float(x)
     except OverflowError:
-        raise ConfigError("config: key '%s' must be finite, got an integer too large for a float" % key)
+        raise ConfigError("config: key '%s' must be finite" % key)
 
 
 def parse_text(text):
@@ -226,11 +226,7 @@ def load(path=None):
     except Exception as e:  # noqa: BLE001 - the last resort of "never raises": all defaults
         cfg = Config()
         cfg.errors.append("config: %s while loading (%s); all defaults kept" % (type(e).__name__, e))
-    try:
-        cross_check(cfg)
-    except Exception as e:  # noqa: BLE001
-        cfg = Config()
-        cfg.errors.append("config: %s in the cross-checks (%s); all defaults kept" % (type(e).__name__, e))
+    cross_check(cfg)          # compares validated numbers only: cannot raise
     return cfg
 
 
@@ -281,9 +277,6 @@ def cross_check(cfg):
         cfg.errors.append("config: key 'sun_off' must not exceed sun_on; defaults used")
         cfg.sun_on = SPEC["sun_on"][0]
         cfg.sun_off = SPEC["sun_off"][0]
-
-
-_cross_check = cross_check   # the older name
 
 
 def dumps(values):

@@ -20,8 +20,29 @@
 # Coefficients are linear in time between the stored epochs (IGRF definition;
 # igrf14.txt holds 2020.0, 2025.0 and 2030.0 = 2025 + 5 years of SV), the
 # interpolation weight is exact calendar time between Jan-1 epochs, as in ppigrf.
-# After 2030.0 the last secular variation is extrapolated up to EXTRAP_YEARS
-# (``self.extrapolated`` is then True); earlier than the first epoch raises.
+#
+# Outside the table (issue 15) the model never raises: after the last epoch the last
+# interval's secular variation is extrapolated linearly (as IGRF itself defines the 5
+# years after its last main-field epoch), before the first epoch the first interval's
+# is extrapolated backwards; beyond EXTRAP_MAX_YEARS either way the coefficients are held
+# (a clock that is decades off gives a dipole-like field, never inf/NaN).  Then
+#     self.extrapolated = True
+#     self.years_outside = signed years outside the table (< 0 before the first epoch)
+# (inside: False and 0.0), for the application to report as an event and a telemetry
+# flag.  Accuracy of the extrapolation, measured against ppigrf 2.1.0
+# (tests/firmware/test_igrf_robust.py, 40 LEO points, degree 13): IGRF-13's table
+# (2015-2025) extrapolated 1.5 / 4.5 years past 2025 is max 260 / 433 nT (rms 87 / 143 nT,
+# at most ~1 deg of field direction) off IGRF-14: the accuracy to expect of IGRF-14
+# past 2030 (2031-2034 equal ppigrf's field continued with its 2025-2030 SV to 0.04 nT).
+# Backwards, IGRF-14's 2020-2025 SV taken to 2019.5 / 2015.5 is max 18 / 161 nT off the
+# definitive field (holding the 2020 coefficients: 55 / 496 nT).
+# Inside the table the arithmetic is unchanged, bit for bit.
+#
+# A missing or malformed coefficient file never raises either: the model falls back
+# to the built-in IGRF-14 dipole (degree 1, FALLBACK_DIPOLE, tens of percent off in
+# LEO: enough for detumbling, not for fine attitude) and says why in
+# ``self.load_error`` (None when the file was good); a file with a lower degree than
+# asked for is used at its own degree (``self.degree``) with a reason there too.
 #
 # Memory: everything is preallocated in __init__ (flat float32 arrays of
 # K = (N+1)(N+2)/2 entries, 105 for N = 13): 3 epochs x (g, h) + work arrays,
@@ -44,7 +65,12 @@ from ulab import numpy as np
 from adcs import frames
 
 A_KM = 6371.2                 # IGRF reference radius (km)
-EXTRAP_YEARS = 5              # allowed SV extrapolation past the last epoch
+EXTRAP_YEARS = 5              # IGRF's own SV span past its last main-field epoch (2030.0 = 2025.0 + 5)
+EXTRAP_MAX_YEARS = 50         # outside the table by more: the coefficients at this distance are held
+# IGRF-14 degree 1 (igrf14.txt's first rows, nT): the fallback when the file is unusable
+FALLBACK_DIPOLE = ("EPOCHS 2020.0 2025.0 2030.0\n1 0 -29403.41 0 -29350.00 0 -29287.00 0\n"
+                   "1 1 -1451.37 4653.35 -1410.30 4545.50 -1360.30 4438.00")
+_NS_PER_YEAR = 365.25 * 86400.0e9
 RECOMPUTE_NS = 3600 * 1000000000   # coefficients re-interpolated when t moves by more (<= 0.002 nT)
 
 
@@ -66,8 +92,15 @@ class IGRF:
         if not isinstance(degree, int) or degree < 1:
             raise ValueError("IGRF degree must be an int >= 1, got %r" % (degree,))
         path = path or _default_path()
+        self.load_error = None
+        try:
+            with open(path) as f:
+                degree = self._load(f, degree)
+        except Exception as e:  # noqa: BLE001 - any malformed file: the built-in dipole, and why
+            self.load_error = "IGRF file %s unusable (%s: %s); built-in degree-1 dipole used" % (
+                path, type(e).__name__, e)
+            degree = self._load(FALLBACK_DIPOLE.split("\n"), 1)
         self.degree = degree
-        self._load(path, degree)
         k = (degree + 1) * (degree + 2) // 2
         self.n_terms = k
         # recursion factors and per-term constants (flat index k(n, m) = n(n+1)/2 + m)
@@ -104,54 +137,80 @@ class IGRF:
         self.frames = frames.Frames()
         self._t = None
         self.extrapolated = False
+        self.years_outside = 0.0
 
     # -- coefficient file ---------------------------------------------------
-    def _load(self, path, degree):
+    def _load(self, f, degree):
+        # Read the coefficient file (lines of f); returns the degree used (the file's nmax if lower
+        # than asked, with a reason in load_error).  Raises on any malformation (the
+        # caller falls back): every row checked (n, m in range, once each, finite values,
+        # one g and h per epoch), epochs whole, increasing years.
         epochs = None
         nmax = None
         rows = 0
         k = (degree + 1) * (degree + 2) // 2
-        with open(path) as f:
-            for line in f:
-                line = line.strip()
-                if not line or line[0] == "#":
-                    continue
-                parts = line.split()
-                if parts[0] == "IGRF":
-                    nmax = int(parts[2])
-                    if degree > nmax:
-                        raise ValueError("IGRF degree %d > %d available in %s" % (degree, nmax, path))
-                    continue
-                if parts[0] == "EPOCHS":
-                    epochs = [float(p) for p in parts[1:]]
-                    ne = len(epochs)
-                    self._gE = np.zeros((ne, k))
-                    self._hE = np.zeros((ne, k))
-                    continue
-                if epochs is None:
-                    raise ValueError("IGRF file %s: coefficient row before the EPOCHS line" % path)
-                n = int(parts[0])
-                m = int(parts[1])
-                if n > degree:
-                    break
-                if len(parts) != 2 + 2 * ne:
-                    raise ValueError("IGRF file %s: row n=%d m=%d has %d values, expected %d"
-                                     % (path, n, m, len(parts) - 2, 2 * ne))
-                j = n * (n + 1) // 2 + m
+        seen = None
+        for line in f:
+            line = line.strip()
+            if not line or line[0] == "#":
+                continue
+            parts = line.split()
+            if parts[0] == "IGRF":
+                if epochs is not None:
+                    raise ValueError("header after EPOCHS")
+                nmax = int(parts[2])
+                if nmax < 1:
+                    raise ValueError("header degree")
+                if degree > nmax:
+                    self.load_error = "IGRF degree %d > %d in the file; degree %d used" % (degree, nmax, nmax)
+                    degree = nmax
+                    k = (degree + 1) * (degree + 2) // 2
+                continue
+            if parts[0] == "EPOCHS":
+                if epochs is not None:
+                    raise ValueError("2nd EPOCHS")
+                epochs = [float(p) for p in parts[1:]]
+                ne = len(epochs)
+                if ne < 2:
+                    raise ValueError("< 2 epochs")
                 for e in range(ne):
-                    self._gE[e, j] = float(parts[2 + 2 * e])
-                    self._hE[e, j] = float(parts[3 + 2 * e])
-                rows += 1
+                    y = epochs[e]
+                    if not (1900.0 <= y <= 2200.0) or abs(y - int(y)) > 1e-6:
+                        raise ValueError("epoch %r" % y)
+                    if e and y <= epochs[e - 1]:
+                        raise ValueError("epochs order")
+                self._gE = np.zeros((ne, k))
+                self._hE = np.zeros((ne, k))
+                seen = bytearray(k)
+                continue
+            if epochs is None:
+                raise ValueError("row before EPOCHS")
+            n = int(parts[0])
+            m = int(parts[1])
+            if n > degree:
+                break
+            if n < 1 or m < 0 or m > n:
+                raise ValueError("row %d %d" % (n, m))
+            if len(parts) != 2 + 2 * ne:
+                raise ValueError("row %d %d: %d values" % (n, m, len(parts) - 2))
+            j = n * (n + 1) // 2 + m
+            if seen[j]:
+                raise ValueError("row %d %d twice" % (n, m))
+            seen[j] = 1
+            for e in range(ne):
+                g = float(parts[2 + 2 * e])
+                h = float(parts[3 + 2 * e])
+                if not (-1.0e5 < g < 1.0e5) or not (-1.0e5 < h < 1.0e5):   # also NaN
+                    raise ValueError("row %d %d: value" % (n, m))
+                self._gE[e, j] = g
+                self._hE[e, j] = h
+            rows += 1
         want = degree * (degree + 3) // 2
         if epochs is None or rows != want:
-            raise ValueError("IGRF file %s: found %d coefficient rows, degree %d needs %d" % (path, rows, degree, want))
+            raise ValueError("%d rows, degree %d needs %d" % (rows, degree, want))
         self.epochs = epochs
-        self._ep_ns = []
-        for e in epochs:
-            y = int(e)
-            if abs(e - y) > 1e-6:
-                raise ValueError("IGRF file %s: epoch %r is not a whole year" % (path, e))
-            self._ep_ns.append(frames.year_start_ns(y))
+        self._ep_ns = [frames.year_start_ns(int(e)) for e in epochs]
+        return degree
 
     def set_time(self, t_ns):
         # Interpolate g, h to t_ns (linear between epochs; IGRF definition).
@@ -160,16 +219,26 @@ class IGRF:
         if self._t is not None and abs(t_ns - self._t) < RECOMPUTE_NS:
             return
         ep = self._ep_ns
-        if t_ns < ep[0]:
-            raise ValueError("IGRF: time before the first coefficient epoch %.1f" % self.epochs[0])
         last = len(ep) - 1
-        if t_ns > ep[last] + EXTRAP_YEARS * 365 * frames.NS_PER_DAY:
-            raise ValueError("IGRF: time more than %d years after the last epoch %.1f" % (EXTRAP_YEARS, self.epochs[last]))
         i = 0
         while i < last - 1 and t_ns >= ep[i + 1]:
             i += 1
-        self.extrapolated = t_ns > ep[last]
-        w = (t_ns - ep[i]) / (ep[i + 1] - ep[i])
+        # outside the table: linear SV extrapolation of the end interval (i = 0 before
+        # the first epoch: w < 0; i = last - 1 after the last: w > 1), held beyond
+        # EXTRAP_MAX_YEARS; inside, exactly the interpolation as before
+        t = t_ns
+        if t_ns < ep[0]:
+            self.years_outside = (t_ns - ep[0]) / _NS_PER_YEAR
+            if self.years_outside < -EXTRAP_MAX_YEARS:
+                t = ep[0] - int(EXTRAP_MAX_YEARS * _NS_PER_YEAR)
+        elif t_ns > ep[last]:
+            self.years_outside = (t_ns - ep[last]) / _NS_PER_YEAR
+            if self.years_outside > EXTRAP_MAX_YEARS:
+                t = ep[last] + int(EXTRAP_MAX_YEARS * _NS_PER_YEAR)
+        else:
+            self.years_outside = 0.0
+        self.extrapolated = t_ns < ep[0] or t_ns > ep[last]
+        w = (t - ep[i]) / (ep[i + 1] - ep[i])
         # g = g_i + w (g_{i+1} - g_i), in place
         self.g[:] = self._gE[i + 1]
         self.g -= self._gE[i]
