@@ -8,6 +8,9 @@ Each subcommand lives in its own module `ground/cmd_<name>.py`, which defines
     def run(args) -> int: ...        # exit status
 
 and is found here automatically, so adding a command never edits this file.
+A command checks its input first with ``ground/validate.py`` and raises
+``validate.UsageError`` before it creates anything; main() prints that one line as
+``adcs COMMAND: ...`` and exits 2.  The shared option vocabulary is stated there.
 """
 import argparse
 import importlib
@@ -37,10 +40,15 @@ def build_parser():
 
 
 def main(argv=None):
+    from ground.validate import UsageError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)
+    except UsageError as e:            # bad input, found before anything was written (ground/validate.py)
+        print("adcs %s: %s" % (args.command, e), file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

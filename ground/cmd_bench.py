@@ -17,13 +17,14 @@ def add_arguments(parser):
 
 def run(args):
     from ground import benchmarks
+    from ground import validate as V
 
-    names = sorted(i.name for i in pkgutil.iter_modules(benchmarks.__path__) if i.name.startswith("bench_"))
-    if args.only:
-        names = [n for n in names if args.only in n]
+    V.number("--repeat", args.repeat, lo=1, integer=True)
+    every = sorted(i.name for i in pkgutil.iter_modules(benchmarks.__path__) if i.name.startswith("bench_"))
+    names = [n for n in every if args.only in n] if args.only else every
     if not names:
-        print("no benchmarks found")
-        return 1
+        raise V.UsageError("--only %s: matches no benchmark (ground/benchmarks: %s)"
+                           % (args.only, ", ".join(n[len("bench_"):] for n in every)))
     for name in names:
         mod = importlib.import_module("ground.benchmarks." + name)
         print("\n== %s (%s)" % (mod.TITLE, name))

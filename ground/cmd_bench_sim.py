@@ -11,7 +11,14 @@ HELP = "truth-simulator speed (simulated s per wall s): (a) no albedo, (b) albed
 
 
 def add_arguments(parser):
-    parser.add_argument("--duration", type=float, default=5600.0, help="simulated seconds per figure (default 5600 ~ 1 orbit)")
+    import argparse
+
+    from ground import validate as V
+
+    parser.add_argument("--duration-s", dest="duration_s", type=float, default=5600.0, metavar="S",
+                        help="simulated seconds per figure (default 5600 ~ 1 orbit)")
+    parser.add_argument("--duration", dest="duration_s", action=V.Deprecated, new="--duration-s", convert=float,
+                        help=argparse.SUPPRESS)
     parser.add_argument("--scenario", default="pycubed_1u")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--no-bsk", action="store_true", help="skip the Basilisk comparison")
@@ -50,25 +57,37 @@ def _twin(sc, seed, dur):
     return n * 0.1 / (time.perf_counter() - t0)
 
 
-def run(args):
-    from sim import load_scenario
+def check(args):
+    from ground import validate as V
 
+    V.seed("--seed", args.seed)
+    V.number("--duration-s", args.duration_s, lo=0.0, lo_open=True, unit="s")
+    sc = V.scenario(args.scenario)
+    dt = sc["attitude"]["dt_s"]
+    k = round(args.duration_s / dt)
+    if k < 1 or abs(k * dt - args.duration_s) > 1e-9 * max(1.0, args.duration_s):
+        raise V.UsageError("--duration-s %g: must be a positive multiple of attitude.dt_s = %g s (scenario %s)"
+                           % (args.duration_s, dt, sc["_source"]))
+    return sc
+
+
+def run(args):
+    sc = check(args)
     pinned = _one_core()
-    sc = load_scenario(args.scenario)
     print("scenario %s, dt %.3g s, EGM2008 %dx%d + Harris-Priester + SRP + Sun/Moon, IGRF-14, all torques on%s"
           % (sc["meta"]["name"], sc["attitude"]["dt_s"], sc["orbit"]["forces"]["gravity_degree"],
              sc["orbit"]["forces"]["gravity_order"], ", pinned to one core" if pinned else ""))
-    sa, _ = _run(sc, args.seed, args.duration, albedo=False)
+    sa, _ = _run(sc, args.seed, args.duration_s, albedo=False)
     print("(a) orbit + attitude + IGRF + sensors logged every 0.1 s step: %8.0f x real time" % sa)
-    sb, sim = _run(sc, args.seed, args.duration, albedo=True)
+    sb, sim = _run(sc, args.seed, args.duration_s, albedo=True)
     am = sim.albedo_model
     desc = "none (sim/albedo.py missing)" if am is None else getattr(am, "source", type(am).__name__)
     print("(b) (a) + albedo, 6 diodes at %.0f Hz [grid: %s]: %8.0f x real time"
           % (sc["sensors"]["sun"]["rate_hz"], desc, sb))
-    st = _twin(sc, args.seed, min(args.duration, 600.0))
+    st = _twin(sc, args.seed, min(args.duration_s, 600.0))
     print("    twin-style: step(0.1) + read_sensors() per step (no albedo): %8.0f x real time" % st)
     if not args.no_bsk:
-        _basilisk(min(args.duration, 5668.0))
+        _basilisk(min(args.duration_s, 5668.0))
     return 0
 
 

@@ -103,17 +103,16 @@ def copy_atomic(src, dst):
 
 
 def run(args):
+    from ground.validate import UsageError
+
     drive = args.drive
     if not drive:
-        print("adcs deploy: --drive PATH is required (e.g. /media/$USER/CIRCUITPY)")
-        return 2
+        raise UsageError("--drive PATH is required (e.g. /media/$USER/CIRCUITPY)")
+    if not os.path.isdir(drive):
+        raise UsageError("--drive %s: is not a folder (the mounted CIRCUITPY drive)" % drive)
     ok, why = looks_like_circuitpy(drive)
     if not ok and not args.force:
-        print("adcs deploy: refusing: " + why)
-        return 2
-    if not os.path.isdir(drive):
-        print("adcs deploy: %s is not a directory" % drive)
-        return 2
+        raise UsageError("--drive %s: refusing: %s" % (drive, why))
     pairs = plan(drive, args.overwrite_config, getattr(args, "frozen", False))
     total = sum(os.path.getsize(s) for s, _ in pairs)
     free = shutil.disk_usage(drive).free

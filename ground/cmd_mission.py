@@ -1,7 +1,6 @@
 """`adcs mission`: fly the unchanged flight software on the desktop twin
 against the truth simulator, print the phase timeline and a summary table,
 and save out/<dir>/mission.npz + summary.json + flight_log.txt."""
-import json
 import os
 
 NAME = "mission"
@@ -15,17 +14,16 @@ DEFAULT_ORBITS = 4.0
 
 
 def add_arguments(p):
+    from ground import validate as V
+
     p.add_argument("--scenario", default="pycubed_1u", help="sim scenario name or .toml path (default pycubed_1u)")
     p.add_argument("--seed", type=int, default=1, help="truth seed (default 1)")
-    p.add_argument("--duration", type=float, default=None,
-                   help="mission length in s (default %.0f orbits)" % DEFAULT_ORBITS)
-    p.add_argument("--orbits", type=float, default=DEFAULT_ORBITS, help="mission length in orbits if no --duration")
+    V.add_length_options(p, DEFAULT_ORBITS, "mission")
     p.add_argument("--out", default="out/mission", help="output directory (default out/mission)")
     p.add_argument("--config", default=None, help="flight config file (JSON or key = value) as on the drive")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one flight-config key (repeatable), e.g. --set cycle_ms=200")
-    p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one scenario key (repeatable), e.g. --sim sensors.profile=thesis-effective")
+    V.add_flight_set_option(p)
+    V.add_sim_option(p)
+    V.add_igrf_option(p)
     p.add_argument("--quick", action="store_true",
                    help="shortened phases (mag-cal every 10 s x 60, shorter caps) for a fast look")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -34,22 +32,6 @@ def add_arguments(p):
 
 QUICK = {"magcal_sample_s": 10, "magcal_samples": 60, "diodecal_min_s": 300, "diodecal_max_s": 1500,
          "fine_max_s": 1200, "mekf_min_s": 120}
-
-
-def _parse_sets(items, opt="--set", typed=False):
-    out = {}
-    for it in items:
-        if "=" not in it:
-            raise SystemExit("adcs mission: %s needs KEY=VALUE, got %r" % (opt, it))
-        k, v = it.split("=", 1)
-        v = v.strip()
-        if typed:
-            try:
-                v = json.loads(v)
-            except ValueError:
-                pass                      # plain string
-        out[k.strip()] = v
-    return out
 
 
 def _fmt(v, unit="", nd=2):
@@ -134,14 +116,35 @@ def print_report(s, out=print):
         out("Config errors (defaults used): " + "; ".join(s["config_errors"]))
 
 
-def run(args):
-    from boards.twin.mission import run_mission
+def check(args):
+    """Everything `adcs mission` checks before it flies or writes anything (ground/validate.py):
+    -> (flight-config overrides, scenario overrides, duration in s or None)."""
+    from ground import validate as V
+
+    V.seed("--seed", args.seed)
+    V.length(args)
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise V.UsageError("--out %s: is a file, not a folder (command line)" % args.out)
+    sets = V.parse_kv(args.set, "--set", toml=False)
+    sim_over = V.parse_kv(args.sim, "--sim")
+    sc = V.scenario(args.scenario, sim_over)
     cfg = dict(QUICK) if args.quick else {}
-    cfg.update(_parse_sets(args.set))
-    sim_over = _parse_sets(args.sim, "--sim", typed=True) or None
-    res = run_mission(args.scenario, seed=args.seed, duration_s=args.duration, out_dir=args.out,
+    fcfg = V.flight_config(sets, args.config, cfg)
+    cfg.update(sets)
+    dur = args.duration_s if args.duration_s is not None else args.orbits * sc["orbit"]["period_s"]
+    if dur < fcfg.cycle_ms / 1000.0:
+        raise V.UsageError("mission length %g s: must be at least one flight cycle (cycle_ms = %d) (%s)"
+                           % (dur, fcfg.cycle_ms, "--duration-s" if args.duration_s is not None else "--orbits"))
+    V.igrf_span(sc["epoch"]["utc"], dur, args.igrf_extrapolate, source="epoch.utc (scenario %s)" % sc["_source"])
+    return cfg, sim_over, args.duration_s
+
+
+def run(args):
+    cfg, sim_over, duration_s = check(args)
+    from boards.twin.mission import run_mission
+    res = run_mission(args.scenario, seed=args.seed, duration_s=duration_s, out_dir=args.out,
                       config=cfg, config_path=args.config, progress=not args.no_progress,
-                      log=print if args.verbose else None, orbits=args.orbits, sim_overrides=sim_over)
+                      log=print if args.verbose else None, orbits=args.orbits, sim_overrides=sim_over or None)
     s = res["summary"]
     print_report(s)
     print("")

@@ -61,12 +61,16 @@ def add_arguments(p):
     p.add_argument("--scenario", default="pycubed_1u", help="sim scenario (default pycubed_1u)")
     p.add_argument("--epoch", default=THESIS_EPOCH, help="epoch UTC (default the reference code's %s)" % THESIS_EPOCH)
     p.add_argument("--duration-s", type=float, default=None, help="run length in s (overrides --orbits; for tests)")
+    p.add_argument("--allow-short", action="store_true",
+                   help="fly runs too short for the magnetometer calibration they ask for (refused otherwise)")
     p.add_argument("--cycle-ms", type=int, default=1000, help="flight cycle period (default 1000; thesis 200)")
     p.add_argument("--magcal-samples", type=int, default=None, help="override magcal_samples (default 186 = 2 orbits)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="extra flight-config override (repeatable), e.g. --set diodecal_max_s=3600")
-    p.add_argument("--sim-set", action="append", default=[], metavar="KEY=VALUE",
-                   help="extra simulator-scenario override (repeatable), e.g. --sim-set sensors.sun.albedo_cloud_sigma=0.3")
+    from ground import validate as V
+
+    V.add_flight_set_option(p)
+    # stored as args.sim_set (its name in table.json and run_identity.json); --sim-set is the old spelling
+    V.add_sim_option(p, dest="sim_set", old="--sim-set")
+    V.add_igrf_option(p)
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
     p.add_argument("--only-run", type=int, default=None, metavar="K",
                    help="fly only run K of the N-run set (same seed, same result as in the set), with its plots "
@@ -368,49 +372,70 @@ def _git_state():
 
 
 def _parse_set(items, flag="--set"):
-    out = {}
-    for it in items:
-        if "=" not in it:
-            raise ValueError("%s %r: expected KEY=VALUE" % (flag, it))
-        k, v = it.split("=", 1)
-        k, v = k.strip(), v.strip()
-        for conv in (int, float):
-            try:
-                v = conv(v)
-                break
-            except ValueError:
-                pass
-        if v in ("true", "True"):
-            v = True
-        elif v in ("false", "False"):
-            v = False
-        out[k] = v
-    return out
+    """['k=v', ...] -> dict with the shared value syntax (ground/validate.py); flight-config values
+    (--set) without TOML lists, as this command always parsed them (its run identity stays the same)."""
+    from ground import validate as V
+
+    return V.parse_kv(items, flag, toml=(flag != "--set"))
+
+
+def check(args, extra, sim_extra):
+    """Everything `adcs montecarlo` checks before it flies or writes anything (ground/validate.py):
+    arguments, the scenario with its overrides, the flight config, the IGRF span of the epoch and
+    whether the runs are long enough for the magnetometer calibration they ask for."""
+    from ground import validate as V
+
+    V.number("--runs", args.runs, lo=1, integer=True)
+    V.number("--workers", args.workers, lo=1, integer=True)
+    V.seed("--seed", args.seed)
+    V.length(args)
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise V.UsageError("--out %s: is a file, not a folder (command line)" % args.out)
+    fconfig = V._fconfig()
+    for opt, key, v in (("--cycle-ms", "cycle_ms", args.cycle_ms), ("--magcal-samples", "magcal_samples",
+                                                                      args.magcal_samples)):
+        _d, _t, lo, hi = fconfig.SPEC[key]
+        V.number(opt, v, lo=lo, hi=hi, integer=True, unit="(flight config %s)" % key)
+    for key, opt in (("sensors.profile", "--profile"), ("epoch.utc", "--epoch")):
+        if key in sim_extra:      # each run sets it from the option, which would win silently
+            raise V.UsageError("--sim %s=%s: set it with %s in adcs montecarlo" % (key, sim_extra[key], opt))
+    sc = V.scenario(args.scenario, dict(sim_extra, **{"sensors.profile": args.profile, "epoch.utc": args.epoch}),
+                    sources={"sensors.profile": "--profile", "epoch.utc": "--epoch"})
+    base = flight_config(args.filter, args.cycle_ms, args.magcal_samples, None, profile=args.profile)
+    cfg = V.flight_config(extra, None, base)
+    period = sc["orbit"]["period_s"]
+    length = args.duration_s if args.duration_s is not None else args.orbits * period
+    if length < cfg.cycle_ms / 1000.0:
+        raise V.UsageError("run length %g s: must be at least one flight cycle (cycle_ms = %d)" % (length, cfg.cycle_ms))
+    V.igrf_span(args.epoch, length, args.igrf_extrapolate, source="--epoch")
+    if args.filter == "diode-cal" and cfg.start_mode in ("DETUMBLE", "MAG_CAL") and not args.allow_short:
+        need = cfg.magcal_samples * cfg.magcal_sample_s + cfg.diodecal_min_s
+        if length < need:
+            given = ("--duration-s %g" % args.duration_s) if args.duration_s is not None else (
+                "--orbits %g (%.0f s)" % (args.orbits, length))
+            raise V.UsageError(
+                "%s is too short for the magnetometer calibration it asks for: magcal_samples %d x "
+                "magcal_sample_s %d s = %d s of MAG_CAL, then DIODE_CAL (diodecal_min_s %d s) for Table 5.4's rows, "
+                "%d s = %.2f orbits; use --orbits >= %.2f (thesis set-up: 3), fewer --magcal-samples, or "
+                "--allow-short to fly it anyway" % (
+                    given, cfg.magcal_samples, cfg.magcal_sample_s, cfg.magcal_samples * cfg.magcal_sample_s,
+                    cfg.diodecal_min_s, need, need / period, math.ceil(100.0 * need / period) / 100.0))
+    return cfg
 
 
 def run(args):
-    if args.runs < 1:
-        print("montecarlo: --runs must be >= 1", file=sys.stderr)
-        return 2
-    if args.orbits <= 0 and args.duration_s is None:
-        print("montecarlo: --orbits must be > 0", file=sys.stderr)
-        return 2
-    try:
-        extra = _parse_set(args.set)
-        sim_extra = _parse_set(getattr(args, "sim_set", []) or [], "--sim-set")
-    except ValueError as e:
-        print("montecarlo: %s" % e, file=sys.stderr)
-        return 2
+    extra = _parse_set(args.set)
+    sim_extra = _parse_set(getattr(args, "sim_set", []) or [], "--sim")
     if getattr(args, "summarize", False):
         return _summarize_partial(args)
+    check(args, extra, sim_extra)
+    from ground.validate import UsageError
+
     only = getattr(args, "only_run", None)
     if only is not None and not 0 <= only < args.runs:
-        print("montecarlo: --only-run %d is not a run of --runs %d (0..%d)" % (only, args.runs, args.runs - 1),
-              file=sys.stderr)
-        return 2
+        raise UsageError("--only-run %d: is not a run of --runs %d (0..%d)" % (only, args.runs, args.runs - 1))
     if only is not None and getattr(args, "resume", False):
-        print("montecarlo: --only-run and --resume do not go together", file=sys.stderr)
-        return 2
+        raise UsageError("--only-run and --resume do not go together")
     workers = args.workers or os.cpu_count() or 1
     workers = max(1, min(workers, args.runs if only is None else 1))
     os.makedirs(args.out, exist_ok=True)

@@ -7,6 +7,7 @@ A name without a slash or suffix ("pycubed_1u") refers to sim/scenarios/<name>.t
 Invalid files raise ScenarioError naming the field and the allowed range.
 """
 import copy
+import difflib
 import math
 import os
 import tomllib
@@ -233,12 +234,24 @@ def resolve_path(path_or_name):
     if os.sep not in p and "/" not in p and not p.endswith(".toml"):
         cand = os.path.join(SCENARIO_DIR, p + ".toml")
         if not os.path.exists(cand):
-            names = sorted(f[:-5] for f in os.listdir(SCENARIO_DIR) if f.endswith(".toml"))
-            raise ScenarioError("unknown scenario %r (built-in: %s)" % (p, ", ".join(names)))
+            raise ScenarioError("unknown scenario %r%s (built-in: %s)" % (p, _near(p, builtin_names()),
+                                                                         ", ".join(builtin_names())))
         return cand
-    if not os.path.exists(p):
-        raise ScenarioError("scenario file %s does not exist" % p)
+    if not os.path.isfile(p):
+        what = "is a directory, not a scenario file" if os.path.isdir(p) else "does not exist"
+        raise ScenarioError("scenario file %s %s (a TOML file, or a built-in name: %s)"
+                            % (p, what, ", ".join(builtin_names())))
     return p
+
+
+def builtin_names():
+    """The built-in scenario names (sim/scenarios/*.toml)."""
+    return sorted(f[:-5] for f in os.listdir(SCENARIO_DIR) if f.endswith(".toml"))
+
+
+def _near(word, choices):
+    m = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return " (did you mean %s?)" % m[0] if m else ""
 
 
 def load_scenario(path_or_name, overrides=None):
@@ -258,7 +271,8 @@ def load_scenario(path_or_name, overrides=None):
         flat[k] = v
     unknown = [k for k in flat if k not in SCHEMA]
     if unknown:
-        raise ScenarioError("%s: unknown key %s (see sim/README.md for the allowed keys)" % (where, unknown[0]))
+        raise ScenarioError("%s: unknown key %s%s (see sim/README.md for the allowed keys)"
+                            % (where, unknown[0], _near(unknown[0], SCHEMA)))
     resolved = {}
     for k in flat:
         resolved[k] = _check(k, flat[k], where)
@@ -267,6 +281,12 @@ def load_scenario(path_or_name, overrides=None):
         if k not in resolved:
             resolved[k] = copy.deepcopy(prof.get(k, default))
     # cross-field checks
+    from sim.environment import parse_utc
+
+    try:
+        parse_utc(resolved["epoch.utc"])
+    except ValueError as exc:
+        raise ScenarioError("%s: %s" % (where, exc)) from None
     if resolved["orbit.forces.gravity_order"] > resolved["orbit.forces.gravity_degree"]:
         raise ScenarioError("%s: orbit.forces.gravity_order = %d must not exceed gravity_degree = %d"
                             % (where, resolved["orbit.forces.gravity_order"], resolved["orbit.forces.gravity_degree"]))

@@ -12,7 +12,7 @@ def test_refuses_a_plain_directory(tmp_path, capsys):
     d = tmp_path / "notadrive"
     d.mkdir()
     assert _run("--drive", str(d)) == 2
-    assert "refusing" in capsys.readouterr().out
+    assert "refusing" in capsys.readouterr().err
     assert os.listdir(d) == []
 
 

@@ -29,20 +29,19 @@ def test_cli_short_mission(tmp_path, capsys):
     assert "mode BOOT -> DETUMBLE" in log and "DETUMBLE t=" in log
 
 
-def test_config_file_and_bad_set_reported(tmp_path, capsys):
+def test_config_file_is_flown(tmp_path, capsys):
+    # a config file with errors is refused up front (tests/ground/test_validation.py); a good one is flown
     cfgf = tmp_path / "adcs_config.txt"
-    cfgf.write_text("cycle_ms = 500\nsettle_ms = banana\n")
-    rc = cli.main(["mission", "--duration", "60", "--no-progress", "--out", str(tmp_path / "o"),
+    cfgf.write_text("cycle_ms = 500\nsettle_ms = 50\n")
+    rc = cli.main(["mission", "--duration-s", "60", "--no-progress", "--out", str(tmp_path / "o"),
                    "--config", str(cfgf)])
-    text = capsys.readouterr().out
     assert rc == 0
     s = json.load(open(tmp_path / "o" / "summary.json"))
-    assert s["cycle_ms"] == 500 and s["cycles"] == 120
-    assert any("settle_ms" in e for e in s["config_errors"]) and "settle_ms" in text
+    assert s["cycle_ms"] == 500 and s["cycles"] == 120 and s["settle_ms"] == 50 and s["config_errors"] == []
 
 
 def test_sim_override_reaches_the_simulator(tmp_path):
-    rc = cli.main(["mission", "--duration", "20", "--no-progress", "--out", str(tmp_path / "o"),
+    rc = cli.main(["mission", "--duration-s", "20", "--no-progress", "--out", str(tmp_path / "o"),
                    "--sim", "attitude.initial=tumbling", "--sim", "sensors.profile=thesis-effective"])
     assert rc == 0
     a = np.load(tmp_path / "o" / "mission.npz")

@@ -101,13 +101,21 @@ def test_same_seed_same_results(tiny_run, tmp_path):
         assert a[k] == b[k], k
 
 
-def test_failed_run_is_recorded(tmp_path):
-    rc = cli.main(["montecarlo", "--runs", "1", "--seed", "1", "--out", str(tmp_path), "--no-plots",
+def test_bad_config_refused_before_flying(tmp_path, capsys):
+    # issue 15: it used to fly every run with the bad key, fail them all and write a table of misses
+    out = tmp_path / "mc"
+    rc = cli.main(["montecarlo", "--runs", "1", "--seed", "1", "--out", str(out), "--no-plots",
                    "--duration-s", "5", "--workers", "1", "--set", "no_such_key=1"])
-    assert rc == 1                                   # no run succeeded
-    rows = _read_csv(os.path.join(tmp_path, "runs.csv"))
-    assert rows[0]["ok"] == "False" and "no_such_key" in rows[0]["error"]
-    assert "failed runs: 1" in open(os.path.join(tmp_path, "table.txt")).read()
+    assert rc == 2 and "no_such_key" in capsys.readouterr().err and not out.exists()
+
+
+def test_failed_run_is_listed_in_the_table():
+    args = cli.build_parser().parse_args(["montecarlo", "--out", "x", "--runs", "2"])
+    ok = {"run": 0, "seed": 1, "ok": True, "error": "", "wall_s": 1.0}
+    bad = {"run": 1, "seed": 2, "ok": False, "error": "RuntimeError: boom", "wall_s": 2.0}
+    _tab, lines = MC.tables([ok, bad], args)
+    text = "\n".join(lines)
+    assert "failed runs: 1" in text and "run 1 (seed 2) failed: RuntimeError: boom" in text
 
 
 def test_bad_arguments():
@@ -154,17 +162,18 @@ def test_resume_flies_only_missing_runs(tmp_path, monkeypatch):
                     + TINY) == 2
 
 
-def test_sim_set_reaches_the_simulator_and_the_identity(tmp_path):
-    # --sim-set overrides the truth scenario (here: a bad value, so the run fails naming it) and
+def test_sim_reaches_the_simulator_and_the_identity(tmp_path):
+    # --sim overrides the truth scenario (here a higher orbit: a longer period in the run's record) and
     # is part of the run identity only when given (older run_identity.json files stay comparable)
     rc = cli.main(["montecarlo", "--runs", "1", "--seed", "1", "--out", str(tmp_path), "--no-plots",
-                   "--duration-s", "5", "--workers", "1", "--sim-set", "sensors.sun.albedo_cloud_sigma=5"])
-    assert rc == 1
+                   "--duration-s", "5", "--workers", "1", "--set", "start_mode=DIODE_CAL",
+                   "--sim", "orbit.alt_km_mean=800"])
+    assert rc == 0
     rows = _read_csv(os.path.join(tmp_path, "runs.csv"))
-    assert "albedo_cloud_sigma" in rows[0]["error"]
+    assert rows[0]["ok"] == "True" and float(rows[0]["orbit_period_s"]) > 5900      # 421 km: ~5580 s
     ident = json.load(open(os.path.join(tmp_path, "run_identity.json")))
-    assert ident["sim_extra"] == {"sensors.sun.albedo_cloud_sigma": 5}
-    assert json.load(open(os.path.join(tmp_path, "table.json")))["meta"]["sim_set"] == ["sensors.sun.albedo_cloud_sigma=5"]
-    assert cli.main(["montecarlo", "--runs", "1", "--out", str(tmp_path), "--sim-set", "novalue"]) == 2
+    assert ident["sim_extra"] == {"orbit.alt_km_mean": 800}
+    assert json.load(open(os.path.join(tmp_path, "table.json")))["meta"]["sim_set"] == ["orbit.alt_km_mean=800"]
+    assert cli.main(["montecarlo", "--runs", "1", "--out", str(tmp_path), "--sim", "novalue"]) == 2
     args = type("A", (), {k: None for k in MC._IDENTITY_ARGS})()
     assert "sim_extra" not in MC._run_identity(args, {}, None)
