@@ -12,6 +12,10 @@ twin clock (real time by default, ``--clock sim`` for simulated time where ``sle
 returns at once).  Device-absolute paths (``/adcs_config.json``, ``/sd/...``) refer to the
 ``--drive`` folder (default: a temporary copy of ``firmware/``).  ``microcontroller.reset()``, an expired watchdog and
 ``supervisor.reload()`` end the script with exit status 3 ("the board would restart").
+An uncaught exception ends it with status 1 and a traceback that shows the user's frames
+first (the script's and firmware/lib's, innermost last, then the error), and the full
+traceback with the runner's and the shim's frames after it: an error raised inside the shim
+(a ulab name the board lacks, a ulab trap) points at the user's line at once.
 The script and firmware/lib may import only what the board has (CircuitPython's modules, the
 shim, their own modules): ``import numpy`` raises ImportError as on the device, unless
 ``--desktop-imports`` is given.
@@ -21,6 +25,30 @@ import argparse
 import os
 import runpy
 import sys
+
+
+def user_first_traceback(exc, roots, hide=()):
+    """Text of ``exc``'s traceback with the frames in ``roots`` (the user's script folder,
+    firmware/lib, the drive) first, then the full traceback.  Frames under ``hide`` (the shim)
+    never count as the user's."""
+    import traceback
+
+    def mine(fn):
+        fn = os.path.abspath(fn)
+        return any(fn.startswith(os.path.join(r, "")) for r in roots) and not any(
+            fn.startswith(os.path.join(h, "")) for h in hide)
+
+    frames = traceback.extract_tb(exc.__traceback__)
+    own = traceback.StackSummary.from_list([f for f in frames if mine(f.filename)])
+    err = "".join(traceback.format_exception_only(type(exc), exc))
+    out = []
+    if own:
+        out.append("[twin] your code (script and firmware/lib frames, innermost last):\n")
+        out.extend(own.format())
+        out.append(err)
+        out.append("[twin] full traceback (runner and shim frames included):\n")
+    out.extend(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    return "".join(out)
 
 
 class _nothing:
@@ -85,6 +113,9 @@ def main(argv=None):
                     status = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
                     if e.code is not None and not isinstance(e.code, int):
                         print(e.code, file=sys.stderr)
+            except Exception as e:  # noqa: BLE001 - shown user-first, as the board's REPL would show it
+                sys.stderr.write(user_first_traceback(e, roots, hide=(os.path.dirname(shimpath.SHIM),)))
+                status = 1
     finally:
         if tmp is not None:
             import shutil
