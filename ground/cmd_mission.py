@@ -136,6 +136,7 @@ def check(args):
         raise V.UsageError("mission length %g s: must be at least one flight cycle (cycle_ms = %d) (%s)"
                            % (dur, fcfg.cycle_ms, "--duration-s" if args.duration_s is not None else "--orbits"))
     V.igrf_span(sc["epoch"]["utc"], dur, args.igrf_extrapolate, source="epoch.utc (scenario %s)" % sc["_source"])
+    V.scenario(args.scenario, sim_over, build_seed=args.seed)       # what only the simulator checks
     return cfg, sim_over, args.duration_s
 
 

@@ -408,6 +408,8 @@ def check(args, extra, sim_extra):
     if length < cfg.cycle_ms / 1000.0:
         raise V.UsageError("run length %g s: must be at least one flight cycle (cycle_ms = %d)" % (length, cfg.cycle_ms))
     V.igrf_span(args.epoch, length, args.igrf_extrapolate, source="--epoch")
+    V.scenario(args.scenario, dict(sim_extra, **{"sensors.profile": args.profile, "epoch.utc": args.epoch}),
+               build_seed=run_seed(args.seed, 0))                   # what only the simulator checks
     if args.filter == "diode-cal" and cfg.start_mode in ("DETUMBLE", "MAG_CAL") and not args.allow_short:
         need = cfg.magcal_samples * cfg.magcal_sample_s + cfg.diodecal_min_s
         if length < need:

@@ -31,6 +31,9 @@ import tomllib
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 IGRF_FILE = os.path.join(REPO, "firmware", "lib", "adcs", "igrf14.txt")
+# the truth simulator's IGRF-14 (brahe 1.8 igrf_ecef) raises after this epoch
+# ("IGRF epoch 2031.41 is outside valid range [1900.0, 2030.0]")
+TRUTH_IGRF_END = 2030.0
 
 
 class UsageError(Exception):
@@ -187,21 +190,38 @@ def _range(fconfig, k):
 
 
 # ----------------------------------------------------------------------------- scenario
-def scenario(name, overrides=None, opt="--sim", sources=None):
+def scenario(name, overrides=None, opt="--sim", sources=None, build_seed=None):
     """Load and validate the truth scenario with its overrides; ScenarioError -> UsageError
-    naming the option an override came from (``sources``: key -> option, default ``opt``)."""
+    naming the option an override came from (``sources``: key -> option, default ``opt``).
+    With ``build_seed`` the simulator is also built once (0.2 s), which checks what only it
+    can (e.g. that sensors.sun.albedo_grid names a readable grid)."""
+    import warnings
+
     from sim import environment
     from sim.scenario import ScenarioError, load_scenario
+
+    overrides = overrides or {}
+
+    def src(e, values=False):
+        hit = [k for k in overrides if k in str(e) or (values and str(overrides[k]) in str(e))]
+        return " (%s)" % (sources or {}).get(hit[0], opt) if hit else ""
 
     try:
         sc = load_scenario(name, overrides or None)
         environment.parse_utc(sc["epoch"]["utc"])
     except ScenarioError as e:
-        hit = [k for k in (overrides or {}) if k in str(e)]
-        src = " (%s)" % (sources or {}).get(hit[0], opt) if hit else ""
-        raise UsageError("scenario: %s%s" % (e, src)) from None
+        raise UsageError("scenario: %s%s" % (e, src(e))) from None
     except ValueError as e:
-        raise UsageError("scenario %s: %s" % (name, e)) from None
+        raise UsageError("scenario %s: %s%s" % (name, e, src(e))) from None
+    if build_seed is not None:
+        from sim import Simulator
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")       # the run itself warns (e.g. albedo fallback)
+                Simulator(sc, seed=int(build_seed))
+        except (ValueError, RuntimeError) as e:
+            raise UsageError("scenario %s: %s%s" % (sc["_source"], e, src(e, values=True))) from None
     return sc
 
 
@@ -237,6 +257,10 @@ def igrf_span(epoch_utc, duration_s, allow, flag="--igrf-extrapolate", source="e
         where = "%.2f years after the last epoch %.1f" % (out, ep[-1])
     if out == 0.0:
         return 0.0
+    if d1 > _dt.datetime(int(TRUTH_IGRF_END), 1, 1):
+        raise UsageError("%s %s (+%.0f s) ends after %.1f: the truth simulator's IGRF-14 (brahe) ends there, as "
+                         "does the on-board table (firmware/lib/adcs/igrf14.txt), so no mission can be flown past "
+                         "it; choose an earlier epoch" % (source, epoch_utc, duration_s, TRUTH_IGRF_END))
     msg = ("%s %s (+%.0f s) is outside the on-board IGRF table %.1f-%.1f (firmware/lib/adcs/igrf14.txt): %s"
            % (source, epoch_utc, duration_s, ep[0], ep[-1], where))
     if not allow:

@@ -33,13 +33,16 @@ CASES = [
     (["montecarlo", "--orbits", "1", "--out", "mc"], "--orbits 1 (5579 s) is too short for the magnetometer calibration"),
     # IGRF table (2020-2030) of the flight
     (["mission", "--sim", "epoch.utc=2015-01-01T00:00:00"], "outside the on-board IGRF table 2020.0-2030.0"),
-    (["mission", "--sim", "epoch.utc=2029-12-31T23:00:00"], "after the last epoch 2030.0"),
+    (["mission", "--sim", "epoch.utc=2029-12-31T23:00:00"], "ends after 2030.0"),
+    (["mission", "--sim", "epoch.utc=2018-01-01T00:00:00"], "pass --igrf-extrapolate to fly it"),
     (["montecarlo", "--epoch", "2015-01-01T00:00:00", "--out", "mc"], "5.00 years before the first epoch 2020.0"),
     # more holes
     (["mission", "--orbits", "nan"], "--orbits nan"),
     (["mission", "--seed", "-1"], "--seed -1: must be an integer in [0, "),
     (["mission", "--sim", "epoch.utc=2021-13-01"], "not an ISO-8601 UTC time"),
     (["mission", "--sim", "sensors.sun.albedo_cloud_sigma=5"], "out of range [0, 2] (--sim)"),
+    (["mission", "--sim", "sensors.sun.albedo_grid=/no/such.npy"], "albedo grid file not found: /no/such.npy (--sim)"),
+    (["montecarlo", "--sim", "sensors.sun.albedo_grid=/no/such.npy", "--out", "mc"], "albedo grid file not found"),
     (["truth", "--duration-s", "0", "--out", "t.npz"], "--duration-s 0"),
     (["truth", "--orbits", "-2", "--out", "t.npz"], "--orbits -2"),
     (["truth", "--out", "t.txt"], "must be an NPZ file path ending in .npz"),
@@ -144,17 +147,21 @@ def test_short_campaign_allowed_with_the_flag_and_igrf_extrapolation_with_its_fl
     assert "flying anyway (--igrf-extrapolate)" in capsys.readouterr().err
     from ground import cmd_mission
 
-    a = p.parse_args(["mission", "--sim", "epoch.utc=2031-06-01T00:00:00", "--igrf-extrapolate", "--quick",
+    a = p.parse_args(["mission", "--sim", "epoch.utc=2018-06-01T00:00:00", "--igrf-extrapolate", "--quick",
                       "--set", "cycle_ms=500"])
     cfg, sim_over, dur = cmd_mission.check(a)
-    assert cfg["cycle_ms"] == 500 and cfg["magcal_samples"] == 60 and sim_over["epoch.utc"].startswith("2031")
-    assert "1.41 years after the last epoch 2030.0" in capsys.readouterr().err
+    assert cfg["cycle_ms"] == 500 and cfg["magcal_samples"] == 60 and sim_over["epoch.utc"].startswith("2018")
+    assert "years before the first epoch 2020.0; flying anyway" in capsys.readouterr().err
+    # past 2030 the truth simulator has no field either: refused even with the flag
+    a = p.parse_args(["mission", "--sim", "epoch.utc=2031-06-01T00:00:00", "--igrf-extrapolate"])
+    with pytest.raises(V.UsageError, match="truth simulator's IGRF-14 .brahe. ends there"):
+        cmd_mission.check(a)
 
 
 def test_igrf_span_reads_the_flight_table():
     assert V.igrf_epochs() == [2020.0, 2025.0, 2030.0]
     assert V.igrf_span("2021-01-01T00:00:00", 3 * 5600, False) == 0.0
-    with pytest.raises(V.UsageError, match="after the last epoch"):
+    with pytest.raises(V.UsageError, match="ends after 2030.0"):
         V.igrf_span("2029-12-31T23:00:00", 7200, False)
 
 
