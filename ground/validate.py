@@ -78,9 +78,9 @@ def seed(opt, value):
     return number(opt, value, lo=0, hi=2 ** 63 - 1, integer=True)
 
 
-def length(args, default_orbits=None, dur_opt="--duration-s"):
+def length(args):
     """Check ``--duration-s`` / ``--orbits`` of ``args`` (both > 0 when given)."""
-    number(dur_opt, getattr(args, "duration_s", None), lo=0.0, lo_open=True, unit="s")
+    number("--duration-s", getattr(args, "duration_s", None), lo=0.0, lo_open=True, unit="s")
     number("--orbits", getattr(args, "orbits", None), lo=0.0, lo_open=True)
 
 
