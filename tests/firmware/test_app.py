@@ -525,3 +525,22 @@ def test_gyro_bias_estimated_from_the_magnetometer_before_triad():
     app2 = make(ScriptedBoard(), start_mode="DIODE_CAL")
     app2.est.reset_bias_init()
     assert app2.est._bias_init_step(app2.meas, False) is False and app2.est.bias_init is None
+
+
+def test_a_date_outside_the_igrf_table_is_flown_on_extrapolation_and_said():
+    """2015 lies before IGRF-14's first epoch (2020): the on-board field is extrapolated (adcs.igrf),
+    which the ADCS logs once and carries in telemetry flag bit 9; no fault, no SAFE."""
+    b = ScriptedBoard()
+    b.t = T0 - 11 * 365 * 86400 * NS                # ~2015
+    adcs = make(b, start_mode="MAG_CAL", beacon_every=1)
+    adcs.run(max_cycles=3)
+    ev = [e[2] for e in adcs.events if "IGRF extrapolated" in e[2]]
+    assert len(ev) == 1 and "-" in ev[0]             # years before the table
+    assert adcs.faults == 0 and adcs.mode == A.MAG_CAL
+    assert adcs.flags() & 512
+    d = telemetry.decode_beacon(adcs.last_beacon)
+    assert d["flags"] & 512
+    b2 = ScriptedBoard()
+    a2 = make(b2, start_mode="MAG_CAL")
+    a2.run(max_cycles=3)
+    assert not a2.flags() & 512 and not any("IGRF extrapolated" in e[2] for e in a2.events)

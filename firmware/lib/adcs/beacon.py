@@ -19,7 +19,8 @@ _NAMES = ("t_s", "cycle", "mode", "mode_time_s", "flags", "dipole_Am2", "rate_de
 
 def flags(meas, env, cal, coils_on):
     # Channel 'flags' (telemetry.CHANNELS 0x0104): bit 0 sun (diodes), 1 lit (model),
-    # 2 magcal ok, 3 diodecal ok, 4 position ok, 5 gyro ok, 6 mag ok, 7 sun read ok, 8 coils on.
+    # 2 magcal ok, 3 diodecal ok, 4 position ok, 5 gyro ok, 6 mag ok, 7 sun read ok, 8 coils on,
+    # 9 IGRF extrapolated beyond its table.
     f = 0
     if meas.in_sun:
         f |= 1
@@ -39,6 +40,8 @@ def flags(meas, env, cal, coils_on):
         f |= 128
     if coils_on:
         f |= 256
+    if env.igrf_extrapolated:
+        f |= 512
     return f
 
 

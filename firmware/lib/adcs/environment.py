@@ -15,7 +15,7 @@
 # CircuitPython + ulab 6.5.3 only.
 from ulab import numpy as np
 
-from adcs.events import EV_INIT
+from adcs.events import EV_CONFIG, EV_INIT, EV_TIMEOUT
 from adcs.linalg import norm3
 
 
@@ -23,13 +23,18 @@ class Environment:
     # Record: ``pos`` (3, km, r_N used by the models: the board's fix or the propagator's),
     # ``pos_valid``, ``B_eci`` (3, uT),
     # ``s_earth`` (3, Earth->Sun unit, ECI), ``s_eci`` (3, satellite->Sun unit, ECI),
-    # ``lit_model`` (geometric: not in the Earth's shadow).  Models: ``igrf``, ``orbit``,
+    # ``lit_model`` (geometric: not in the Earth's shadow), ``igrf_extrapolated`` (the date is
+# outside the IGRF table: the field is extrapolated, an event is logged on each entry and the
+# telemetry flags carry it).  Models: ``igrf``, ``orbit``,
     # ``sun`` (module), ``albedo`` (adcs.albedo.Albedo or None when off).
     def __init__(self, cfg, igrf_mod, sun_mod, orbit_mod, albedo_mod, quat_mod, log, health):
         self.log = log
         self.sun = sun_mod
         self.quat = quat_mod
         self.igrf = health.call(lambda: igrf_mod.IGRF(int(cfg.igrf_degree)), "igrf init") if igrf_mod else None
+        if self.igrf is not None and self.igrf.load_error:
+            log.event(EV_CONFIG, self.igrf.load_error)
+        self.igrf_extrapolated = False   # B_N comes from IGRF's secular variation beyond its table
         self.orbit = None
         if orbit_mod:
             self.orbit = health.call(lambda: self._orbit_from_file(orbit_mod), "orbit init")
@@ -96,6 +101,11 @@ class Environment:
             return False
         if self.igrf is not None:
             self.igrf.field_eci(self.pos, t, self.B_eci)
+            if self.igrf.extrapolated != self.igrf_extrapolated:
+                self.igrf_extrapolated = self.igrf.extrapolated
+                if self.igrf_extrapolated:
+                    self.log.event(EV_TIMEOUT, "IGRF extrapolated %.1f years outside its coefficient table"
+                                   % self.igrf.years_outside)
         sm = self.sun
         if sm is not None:
             sm.sun_eci(t, self.s_earth)

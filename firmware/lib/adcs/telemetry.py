@@ -42,7 +42,8 @@ CHANNELS = (
     (0x0102, "mode", "B", 1, "", "ADCS mode number (MODES)"),
     (0x0103, "mode_time_s", "I", 1, "s", "time in the current mode"),
     (0x0104, "flags", "H", 1, "", "bit 0 sun (diodes), 1 lit (model), 2 magcal ok, 3 diodecal ok, "
-                                     "4 position ok, 5 gyro ok, 6 mag ok, 7 sun read ok, 8 coils on"),
+                                     "4 position ok, 5 gyro ok, 6 mag ok, 7 sun read ok, 8 coils on, "
+                                     "9 IGRF extrapolated beyond its table"),
     (0x0105, "dipole_Am2", "f", 3, "A m^2", "commanded dipole, body frame"),
     (0x0106, "rate_deg_s", "f", 1, "deg/s", "|gyro - bias estimate|"),
     (0x0200, "q_est", "f", 4, "", "estimated attitude quaternion, body->inertial, scalar first"),
