@@ -52,3 +52,45 @@ deploy: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .hypothesis
+
+## HITL testbed: the Arduino Uno firmware (avr-gcc + avr-libc, no Arduino core)
+## and the simavr harness that runs it with the light box's I2C parts modelled.
+## Installs Debian's toolchain when it is missing (root, or sudo).
+TB_DIR   := boards/testbed
+TB_BUILD := build/testbed
+TB_FW_SRC := $(wildcard $(TB_DIR)/firmware/*.c) $(wildcard $(TB_DIR)/firmware/*.h)
+TB_MCU   := atmega328p
+TB_CFLAGS := -mmcu=$(TB_MCU) -DF_CPU=16000000UL -Os -std=gnu99 -Wall -Wextra -Werror \
+	-ffunction-sections -fdata-sections -Wl,--gc-sections
+TB_APT   := gcc-avr avr-libc binutils-avr simavr libsimavr-dev libelf-dev pkg-config gcc make
+SUDO     := $(shell test "$$(id -u)" = 0 || echo sudo)
+
+.PHONY: testbed-fw testbed-toolchain flash-testbed
+
+testbed-toolchain:
+	@if ! command -v avr-gcc >/dev/null || ! test -f /usr/lib/avr/include/avr/io.h \
+	    || ! test -f /usr/include/simavr/sim_avr.h || ! test -f /usr/include/libelf.h \
+	    || ! command -v pkg-config >/dev/null; then \
+	  echo "testbed: installing $(TB_APT) from Debian"; \
+	  $(SUDO) apt-get install -y -qq $(TB_APT) >/dev/null 2>&1 \
+	  || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq $(TB_APT); }; \
+	fi
+
+$(TB_BUILD)/testbed.elf: $(TB_FW_SRC) | testbed-toolchain
+	@mkdir -p $(TB_BUILD)
+	avr-gcc $(TB_CFLAGS) -o $@ $(filter %.c,$(TB_FW_SRC))
+	avr-size -C --mcu=$(TB_MCU) $@ | grep -E "Program|Data"
+
+$(TB_BUILD)/testbed.hex: $(TB_BUILD)/testbed.elf
+	avr-objcopy -O ihex -R .eeprom $< $@
+
+$(TB_BUILD)/testbed_sim: $(TB_DIR)/sim/testbed_sim.c | testbed-toolchain
+	@mkdir -p $(TB_BUILD)
+	cc -O2 -std=gnu99 -Wall -Wextra -Wno-unused-parameter -o $@ $< $$(pkg-config --cflags simavr simavrparts) \
+	  -lsimavrparts -lsimavr -lelf -lpthread -lutil -lm
+
+testbed-fw: $(TB_BUILD)/testbed.elf $(TB_BUILD)/testbed.hex $(TB_BUILD)/testbed_sim
+
+## Flash a real Uno (optiboot at 115200): make flash-testbed PORT=/dev/ttyACM0
+flash-testbed: $(TB_BUILD)/testbed.hex
+	avrdude -p m328p -c arduino -P "$(PORT)" -b 115200 -D -U flash:w:$<:i
