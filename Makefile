@@ -23,10 +23,10 @@ venv: $(STAMP)
 
 ## The test suite (what CI runs). Slow Monte Carlo checks run in a reduced form
 ## unless ADCS_FULL=1.
-test: $(STAMP)
+test: $(STAMP) testbed-fw
 	$(PY) -m pytest -q -n 2 tests
 
-test-full: $(STAMP)
+test-full: $(STAMP) testbed-fw
 	ADCS_FULL=1 $(PY) -m pytest -q -n 2 tests
 
 ## The main job: a software-in-the-loop mission flown by the unchanged flight
@@ -86,8 +86,8 @@ $(TB_BUILD)/testbed.hex: $(TB_BUILD)/testbed.elf
 
 $(TB_BUILD)/testbed_sim: $(TB_DIR)/sim/testbed_sim.c | testbed-toolchain
 	@mkdir -p $(TB_BUILD)
-	cc -O2 -std=gnu99 -Wall -Wextra -Wno-unused-parameter -o $@ $< $$(pkg-config --cflags simavr simavrparts) \
-	  -lsimavrparts -lsimavr -lelf -lpthread -lutil -lm
+	cc -O2 -std=gnu99 -Wall -Wextra -Wno-unused-parameter -o $@ $< $$(pkg-config --cflags simavr) \
+	  -lsimavr -lelf -lutil -lm
 
 testbed-fw: $(TB_BUILD)/testbed.elf $(TB_BUILD)/testbed.hex $(TB_BUILD)/testbed_sim
 

@@ -63,6 +63,7 @@ class TestbedLink:
         self.mag_reports: queue.Queue = queue.Queue()
         self.events: collections.deque = collections.deque(maxlen=1000)
         self.frames_in = 0
+        self.tx_log: collections.deque = collections.deque(maxlen=4096)   # (monotonic s, type, seq)
         self.hello_info: P.HelloReply | None = None
         self.on_frame = None            # optional callback(frame, t_wall) for logging
         self._stop = threading.Event()
@@ -134,6 +135,7 @@ class TestbedLink:
             try:
                 self.ser.write(P.encode_frame(msg_type, seq, payload))
                 self.ser.flush()
+                self.tx_log.append((time.monotonic(), msg_type, seq))
             except (serial.SerialException, OSError) as e:
                 raise LinkError(f"serial write failed: {e}") from e
         return seq
@@ -229,18 +231,38 @@ class TestbedLink:
         self.request(P.MSG_STOP, b"", "STOP", P.MSG_ACK)
 
     # ------------------------------------------------------------ heartbeat
-    def start_heartbeat(self, period_s: float = 0.1):
-        """Send HEARTBEAT every period_s from a background thread (replies are
-        checked; a missing one is recorded in ``events``)."""
+    def start_heartbeat(self, period_s: float = 0.1, late_s: float = 1.0):
+        """Send HEARTBEAT every period_s (wall clock) from a background thread,
+        without waiting for each reply, so a slow reply never delays the next
+        heartbeat.  Replies update ``last_heartbeat``; one not back within
+        late_s is counted in ``heartbeats_missed``."""
         self.stop_heartbeat()
         self._hb_stop.clear()
+        self.heartbeats_missed = 0
+        self.last_heartbeat = None
 
         def loop():
+            outstanding = collections.deque()
             while not self._hb_stop.wait(period_s):
                 try:
-                    self.heartbeat()
+                    outstanding.append((self.send(P.MSG_HEARTBEAT), time.monotonic()))
                 except LinkError as e:
                     self.events.append(e)
+                now = time.monotonic()
+                with self._cv:
+                    while outstanding:
+                        seq, t = outstanding[0]
+                        fr = self._replies.pop(seq, None)
+                        if fr is not None:
+                            if fr.type == P.MSG_HEARTBEAT_REPLY:
+                                self.last_heartbeat = P.unpack_heartbeat_reply(fr.payload)
+                            else:
+                                self.events.append(P.unpack_error(fr.payload) if fr.type == P.MSG_ERROR else fr)
+                        elif now - t < late_s:
+                            break
+                        else:
+                            self.heartbeats_missed += 1
+                        outstanding.popleft()
 
         self._hb_thread = threading.Thread(target=loop, name="testbed-link-hb", daemon=True)
         self._hb_thread.start()

@@ -101,7 +101,7 @@ class TestbedSim:
         with self._cv:
             return len(self.events)
 
-    def wait_for(self, kind: str, pred=None, timeout: float = 10.0, since: int = 0) -> dict:
+    def wait_for(self, kind: str, pred=None, timeout: float = 30.0, since: int = 0) -> dict:
         deadline = time.monotonic() + timeout
         i = since
         with self._cv:
@@ -133,6 +133,19 @@ class TestbedSim:
     def now_cycles(self) -> int:
         """Simulated time now (asks the harness for a STATUS line)."""
         return self.status()["t"]
+
+    def sleep_sim(self, seconds: float, timeout: float = 120.0) -> int:
+        """Wait until `seconds` of simulated time have passed (the simulation
+        may run slower than the wall clock on a loaded machine)."""
+        target = self.now_cycles() + int(seconds * F_CPU)
+        deadline = time.monotonic() + timeout
+        while True:
+            now = self.now_cycles()
+            if now >= target:
+                return now
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"simulated time did not advance {seconds} s within {timeout} s")
+            time.sleep(min(0.05, (target - now) / F_CPU))
 
     def status(self) -> dict:
         m = self.mark()

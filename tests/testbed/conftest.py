@@ -26,7 +26,7 @@ def sim(built):
 @pytest.fixture
 def link(sim):
     """A fresh session (HELLO resets every output) kept alive by heartbeats."""
-    lk = TestbedLink(sim.pty)
+    lk = TestbedLink(sim.pty, reply_timeout=20.0)
     lk.hello(link_timeout_ms=1000)
     lk.start_heartbeat(0.05)
     yield lk

@@ -15,9 +15,10 @@ from ground.hitl_link import FirmwareError, ProtocolVersionError, TestbedLink
 from ground.hitl_sim import TestbedSim, sim_seconds
 
 LSB = 6842 / 100.0     # LIS3MDL counts per microtesla at +-4 gauss
+REPLY_S = 20.0         # wall-clock patience: the simulation slows down on a loaded machine
 
 
-def on_times(sim, want, since, timeout=10.0):
+def on_times(sim, want, since, timeout=REPLY_S):
     ev = sim.wait_for("LED", lambda e: [n for n, _ in e["n"]] == want, timeout=timeout, since=since)
     return ev
 
@@ -43,7 +44,7 @@ def test_boot_state_everything_off_and_pwm_configured(sim):
 
 
 def test_handshake_reports_versions_and_devices(sim):
-    lk = TestbedLink(sim.pty)
+    lk = TestbedLink(sim.pty, reply_timeout=REPLY_S)
     try:
         info = lk.hello(link_timeout_ms=700)
         assert (info.proto_major, info.proto_minor) == (P.PROTO_MAJOR, P.PROTO_MINOR)
@@ -57,7 +58,7 @@ def test_handshake_reports_versions_and_devices(sim):
 
 
 def test_wrong_protocol_version_is_refused(sim):
-    lk = TestbedLink(sim.pty)
+    lk = TestbedLink(sim.pty, reply_timeout=REPLY_S)
     try:
         with pytest.raises(ProtocolVersionError, match="protocol 1.x, this host 2.0"):
             lk.hello(major=2)
@@ -126,7 +127,7 @@ def test_each_magnetometer_reports_its_field_through_the_mux(sim, link):
               (250.0, -250.0, 100.0), (-12.0, 33.3, -44.4), (0.0, 0.0, 0.0)]
     for k, b in enumerate(fields):
         sim.set_field(k, b)
-    time.sleep(0.2)       # > 2 samples at 80 Hz in simulated time even at 0.2x real time
+    sim.sleep_sim(0.03)   # > 2 samples at 80 Hz
     rep = link.read_mags()
     assert rep.valid == 0x3F and rep.fresh == 0x3F
     for k, b in enumerate(fields):
@@ -135,7 +136,7 @@ def test_each_magnetometer_reports_its_field_through_the_mux(sim, link):
     # Swap the fields: every sensor's report follows its own.
     for k, b in enumerate(fields):
         sim.set_field(k, fields[5 - k])
-    time.sleep(0.2)
+    sim.sleep_sim(0.03)
     rep = link.read_mags()
     for k in range(6):
         assert rep.counts[k] == tuple(round(v * LSB) for v in fields[5 - k]), k
@@ -167,11 +168,11 @@ def test_unplugged_magnetometer_is_flagged_and_reprobed(sim, link):
         if rep.valid == 0x3F and rep.fresh & 0x04:
             break
         assert time.monotonic() < deadline, "sensor 2 was not re-probed"
-        time.sleep(0.2)
+        sim.sleep_sim(0.1)
     assert rep.counts[2] == tuple(round(v * LSB) for v in (5.0, 6.0, 7.0))
 
 
-def _errors_after(link, seq_or_none, timeout=3.0):
+def _errors_after(link, seq_or_none, timeout=REPLY_S):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if link.events:
@@ -209,7 +210,7 @@ def test_malformed_frames_get_error_replies_and_the_firmware_carries_on(sim, lin
     assert (err.code, err.detail, err.ref_type) == (P.ERR_BAD_LENGTH, 200, 0)
 
     # Truncated: a frame that stops; reported after the inter-byte timeout.
-    time.sleep(0.1)
+    sim.sleep_sim(0.05)
     seq = link.next_seq()
     link.send_raw(P.encode_frame(P.MSG_SET_LEDS, seq, P.pack_leds([9] * 6))[:9])
     with pytest.raises(FirmwareError, match=r"TRUNCATED \(detail 9\)"):
@@ -227,7 +228,7 @@ def test_malformed_frames_get_error_replies_and_the_firmware_carries_on(sim, lin
 
 def test_commands_before_hello_are_refused():
     with TestbedSim(build=False) as s:
-        lk = TestbedLink(s.pty)
+        lk = TestbedLink(s.pty, reply_timeout=REPLY_S)
         try:
             for call in (lambda: lk.set_leds([1] * 6), lambda: lk.set_coils([1, 1, 1]), lk.heartbeat):
                 with pytest.raises(FirmwareError, match="NO_SESSION"):
@@ -238,9 +239,9 @@ def test_commands_before_hello_are_refused():
 
 
 def test_link_loss_turns_everything_off_after_the_timeout_in_simulated_time(sim):
-    lk = TestbedLink(sim.pty)
+    lk = TestbedLink(sim.pty, reply_timeout=REPLY_S)
     try:
-        lk.hello(link_timeout_ms=200)
+        lk.hello(link_timeout_ms=1000)       # long enough for a stalled host to set things up
         m = sim.mark()
         lk.set_leds([40000] * 6)
         lk.set_coils([500, -500, 1000])
@@ -250,9 +251,9 @@ def test_link_loss_turns_everything_off_after_the_timeout_in_simulated_time(sim)
         off = sim.wait_for("LED", lambda e: all(n == 0 for n, _ in e["n"]), since=m, timeout=30)
         en = sim.wait_for("EN", lambda e: e["coil_enable"] == 0, since=m, timeout=30)
         dt = sim_seconds(off["t"] - off["rx"])
-        # 200 ms after the last byte, to the firmware's 1 ms clock and the
+        # 1000 ms after the last byte, to the firmware's 1 ms clock and the
         # harness's 1 ms sampling.
-        assert 0.199 <= dt <= 0.205, dt
+        assert 0.999 <= dt <= 1.005, dt
         assert abs(sim_seconds(en["t"] - off["t"])) <= 0.002
         assert on["t"] < off["t"]
         for a in "XYZ":
@@ -268,24 +269,35 @@ def test_link_loss_turns_everything_off_after_the_timeout_in_simulated_time(sim)
 
 
 def test_heartbeat_keeps_the_link_and_reports_counters(sim):
-    lk = TestbedLink(sim.pty)
+    lk = TestbedLink(sim.pty, reply_timeout=REPLY_S)
     try:
         # Host stalls of 0.15 s have been seen on a loaded 2-core machine, so the
-        # timeout is 0.4 s against heartbeats every 0.04 s (wall clock).
-        lk.hello(link_timeout_ms=400)
+        # timeout is 0.5 s against heartbeats every 0.04 s (wall clock).
+        lk.hello(link_timeout_ms=500)
         lk.start_heartbeat(0.04)
         m = sim.mark()
         lk.set_leds([65535] * 6)
         t_on = sim.wait_for("LED", lambda e: e["n"][0][0] == 256, since=m)["t"]
-        t_end = t_on + 2 * 16_000_000               # two simulated seconds, 5 timeouts
+        t_end = t_on + 2 * 16_000_000               # two simulated seconds, 4 timeouts
         deadline = time.monotonic() + 60
-        while sim.now_cycles() < t_end:
+        clock = []
+        while True:
+            now = sim.now_cycles()
+            clock.append((time.monotonic(), now))
+            if now >= t_end:
+                break
             assert time.monotonic() < deadline
             time.sleep(0.1)
         leds = [e for e in sim.of_kind("LED", since=m) if e["t"] > t_on]
-        assert all(e["n"][0][0] == 256 for e in leds), f"LEDs changed under heartbeats: {leds} {list(lk.events)}"
+        sends = [t for t, _, _ in lk.tx_log]
+        gaps = max(b - a for a, b in zip(sends, sends[1:]))
+        rate = [(c1 - c0) / 16e6 / (w1 - w0) for (w0, c0), (w1, c1) in zip(clock, clock[1:])]
+        assert all(e["n"][0][0] == 256 for e in leds), (
+            f"LEDs changed under heartbeats: max host send gap {gaps:.3f} s, sim rate {rate}, "
+            f"off at {[e['t'] - e['rx'] for e in leds if e['n'][0][0] == 0][:1]}")
         lk.stop_heartbeat()
         hb = lk.heartbeat()
+        assert lk.last_heartbeat is not None and lk.last_heartbeat.state & P.ST_SESSION
         assert hb.state & P.ST_SESSION and hb.rx_frames >= 10
         assert hb.seq_gaps == 0 and hb.crc_errors == 0
         assert not [e for e in lk.events if not isinstance(e, P.ErrorReply) or e.code == P.ERR_LINK_LOST]
@@ -295,16 +307,16 @@ def test_heartbeat_keeps_the_link_and_reports_counters(sim):
 
 def test_missing_dac_and_alternate_mag_address(built):
     with TestbedSim(args=["--no-dac", "1", "--mag-addr", "3=0x1E", "--no-mag", "5"], build=False) as s:
-        lk = TestbedLink(s.pty)
+        lk = TestbedLink(s.pty, reply_timeout=REPLY_S)
         try:
-            info = lk.hello()
+            info = lk.hello(link_timeout_ms=3000)
             assert info.dac_present == 0b101
             assert info.mag_present == 0x1F and info.mag_alt_addr == 0x08
             with pytest.raises(FirmwareError, match=r"DEVICE \(detail 33\)"):
                 lk.set_coils([10, 10, 10])
             assert s.latest("EN")["coil_enable"] == 0
             s.set_field(3, (1.0, 2.0, 3.0))
-            time.sleep(0.1)
+            s.sleep_sim(0.03)
             rep = lk.read_mags()
             assert rep.valid == 0x1F and rep.counts[3] == tuple(round(v * LSB) for v in (1.0, 2.0, 3.0))
         finally:
@@ -315,16 +327,16 @@ def test_led_tables_survive_a_power_cycle(built, tmp_path):
     ee = tmp_path / "eeprom.bin"
     table = P.gamma_lut(2.2)
     with TestbedSim(args=["--eeprom", ee], build=False) as s:
-        lk = TestbedLink(s.pty)
+        lk = TestbedLink(s.pty, reply_timeout=REPLY_S)
         try:
-            assert not lk.hello().state & P.ST_LUT_EEPROM
+            assert not lk.hello(link_timeout_ms=3000).state & P.ST_LUT_EEPROM
             lk.set_lut(4, table)
         finally:
             lk.close()
     with TestbedSim(args=["--eeprom", ee], build=False) as s:
-        lk = TestbedLink(s.pty)
+        lk = TestbedLink(s.pty, reply_timeout=REPLY_S)
         try:
-            assert lk.hello().state & P.ST_LUT_EEPROM
+            assert lk.hello(link_timeout_ms=3000).state & P.ST_LUT_EEPROM
             assert lk.get_lut(4) == table and lk.get_lut(3) == P.default_lut()
             m = s.mark()
             lk.set_leds([30000] * 6)

@@ -4,8 +4,7 @@
  *   TCA9548A switch at 0x70 (channels take effect at STOP, RESET on D4),
  *   six LIS3MDL (face k on channel k, 0x1C or 0x1E) with settable fields,
  *   three MCP4725 DACs (0x60, 0x61, 0x62) on the upstream bus.
- * The UART is a pseudo-terminal (simavr's uart_pty); the host talks to it as
- * to a real Uno.  Everything observable is printed on stdout, one line per
+ * The UART is a pseudo-terminal; the host talks to it as to a real Uno.  Everything observable is printed on stdout, one line per
  * event, each starting with '@' and carrying the simulated time t in CPU
  * cycles (16 MHz):
  *   @READY pty=PATH f_cpu=16000000
@@ -47,7 +46,8 @@
 #include "avr_uart.h"
 #include "avr_ioport.h"
 #include "avr_eeprom.h"
-#include "uart_pty.h"
+#include <pty.h>
+#include <termios.h>
 
 #define F_CPU 16000000UL
 
@@ -72,7 +72,6 @@
 #define R_OCR2B 0xB4
 
 static avr_t *avr;
-static uart_pty_t pty;
 static avr_irq_t *twi_in;
 static uint64_t last_rx_cycle;
 static unsigned long long slept_cycles;
@@ -382,11 +381,6 @@ static void twi_status_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 }
 
 /* ----------------------------------------------------------- pin watch */
-static void uart_in_hook(struct avr_irq_t *irq, uint32_t value, void *param)
-{
-    last_rx_cycle = avr->cycle;
-}
-
 static void mux_reset_hook(struct avr_irq_t *irq, uint32_t value, void *param)
 {
     if (!value)
@@ -490,6 +484,90 @@ static void report_outputs(int force)
                 dac_report(a);
 }
 
+/* -------------------------------------------------------- UART <-> pty */
+/* The firmware's UART0 on a pseudo-terminal, pumped from the simulation
+ * thread itself (no second thread): host bytes wait in rxq until the UART's
+ * input FIFO has room (its XON/XOFF IRQs), firmware bytes go straight out. */
+static int pty_master = -1, pty_slave = -1;
+static char pty_name[128];
+static uint8_t rxq[8192];
+static size_t rxq_head, rxq_len;
+static int uart_full;
+static avr_irq_t *uart_in;
+static unsigned long pty_tx_dropped, uart_bytes_in, uart_bytes_out;
+
+static void uart_pump(void)
+{
+    while (!uart_full && rxq_len) {
+        uint8_t b = rxq[rxq_head];
+        rxq_head = (rxq_head + 1) % sizeof(rxq);
+        rxq_len--;
+        uart_bytes_in++;
+        last_rx_cycle = avr->cycle;
+        avr_raise_irq(uart_in, b);          /* may raise XOFF at once */
+    }
+}
+
+static void uart_out_hook(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    uint8_t b = (uint8_t)value;
+    uart_bytes_out++;
+    if (write(pty_master, &b, 1) != 1)
+        pty_tx_dropped++;                   /* nobody reading: the pty buffer is full */
+}
+
+static void uart_xon_hook(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    uart_full = 0;
+    uart_pump();
+}
+
+static void uart_xoff_hook(struct avr_irq_t *irq, uint32_t value, void *param)
+{
+    uart_full = value != 0;
+}
+
+static void pty_poll(void)
+{
+    while (rxq_len < sizeof(rxq)) {
+        size_t tail = (rxq_head + rxq_len) % sizeof(rxq);
+        size_t room = sizeof(rxq) - rxq_len;
+        if (room > sizeof(rxq) - tail)
+            room = sizeof(rxq) - tail;
+        ssize_t r = read(pty_master, rxq + tail, room);
+        if (r <= 0)
+            break;
+        rxq_len += (size_t)r;
+    }
+    uart_pump();
+}
+
+static void pty_open(void)
+{
+    if (openpty(&pty_master, &pty_slave, pty_name, NULL, NULL) < 0) {
+        fprintf(stderr, "testbed_sim: openpty: %s\n", strerror(errno));
+        exit(1);
+    }
+    struct termios tio;
+    tcgetattr(pty_master, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(pty_master, TCSANOW, &tio);
+    tcgetattr(pty_slave, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(pty_slave, TCSANOW, &tio);
+    fcntl(pty_master, F_SETFL, fcntl(pty_master, F_GETFL) | O_NONBLOCK);
+    /* pty_slave stays open, so the host may close and reopen the port. */
+    uint32_t f = 0;                          /* no stdio echo of UART bytes */
+    avr_ioctl(avr, AVR_IOCTL_UART_GET_FLAGS('0'), &f);
+    f &= ~AVR_UART_FLAG_STDIO;
+    avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS('0'), &f);
+    uart_in = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), uart_out_hook, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XON), uart_xon_hook, NULL);
+    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUT_XOFF), uart_xoff_hook,
+                            NULL);
+}
+
 /* ------------------------------------------------------ stdin, pacing */
 static double speed = 1.0;
 static struct timespec wall0;
@@ -522,8 +600,9 @@ static void command(char *line)
         }
     } else if (!strncmp(line, "STATUS", 6)) {
         report_outputs(1);
-        emit("@STATS t=%llu slept=%llu mux=0x%02X mux_writes=%lu nacks=%lu conflicts=%lu", T, slept_cycles,
-             mux_ctrl, mux_writes, nacks, conflicts);
+        emit("@STATS t=%llu slept=%llu uart_in=%lu uart_out=%lu pty_tx_dropped=%lu rx_queued=%lu "
+             "mux=0x%02X mux_writes=%lu nacks=%lu conflicts=%lu", T, slept_cycles, uart_bytes_in, uart_bytes_out,
+             pty_tx_dropped, (unsigned long)rxq_len, mux_ctrl, mux_writes, nacks, conflicts);
         for (int i = 0; i < NMAG; i++)
             emit(" mag%d_reads=%lu mag%d_samples=%lu mag%d_bad_writes=%lu", i, mag[i].reads, i,
                  mag[i].samples, i, mag[i].bad_writes);
@@ -569,6 +648,7 @@ static void poll_stdin(void)
 /* Every simulated millisecond: outputs, commands, and pacing to wall time. */
 static avr_cycle_count_t tick(avr_t *a, avr_cycle_count_t when, void *param)
 {
+    pty_poll();
     report_outputs(0);
     poll_stdin();
     if (speed > 0) {
@@ -705,10 +785,7 @@ int main(int argc, char **argv)
                             NULL);
     avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ('D'), 4), mux_reset_hook, NULL);
 
-    uart_pty_init(avr, &pty);
-    uart_pty_connect(&pty, '0');
-    avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_INPUT), uart_in_hook,
-                            NULL);
+    pty_open();
 
     trace = getenv("TESTBED_SIM_TRACE") != NULL;
     if (getenv("TESTBED_SIM_SIMAVR_TRACE"))
@@ -716,7 +793,7 @@ int main(int argc, char **argv)
     fcntl(0, F_SETFL, fcntl(0, F_GETFL) | O_NONBLOCK);
     clock_gettime(CLOCK_MONOTONIC, &wall0);
     avr_cycle_timer_register(avr, F_CPU / 1000, tick, NULL);
-    emit("@READY pty=%s f_cpu=%lu\n", pty.port[0].slavename, F_CPU);
+    emit("@READY pty=%s f_cpu=%lu\n", pty_name, F_CPU);
 
     while (!quit) {
         int state = avr_run(avr);
