@@ -164,7 +164,8 @@ class TestbedLink:
         return fr
 
     # ------------------------------------------------------------- commands
-    def hello(self, link_timeout_ms: int = 0, major: int = P.PROTO_MAJOR) -> P.HelloReply:
+    def hello(self, link_timeout_ms: int = 0, major: int | None = None) -> P.HelloReply:
+        major = P.PROTO_MAJOR if major is None else major
         try:
             fr = self.request(P.MSG_HELLO, P.pack_hello(major, P.PROTO_MINOR, link_timeout_ms),
                               "HELLO", P.MSG_HELLO_REPLY)
@@ -175,9 +176,9 @@ class TestbedLink:
                     f"{P.PROTO_MINOR}: flash the matching firmware (make testbed-fw)") from e
             raise
         info = P.unpack_hello_reply(fr.payload)
-        if info.proto_major != P.PROTO_MAJOR:
+        if info.proto_major != major:
             raise ProtocolVersionError(f"the testbed firmware speaks protocol {info.proto_major}."
-                                       f"{info.proto_minor}, this host {P.PROTO_MAJOR}.{P.PROTO_MINOR}")
+                                       f"{info.proto_minor}, this host {major}.{P.PROTO_MINOR}")
         self.hello_info = info
         return info
 
