@@ -42,6 +42,8 @@ def run(args):
         return _fail(f"--duration {args.duration} and --dt {args.dt} must be positive")
     if args.time_scale < 0:
         return _fail(f"--time-scale {args.time_scale} must be >= 0")
+    if args.port and "://" not in args.port and not os.path.exists(args.port):
+        return _fail(f"--port {args.port}: no such serial port (is the light box's Arduino plugged in?)")
     try:
         led = LedCalibration.load(args.led_cal) if args.led_cal else LedCalibration()
         coil = CoilCalibration()

@@ -51,7 +51,10 @@ class TestbedLink:
 
     def __init__(self, port, baudrate: int = 115200, reply_timeout: float = 2.0):
         if isinstance(port, str):
-            self.ser = serial.serial_for_url(port, baudrate=baudrate, timeout=0.02)
+            try:
+                self.ser = serial.serial_for_url(port, baudrate=baudrate, timeout=0.02)
+            except (serial.SerialException, OSError) as e:
+                raise LinkError(f"cannot open serial port {port}: {e}") from e
         else:
             self.ser = port
         self.reply_timeout = reply_timeout
