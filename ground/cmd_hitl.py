@@ -17,7 +17,12 @@ def add_arguments(p):
     p.add_argument("--dt", type=float, default=0.2, help="loop period, simulated seconds (default 0.2)")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="simulated seconds per wall second (default 1 = real time; 0 = as fast as the link allows)")
+    p.add_argument("--flight", action="store_true",
+                   help="with --emulate: fly the unchanged flight code (firmware/code.py on the twin's shim) in the "
+                        "box instead of the B-dot stand-in")
     p.add_argument("--scenario", default="pycubed_1u")
+    p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one scenario key (repeatable), e.g. --sim attitude.initial=tumbling")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--led-cal", help="JSON: lux_full (6), am0_lux, optional tables (6 x 17)")
     p.add_argument("--coil-cal", help="JSON: uT_per_code (3)")
@@ -56,8 +61,16 @@ def run(args):
     except (OSError, ValueError, KeyError) as e:
         return _fail(f"calibration file: {e}")
 
+    if args.flight and not args.emulate:
+        return _fail("--flight needs --emulate (with a real box the flight code runs on the PyCubed itself)")
+    from ground.cmd_mission import _parse_sets
     from sim import Simulator, load_scenario
-    sim = Simulator(load_scenario(args.scenario), seed=args.seed)
+    try:
+        over = _parse_sets(args.sim, "--sim", typed=True)
+        sc = load_scenario(args.scenario, over) if over else load_scenario(args.scenario)
+    except (OSError, ValueError, KeyError) as e:
+        return _fail(f"scenario: {e}")
+    sim = Simulator(sc, seed=args.seed)
 
     tsim = None
     after = None
@@ -69,7 +82,7 @@ def run(args):
         sat = SatelliteStandIn(box)
         box.push_fields()
 
-        def after(loop, codes):
+        def after_standin(loop, codes):
             want = {a: 2048 + int(c) for a, c in zip("XYZ", codes)}
             tsim.wait_for("EN", lambda e: e["coil_enable"] == 1, timeout=30)
             for a, code in want.items():
@@ -77,6 +90,12 @@ def run(args):
                     tsim.wait_for("DAC", lambda e, a=a, code=code: e["axis"] == a and e["code"] == code, timeout=30)
             sat.update(loop.dt)
             tsim.sleep_sim(0.015)       # one 80 Hz magnetometer sample
+
+        if args.flight:
+            from ground.hitl_flight import box_after_actuate
+            after = box_after_actuate(tsim)
+        else:
+            after = after_standin
 
         def connect():
             return TestbedLink(tsim.pty, reply_timeout=20.0)
@@ -91,7 +110,15 @@ def run(args):
     os.makedirs(args.out, exist_ok=True)
     summary = {"status": "not started"}
     try:
-        summary = loop.run(args.duration, progress=not args.no_progress)
+        if args.flight:
+            from ground.hitl_flight import run_flight_in_box
+            board, lines = run_flight_in_box(loop, box, args.duration)
+            with open(os.path.join(args.out, "flight_log.txt"), "w") as f:
+                f.write("\n".join(map(str, lines)) + "\n")
+            summary = {"status": "completed", "steps": len(loop.log["t_s"]), "events": loop.events,
+                       "flight_reads": board.n_reads}
+        else:
+            summary = loop.run(args.duration, progress=not args.no_progress)
     except ProtocolVersionError as e:
         return _fail(str(e))
     except (LinkError, OSError) as e:

@@ -141,3 +141,35 @@ def test_light_field_splits_the_sun_over_faces():
         albedo = np.zeros(6)
     out = light_field(T)
     assert np.allclose(out, [0.6, 0, 0, 0.8, 0, 0])
+
+
+def test_unchanged_flight_code_detumbles_inside_the_box(built):
+    """firmware/code.py on the twin's strict shim, its board inside the
+    emulated box: its diodes see the LEDs, its magnetometer the Helmholtz
+    field, its coil commands reach the box magnetometers, and the host feeds
+    the estimated dipole to the dynamics."""
+    from ground.hitl_flight import box_after_actuate, run_flight_in_box
+    sc = load_scenario("pycubed_1u", {"attitude.initial": "tumbling"})
+    sim = Simulator(sc, seed=2)
+    free = Simulator(sc, seed=2)
+    w0 = np.linalg.norm(sim.truth().omega_rad_s)
+    with TestbedSim(build=False) as tsim:
+        coil = CoilCalibration()
+        box = EmulatedBox(tsim, uT_per_code=coil.uT_per_code)
+        box.push_fields()
+        loop = HitlLoop(lambda: TestbedLink(tsim.pty, reply_timeout=20.0), sim, LedCalibration(), coil,
+                        dt_s=0.5, time_scale=0, after_actuate=box_after_actuate(tsim))
+        board, lines = run_flight_in_box(loop, box, 10.0)
+    text = "\n".join(map(str, lines))
+    assert "BOOT -> DETUMBLE" in text, text
+    assert board.n_reads["mag"] >= 9 and board.n_reads["sun"] >= 9
+    L = {k: np.asarray(v) for k, v in loop.log.items()}
+    assert len(L["t_s"]) == 20
+    m_true, m_est = L["dipole_true_Am2"], L["dipole_est_Am2"]
+    assert np.max(np.abs(m_true)) > 0.03                     # the flight commanded its coils
+    assert np.sqrt(np.mean((m_est - m_true) ** 2)) < 2e-3    # ... and the box saw them
+    for _ in range(20):
+        free.step(0.5, [0.0, 0.0, 0.0])
+    w_free = np.linalg.norm(free.truth().omega_rad_s)
+    w_end = np.linalg.norm(sim.truth().omega_rad_s)
+    assert w0 - w_end > 5 * abs(w0 - w_free), (w0, w_end, w_free)
