@@ -13,6 +13,7 @@ converts cycles to seconds of simulated time.
 """
 from __future__ import annotations
 
+import collections
 import os
 import re
 import subprocess
@@ -75,7 +76,8 @@ class TestbedSim:
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.STDOUT, text=True, bufsize=1)
         self.events: list[dict] = []
-        self.lines: list[str] = []
+        self.lines: collections.deque = collections.deque(maxlen=2000)   # raw output, for error messages
+        self._dac: dict = {}
         self._cv = threading.Condition()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -90,6 +92,8 @@ class TestbedSim:
                 self.lines.append(line)
                 if ev:
                     self.events.append(ev)
+                    if ev["kind"] == "DAC":
+                        self._dac[ev["axis"]] = ev["code"]
                 self._cv.notify_all()
         with self._cv:
             self.events.append({"kind": "EOF"})
@@ -110,13 +114,13 @@ class TestbedSim:
                     ev = self.events[i]
                     i += 1
                     if ev["kind"] == "EOF":
-                        raise RuntimeError("testbed_sim exited:\n" + "\n".join(self.lines[-30:]))
+                        raise RuntimeError("testbed_sim exited:\n" + "\n".join(list(self.lines)[-30:]))
                     if ev["kind"] == kind and (pred is None or pred(ev)):
                         return ev
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise TimeoutError(f"no @{kind} event matching within {timeout} s; last lines:\n"
-                                       + "\n".join(self.lines[-15:]))
+                                       + "\n".join(list(self.lines)[-15:]))
                 self._cv.wait(left)
 
     def latest(self, kind: str, pred=None) -> dict | None:
@@ -157,12 +161,9 @@ class TestbedSim:
         return ev["n"] if ev else None
 
     def dac_codes(self) -> dict:
-        out = {}
+        """Latest code written to each DAC, {"X": code, ...}."""
         with self._cv:
-            for ev in self.events:
-                if ev["kind"] == "DAC":
-                    out[ev["axis"]] = ev["code"]
-        return out
+            return dict(self._dac)
 
     # ------------------------------------------------------------ control
     def command(self, line: str):

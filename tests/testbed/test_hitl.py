@@ -173,3 +173,23 @@ def test_unchanged_flight_code_detumbles_inside_the_box(built):
     w_free = np.linalg.norm(free.truth().omega_rad_s)
     w_end = np.linalg.norm(sim.truth().omega_rad_s)
     assert w0 - w_end > 5 * abs(w0 - w_free), (w0, w_end, w_free)
+
+
+def test_light_field_albedo_as_a_nadir_source():
+    q = np.array([np.cos(0.3), 0.0, np.sin(0.3), 0.0])        # some attitude
+    from sim.simulator import quat_to_dcm
+    r = np.array([7000.0, 0.0, 0.0])
+    nadir_b = -(quat_to_dcm(q).T @ r) / 7000.0
+    normals = np.array([[np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)]
+                        for a, e in zip([0, np.pi, np.pi / 2, -np.pi / 2, 0, np.pi],
+                                        [-np.pi / 4, np.pi / 4, 0, 0, np.pi / 4, -np.pi / 4])])
+
+    class T:
+        sun_body = np.array([0.0, 0.0, 1.0])
+        lit_fraction = 0.0                                     # eclipse: albedo only
+        diode_normals = normals
+        albedo = 0.3 * np.clip(normals @ nadir_b, 0, None)
+    T.q, T.r_eci_km = q, r
+    out = light_field(T)
+    from ground.hitl_loop import FACE_NORMALS
+    assert np.allclose(out, 0.3 * np.clip(FACE_NORMALS @ nadir_b, 0, None))
