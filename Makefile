@@ -93,4 +93,6 @@ testbed-fw: $(TB_BUILD)/testbed.elf $(TB_BUILD)/testbed.hex $(TB_BUILD)/testbed_
 
 ## Flash a real Uno (optiboot at 115200): make flash-testbed PORT=/dev/ttyACM0
 flash-testbed: $(TB_BUILD)/testbed.hex
+	@test -n "$(PORT)" || (echo "usage: make flash-testbed PORT=/dev/ttyACM0" >&2; exit 2)
+	@command -v avrdude >/dev/null || $(SUDO) apt-get install -y -qq avrdude
 	avrdude -p m328p -c arduino -P "$(PORT)" -b 115200 -D -U flash:w:$<:i

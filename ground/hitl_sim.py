@@ -34,7 +34,11 @@ def sim_seconds(cycles: int) -> float:
 def ensure_built() -> None:
     """Run `make testbed-fw` (a no-op when up to date; installs the Debian
     toolchain when missing).  Raises RuntimeError with make's output on failure."""
-    r = subprocess.run(["make", "-s", "-C", REPO, "testbed-fw"], capture_output=True, text=True)
+    import fcntl
+    os.makedirs(BUILD, exist_ok=True)
+    with open(os.path.join(BUILD, ".build.lock"), "w") as lock:   # one build at a time (pytest -n 2)
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        r = subprocess.run(["make", "-s", "-C", REPO, "testbed-fw"], capture_output=True, text=True)
     if r.returncode != 0 or not (os.path.exists(FIRMWARE_ELF) and os.path.exists(HARNESS)):
         raise RuntimeError("`make testbed-fw` failed; it builds the testbed firmware with gcc-avr and the "
                            "simavr harness (Debian: gcc-avr avr-libc simavr libsimavr-dev libelf-dev):\n"
