@@ -26,6 +26,8 @@ def add_arguments(p):
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--led-cal", help="JSON: lux_full (6), am0_lux, optional tables (6 x 17)")
     p.add_argument("--coil-cal", help="JSON: uT_per_code (3)")
+    p.add_argument("--field", choices=("reproduce", "cancel"), default="reproduce",
+                   help="Helmholtz coils reproduce the simulated body-frame field (default) or cancel the lab field")
     p.add_argument("--link-timeout-ms", type=int, default=1000)
     p.add_argument("--reconnects", type=int, default=3)
     p.add_argument("--out", default="out/hitl")
@@ -104,7 +106,8 @@ def run(args):
             return TestbedLink(args.port)
 
     loop = HitlLoop(connect, sim, led, coil, dt_s=args.dt, time_scale=args.time_scale,
-                    link_timeout_ms=args.link_timeout_ms, reconnects=args.reconnects, after_actuate=after)
+                    link_timeout_ms=args.link_timeout_ms, reconnects=args.reconnects, after_actuate=after,
+                    field_mode=args.field)
     if args.emulate:
         loop.true_dipole = lambda: box.sat_dipole.copy()
     os.makedirs(args.out, exist_ok=True)
@@ -112,10 +115,10 @@ def run(args):
     try:
         if args.flight:
             from ground.hitl_flight import run_flight_in_box
-            board, lines = run_flight_in_box(loop, box, args.duration)
+            board, lines, status = run_flight_in_box(loop, box, args.duration, progress=not args.no_progress)
             with open(os.path.join(args.out, "flight_log.txt"), "w") as f:
                 f.write("\n".join(map(str, lines)) + "\n")
-            summary = {"status": "completed", "steps": len(loop.log["t_s"]), "events": loop.events,
+            summary = {"status": status, "steps": len(loop.log["t_s"]), "events": loop.events,
                        "flight_reads": board.n_reads}
         else:
             summary = loop.run(args.duration, progress=not args.no_progress)

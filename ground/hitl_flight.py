@@ -22,7 +22,13 @@ from __future__ import annotations
 import numpy as np
 
 from ground.hitl_box import EmulatedBox
+from ground.hitl_link import LinkError, ProtocolVersionError
 from ground.hitl_loop import FACE_NORMALS, HitlLoop
+
+
+class HitlStopped(BaseException):
+    """The box link is gone for good.  A BaseException, so the flight loop's
+    fault isolation (``except Exception``) lets it through to the runner."""
 
 
 class _Meas:
@@ -71,11 +77,24 @@ class BoxSim:
 
     def step(self, dt_s, dipole=None):
         n = max(1, int(round(dt_s / self.loop.dt)))
-        for _ in range(n):
-            self.loop.step(self.t0_wall, self.i)
+        k = 0
+        while k < n:
+            try:
+                self.loop.step(self.t0_wall, self.i)
+            except ProtocolVersionError:
+                raise
+            except LinkError as e:
+                self.loop.events.append(f"step {self.i}: link error: {e}")
+                if not self.loop._reconnect():
+                    raise HitlStopped(f"link lost at step {self.i} ({e})") from e
+                continue                       # redo the step on the new session
             self.i += 1
+            k += 1
+            if self.bar is not None:
+                self.bar.update(1)
 
     t0_wall = 0.0
+    bar = None
 
 
 def box_after_actuate(tsim):
@@ -93,9 +112,10 @@ def box_after_actuate(tsim):
     return after
 
 
-def run_flight_in_box(loop: HitlLoop, box: EmulatedBox, duration_s: float, config=None, log=None):
+def run_flight_in_box(loop: HitlLoop, box: EmulatedBox, duration_s: float, config=None, log=None,
+                      progress: bool = False):
     """Fly firmware/code.py's ``main`` for duration_s of simulated time with
-    its board in the box.  Returns (board, lines of the flight log)."""
+    its board in the box.  Returns (board, lines of the flight log, status)."""
     from boards.twin import shimpath
     shimpath.activate()
     from adcs import config as fconfig
@@ -113,10 +133,17 @@ def run_flight_in_box(loop: HitlLoop, box: EmulatedBox, duration_s: float, confi
     board = Board(bsim, duration_s=duration_s)
     lines = []
     code = load_code_module()
+    status = "completed"
+    from tqdm import tqdm
+    bsim.bar = tqdm(total=int(round(duration_s / loop.dt)), unit="step", desc="hitl flight", disable=not progress)
     try:
         code.main(board=board, cfg=cfg, log=log if log is not None else lines.append)
     except MissionComplete:
         pass
+    except HitlStopped as e:
+        status = f"stopped: {e}"
     finally:
-        loop.link.close()
-    return board, lines
+        bsim.bar.close()
+        if loop.link:
+            loop.link.close()
+    return board, lines, status

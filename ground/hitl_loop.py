@@ -138,7 +138,7 @@ class HitlLoop:
     def __init__(self, connect, sim, led_cal: LedCalibration, coil_cal: CoilCalibration,
                  geom: BoxGeometry | None = None, dt_s: float = 0.2, time_scale: float = 1.0,
                  link_timeout_ms: int = 1000, reconnects: int = 3, dipole_limit_Am2: float = 0.5,
-                 settle_s: float = 0.03, after_actuate=None):
+                 settle_s: float = 0.03, after_actuate=None, field_mode: str = "reproduce"):
         self.connect = connect
         self.sim = sim
         self.led_cal = led_cal
@@ -149,6 +149,9 @@ class HitlLoop:
         self.link_timeout_ms = link_timeout_ms
         self.reconnects = reconnects
         self.dipole_limit = dipole_limit_Am2
+        if field_mode not in ("reproduce", "cancel"):
+            raise ValueError(f"field_mode {field_mode!r}: 'reproduce' or 'cancel'")
+        self.field_mode = field_mode        # coils make the body field, or null the lab field
         self.settle_s = settle_s            # coils settle + one 80 Hz magnetometer sample
         self.after_actuate = after_actuate  # emulation hook(loop, codes) between coils and reading
         self.link: TestbedLink | None = None
@@ -194,7 +197,7 @@ class HitlLoop:
         tr = self.sim.truth()
         target = light_field(tr)
         levels = self.led_cal.levels(target)
-        codes, sat = self.coil_cal.codes(tr.B_body_uT)
+        codes, sat = self.coil_cal.codes(tr.B_body_uT if self.field_mode == "reproduce" else np.zeros(3))
         self.link.set_leds(levels)
         self.link.set_coils(codes)
         if self.after_actuate:

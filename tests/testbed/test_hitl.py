@@ -159,7 +159,8 @@ def test_unchanged_flight_code_detumbles_inside_the_box(built):
         box.push_fields()
         loop = HitlLoop(lambda: TestbedLink(tsim.pty, reply_timeout=20.0), sim, LedCalibration(), coil,
                         dt_s=0.5, time_scale=0, after_actuate=box_after_actuate(tsim))
-        board, lines = run_flight_in_box(loop, box, 10.0)
+        board, lines, status = run_flight_in_box(loop, box, 10.0)
+    assert status == "completed"
     text = "\n".join(map(str, lines))
     assert "BOOT -> DETUMBLE" in text, text
     assert board.n_reads["mag"] >= 9 and board.n_reads["sun"] >= 9
@@ -193,3 +194,17 @@ def test_light_field_albedo_as_a_nadir_source():
     out = light_field(T)
     from ground.hitl_loop import FACE_NORMALS
     assert np.allclose(out, 0.3 * np.clip(FACE_NORMALS @ nadir_b, 0, None))
+
+
+def test_cancel_mode_nulls_the_lab_field(built, scenario):
+    sim = Simulator(scenario, seed=6)
+    with TestbedSim(build=False) as tsim:
+        loop, box = _loop(tsim, sim)
+        loop.field_mode = "cancel"
+        summary = loop.run(1.0, progress=False)
+    assert summary["status"] == "completed"
+    lab = box.lab + box.offsets.mean(axis=0)          # what the box measures with the coils at zero
+    assert np.allclose(loop.coil_cal.lab_field_uT, lab, atol=0.02)
+    # With the satellite's dipole fitted out, what is left at the box is the
+    # lab field minus the coils' half-code quantisation.
+    assert np.all(np.abs(np.asarray(loop.log["uniform_uT"])) < 0.5 * 0.0823 + 0.02)
