@@ -52,6 +52,7 @@ def test_handshake_reports_versions_and_devices(sim):
         assert info.mag_present == 0x3F and info.mag_alt_addr == 0 and info.dac_present == 0x07
         assert info.link_timeout_ms == 700
         assert info.mag_lsb_per_gauss == 6842 and info.mag_odr_hz == 80
+        assert info.reset_cause & 0x01                  # MCUSR PORF: a power-on reset, not the watchdog
         assert info.state & P.ST_SESSION
     finally:
         lk.close()
