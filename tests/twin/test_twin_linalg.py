@@ -96,14 +96,17 @@ def test_qr_row_signs_follow_ulabs_rotation_not_lapack():
     assert r[0, 0] < 0 < -r_np[0, 0] or r[0, 0] < 0
 
 
-def test_qr_66x33_is_fast():
+def test_qr_66x33_is_vectorised():
+    """The shim's Givens QR is vectorised per rotation, not an element loop in Python: a 66x33
+    QR costs well under 0.3 s of this process's CPU time (an element loop takes seconds).  CPU
+    time, not wall time, so a loaded machine does not fail it."""
     A = U(RNG.random((66, 33)))
     np.linalg.qr(A)
-    t = time.perf_counter()
+    t = time.process_time()
     for _ in range(3):
         np.linalg.qr(A)
-    dt = (time.perf_counter() - t) / 3
-    assert dt < 0.1, "qr 66x33 took %.1f ms" % (dt * 1e3)
+    dt = (time.process_time() - t) / 3
+    assert dt < 0.3, "qr 66x33 took %.1f ms of CPU" % (dt * 1e3)
 
 
 # --- inv / det --------------------------------------------------------------------------
