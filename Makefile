@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 SEED   ?= 1
 FILE   ?=
 
-.PHONY: all venv test test-full run twin-run bench bench-sim deploy clean
+.PHONY: all venv test test-full run twin-run bench bench-sim deploy clean device-qemu
 
 all: test
 
@@ -21,12 +21,29 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+## The flight code on a Cortex-M4F: MicroPython v1.25.0 ports/qemu (MPS2-AN386, hard float) with
+## ulab 6.5.3 and the flight code frozen in, for instruction counts under QEMU
+## (boards/micropython/qemu/README.md).  Installs its Debian build dependencies when missing;
+## about 3 minutes on 2 cores the first time, a no-op when nothing changed.
+QEMU_ELF  := build/qemu/firmware.elf
+QEMU_DEPS := $(wildcard firmware/lib/adcs/*.py firmware/lib/adcs/*.txt boards/pycubed/*.py) \
+             firmware/code.py ground/firmware_stage.py \
+             $(wildcard boards/micropython/qemu/build.sh boards/micropython/qemu/mkromfs.py \
+                        boards/micropython/qemu/sync_tree.py boards/micropython/qemu/py/*.py \
+                        boards/micropython/qemu/MPS2_AN386/* boards/micropython/qemu/cmod/qclock/*)
+
+device-qemu: $(QEMU_ELF)
+
+$(QEMU_ELF): $(QEMU_DEPS)
+	PYTHON=$(PYTHON) sh boards/micropython/qemu/build.sh
+	touch $@
+
 ## The test suite (what CI runs). Slow Monte Carlo checks run in a reduced form
 ## unless ADCS_FULL=1.
-test: $(STAMP)
+test: $(STAMP) device-qemu
 	$(PY) -m pytest -q -n 2 tests
 
-test-full: $(STAMP)
+test-full: $(STAMP) device-qemu
 	ADCS_FULL=1 $(PY) -m pytest -q -n 2 tests
 
 ## The main job: a software-in-the-loop mission flown by the unchanged flight
@@ -40,7 +57,7 @@ twin-run: $(STAMP)
 	$(PY) -m boards.twin.run $(FILE)
 
 ## Benchmarks (figures, not tests).
-bench: $(STAMP)
+bench: $(STAMP) device-qemu
 	$(ADCS) bench
 
 bench-sim: $(STAMP)

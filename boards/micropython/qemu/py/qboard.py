@@ -1,0 +1,186 @@
+# qboard: a deterministic synthetic board for the ports/qemu cycle-time benchmark
+# (boards/micropython/qemu/README.md).  Plain CircuitPython-compatible Python + ulab; implements
+# the board interface of boards/README.md with consistent readings from a simple model:
+#
+# * orbit: circular, radius R = R_E + alt_km, inclination incl_deg, RAAN 0; the initial argument
+#   of latitude is the one (of 36 candidates) nearest the Sun, so the first half hour is sunlit;
+# * attitude: constant body rate w_B from q0, q(t) = q0 (x) exp(w_B t / 2) (scalar first, body ->
+#   inertial, as the flight code); torque-free, the dipole commands are recorded, not applied;
+# * field: the flight code's own IGRF (adcs.igrf) at the orbit position, rotated into the body;
+#   magnetometer = B_B (identity calibration) + noise; gyro = w_B + bias + noise;
+# * diodes: max(0, n_i . s_B) for the six nominal normals (boards/README.md), zero in umbra
+#   (adcs.sun's cylindrical shadow), + noise; position fix = the orbit position.
+#
+# Noise is a fixed-seed linear congruential generator (uniform, scaled to the stated sigma), so
+# every run reads the same numbers.  The truth is computed in wait_until(t) (the time at which
+# the ADCS reads); qdrive.py times wait_until separately and takes it out of the cycle figure.
+import math
+
+from ulab import numpy as np
+
+from adcs import igrf as _igrf
+from adcs import sun as _sun
+
+R_EARTH_KM = 6378.137
+MU_KM3_S2 = 398600.4418
+NS = 1000000000
+# 2025-06-01T00:00:00 UTC in ns since J2000 (2000-01-01T12:00:00 UTC): 9282.5 days
+T0_NS = 9282 * 86400 * NS + 43200 * NS
+
+
+class Lcg:
+    # x <- (a x + c) mod 2^31 (glibc constants); uniform(-1, 1) * sqrt(3) has unit variance
+    def __init__(self, seed):
+        self.x = seed & 0x7FFFFFFF
+
+    def unit(self):
+        self.x = (1103515245 * self.x + 12345) & 0x7FFFFFFF
+        return (self.x / 1073741824.0 - 1.0) * 1.7320508
+
+
+class Board:
+    name = "qemu-synthetic"
+
+    def __init__(self, rate_deg_s=(0.2, -0.15, 0.25), bias_deg_s=(0.3, -0.2, 0.25), seed=1,
+                 alt_km=420.0, incl_deg=51.6, t0_ns=T0_NS, igrf_degree=10,
+                 sigma_gyro=2.73e-4, sigma_mag_uT=0.3, sigma_diode=0.01):
+        d2r = math.pi / 180.0
+        self.w = [r * d2r for r in rate_deg_s]
+        self.bias = [b * d2r for b in bias_deg_s]
+        self.rng = Lcg(seed)
+        self.sg = sigma_gyro
+        self.sm = sigma_mag_uT
+        self.sd = sigma_diode
+        self.R = R_EARTH_KM + alt_km
+        self.n = math.sqrt(MU_KM3_S2 / (self.R ** 3))
+        self.ci = math.cos(incl_deg * d2r)
+        self.si = math.sin(incl_deg * d2r)
+        self.t0 = t0_ns
+        self.t = t0_ns
+        h = 0.5 ** 0.5
+        self.q0 = (0.5 * h + 0.5, 0.5 * h, -0.5, 0.5 * h - 0.1)      # any fixed attitude
+        qn = math.sqrt(sum(c * c for c in self.q0))
+        self.q0 = tuple(c / qn for c in self.q0)
+        self.field = _igrf.IGRF(igrf_degree)
+        self.normals = []
+        al = (0.0, math.pi, math.pi / 2, -math.pi / 2, 0.0, math.pi)
+        ep = (-math.pi / 4, math.pi / 4, 0.0, 0.0, math.pi / 4, -math.pi / 4)
+        for a, e in zip(al, ep):
+            self.normals.append((math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)))
+        self.pos = np.zeros(3)
+        self.B_N = np.zeros(3)
+        self.s_E = np.zeros(3)
+        self.s_N = np.zeros(3)
+        self.gyro = [0.0, 0.0, 0.0]
+        self.mag = [0.0, 0.0, 0.0]
+        self.diodes = [0.0] * 6
+        self.lit = True
+        self.dipole = [0.0, 0.0, 0.0]
+        self.n_dipole = 0
+        self.n_coils_off = 0
+        # start on the sunlit side: argument of latitude nearest the Sun
+        _sun.sun_eci(t0_ns, self.s_E)
+        best = -2.0
+        self.u0 = 0.0
+        for k in range(36):
+            u = k * math.pi / 18
+            c = (math.cos(u) * self.s_E[0] + math.sin(u) * self.ci * self.s_E[1]
+                 + math.sin(u) * self.si * self.s_E[2])
+            if c > best:
+                best = c
+                self.u0 = u
+        self._truth()
+
+    # ---- model ------------------------------------------------------------------------------
+    def _truth(self):
+        ts = (self.t - self.t0) / 1e9           # int difference first, then float (boards/README.md)
+        u = self.u0 + self.n * ts
+        cu = math.cos(u)
+        su = math.sin(u)
+        p = self.pos
+        p[0] = self.R * cu
+        p[1] = self.R * su * self.ci
+        p[2] = self.R * su * self.si
+        self.field.field_eci(p, self.t, self.B_N)
+        _sun.sun_eci(self.t, self.s_E)
+        _sun.sun_from_sat(p, self.t, self.s_N)
+        self.lit = bool(_sun.in_sunlight(p, self.s_E))
+        # q = q0 (x) exp(w t / 2)
+        wx, wy, wz = self.w
+        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+        th = wn * ts
+        if wn > 0.0:
+            k = math.sin(0.5 * th) / wn
+        else:
+            k = 0.0
+        d = (math.cos(0.5 * th), k * wx, k * wy, k * wz)
+        a = self.q0
+        qs = a[0] * d[0] - a[1] * d[1] - a[2] * d[2] - a[3] * d[3]
+        qx = a[0] * d[1] + a[1] * d[0] + a[2] * d[3] - a[3] * d[2]
+        qy = a[0] * d[2] - a[1] * d[3] + a[2] * d[0] + a[3] * d[1]
+        qz = a[0] * d[3] + a[1] * d[2] - a[2] * d[1] + a[3] * d[0]
+        BB = _rot_inv(qs, qx, qy, qz, self.B_N)
+        sB = _rot_inv(qs, qx, qy, qz, self.s_N)
+        g = self.rng
+        for i in range(3):
+            self.gyro[i] = self.w[i] + self.bias[i] + self.sg * g.unit()
+            self.mag[i] = BB[i] + self.sm * g.unit()
+        for j in range(6):
+            nj = self.normals[j]
+            c = nj[0] * sB[0] + nj[1] * sB[1] + nj[2] * sB[2] if self.lit else 0.0
+            v = (c if c > 0.0 else 0.0) + self.sd * g.unit()
+            self.diodes[j] = v if v > 0.0 else 0.0
+
+    # ---- board interface (boards/README.md) ------------------------------------------------
+    def time_ns(self):
+        return self.t
+
+    def wait_until(self, t_ns):
+        if t_ns > self.t:
+            self.t = t_ns
+            self._truth()
+
+    def read_gyro(self, out):
+        g = self.gyro
+        out[0] = g[0]
+        out[1] = g[1]
+        out[2] = g[2]
+        return True
+
+    def read_mag(self, out):
+        m = self.mag
+        out[0] = m[0]
+        out[1] = m[1]
+        out[2] = m[2]
+        return True
+
+    def read_sun(self, out):
+        d = self.diodes
+        for j in range(6):
+            out[j] = d[j]
+        return True
+
+    def read_position(self, out):
+        p = self.pos
+        out[0] = p[0]
+        out[1] = p[1]
+        out[2] = p[2]
+        return True
+
+    def set_dipole(self, m):
+        self.dipole[0] = m[0]
+        self.dipole[1] = m[1]
+        self.dipole[2] = m[2]
+        self.n_dipole += 1
+
+    def coils_off(self):
+        self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
+        self.n_coils_off += 1
+
+
+def _rot_inv(qs, qx, qy, qz, v):
+    # v_B = Q(q)^T v_N (boards/README.md)
+    x, y, z = v[0], v[1], v[2]
+    return ((1 - 2 * (qy * qy + qz * qz)) * x + 2 * (qx * qy + qs * qz) * y + 2 * (qx * qz - qs * qy) * z,
+            2 * (qx * qy - qs * qz) * x + (1 - 2 * (qx * qx + qz * qz)) * y + 2 * (qy * qz + qs * qx) * z,
+            2 * (qx * qz + qs * qy) * x + 2 * (qy * qz - qs * qx) * y + (1 - 2 * (qx * qx + qy * qy)) * z)

@@ -1,0 +1,206 @@
+"""Flight-cycle cost on a Cortex-M4F: instructions per ADCS cycle per mode, counted on MicroPython
+v1.25.0 + ulab 6.5.3 (ports/qemu, board MPS2-AN386, hard single-precision float, the flight code
+frozen) under QEMU's instruction counting (``-icount shift=0``: 1 virtual ns per instruction).
+See boards/micropython/qemu/README.md for the build, the configuration and the method.
+
+Printed:
+* the clock check: a machine-code loop of exactly 2 instructions per iteration, and an empty
+  Python loop, at three lengths (slope and linearity);
+* per mode (DETUMBLE, MAG_CAL, DIODE_CAL with the 24- and the 33-state filter, FINE_DETUMBLE,
+  MEKF, POINTING): instructions of one ``ADCS.step`` (median and range over the measured cycles,
+  the synthetic board's truth model taken out), the implied time at 120 MHz (SAMD51, one
+  instruction per cycle: a lower bound, flash wait states and multi-cycle loads add to it) and
+  the fraction of the 1 s loop;
+* the estimator alone (adcs.mekf.MEKF predict and update per step) for 6, 24 and 33 states, and a
+  naive 33-state square-root step on ulab's own qr (ground/benchmarks/bench_sqrkf.py's
+  ``naive_step``), plus the ulab primitives it is made of;
+* where the 33-state cycle's instructions go: per-function totals from timing wrappers put
+  around the live objects' methods by the driver (flight code unchanged).
+
+Figures only, nothing is asserted (tests/device/test_qemu_cycles.py checks the method).
+Run: ``adcs bench --only cycles`` (needs ``make device-qemu`` first).
+"""
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+TITLE = "flight cycle on a Cortex-M4F (MicroPython ports/qemu MPS2-AN386 + ulab, QEMU -icount): instructions"
+
+F_CPU_HZ = 120e6          # SAMD51 core clock on the PyCubed
+LOOP_S = 1.0              # flight loop period (config cycle_ms = 1000)
+TARGET_CYCLE_33 = 8e6     # issue 11 item 5
+TARGET_FILTER_33 = 5e6
+
+MODES = ("DETUMBLE", "MAG_CAL", "DIODE_CAL_24", "DIODE_CAL_33", "FINE_DETUMBLE", "MEKF", "POINTING")
+FILTERS = ("mekf", "diode-cal", "simultaneous")
+
+# breakdown labels (qdrive._instrument) and their nesting depth
+PARTS = (
+    ("sensing", 0),
+    ("mode logic", 0),
+    ("mode: estimator", 1),
+    ("models", 2),
+    ("models: IGRF", 3),
+    ("estimator: predict", 2),
+    ("predict: SqrtKF QR", 3),
+    ("albedo", 2),
+    ("estimator: update", 2),
+    ("update: magnetometer rows", 3),
+    ("update: diode rows", 3),
+    ("update: SqrtKF QRs", 3),
+    ("estimator: export", 2),
+    ("telemetry", 0),
+    ("gc.collect", 0),
+)
+
+
+def _median(xs):
+    s = sorted(xs)
+    n = len(s)
+    return s[n // 2] if n % 2 else 0.5 * (s[n // 2 - 1] + s[n // 2])
+
+
+def _m(x):
+    return "%.2f M" % (x / 1e6)
+
+
+def _ms(x):
+    return "%.1f ms" % (1e3 * x / F_CPU_HZ)
+
+
+def _pct(x):
+    return "%.1f %%" % (100.0 * x / F_CPU_HZ / LOOP_S)
+
+
+def collect(jobs=2):
+    """Run every measurement on the emulator -> dict of the device results."""
+    from boards.micropython.qemu import host
+
+    calls = [("validate", None)] + [("cycle", m) for m in MODES] + [("filter", f) for f in FILTERS] + \
+        [("naive", None)]
+    with ThreadPoolExecutor(max_workers=jobs) as ex:
+        res = list(ex.map(lambda c: host.call(*c), calls))
+    out = {"validate": res[0], "cycle": {}, "filter": {}, "naive": res[-1]}
+    for (what, arg), r in zip(calls[1:-1], res[1:-1]):
+        out[what][arg] = r
+    return out
+
+
+def _fit(pairs):
+    # least-squares line through (n, instructions) -> slope, intercept, max relative residual
+    n = len(pairs)
+    sx = sum(p[0] for p in pairs)
+    sy = sum(p[1] for p in pairs)
+    sxx = sum(p[0] * p[0] for p in pairs)
+    sxy = sum(p[0] * p[1] for p in pairs)
+    b = (n * sxy - sx * sy) / (n * sxx - sx * sx)
+    a = (sy - b * sx) / n
+    worst = max(abs(p[1] - (a + b * p[0])) / p[1] for p in pairs)
+    return b, a, worst
+
+
+def report(d):
+    v = d["validate"]
+    b, a, w = _fit(v["spin"])
+    print("   clock check (QEMU -icount shift=0, CMSDK timer at 25 MHz = 40 instructions per tick):")
+    print("     machine-code loop of 2 instructions/iteration, n = %s: slope %.5f instr/iteration, "
+          "intercept %d, worst residual %.1e" % ("/".join(str(p[0]) for p in v["spin"]), b, a, w))
+    b2, a2, w2 = _fit(v["loop"])
+    print("     empty Python `for _ in range(n)`, n = %s: %.2f instr/iteration, worst residual %.1e"
+          % ("/".join(str(p[0]) for p in v["loop"]), b2, w2))
+    bf = v["loop_frozen_bound"][-1]
+    print("     (same loop with a bound > 8191 taken from a frozen tuple constant: %.0f instr/iteration -"
+          " mpy-tool freezes such ints as long ints)" % (bf[1] / bf[0]))
+    print("     one clock read: %d instructions; one timing wrapper (breakdown only): %d instructions/call"
+          % (_median(v["clock_read"]), v["wrap_overhead_per_call"]))
+
+    print()
+    print("   %-15s %6s %10s %19s %10s %9s %9s %10s" % (
+        "mode", "states", "instr", "range", "@120 MHz", "of 1 s", "ADCS init", "heap free"))
+    cyc = d["cycle"]
+    for name in MODES:
+        r = cyc[name]
+        c = r["cycles"]
+        med = _median(c)
+        bad = [m for m in r["modes"] if m != r["mode"]]
+        note = "" if not bad else "  (left %s: %s)" % (r["mode"], bad[0])
+        if r.get("faults") or r.get("mem_errors"):
+            note += "  (faults %s, mem_errors %s: %r)" % (r["faults"], r["mem_errors"], r["events"][-2:])
+        print("   %-15s %6s %10s %19s %10s %9s %9s %8.1f KiB%s" % (
+            name, r["n_states"] or "-", _m(med), "%s - %s" % (_m(min(c)), _m(max(c))), _ms(med), _pct(med),
+            _m(r["init_instr"]), r["mem_free_run"] / 1024.0, note))
+    c33 = _median(cyc["DIODE_CAL_33"]["cycles"])
+    print("   target: 33-state cycle <= %s: %s (%s, %.1fx the target)" % (
+        _m(TARGET_CYCLE_33), "MET" if c33 <= TARGET_CYCLE_33 else "MISSED", _m(c33), c33 / TARGET_CYCLE_33))
+
+    print()
+    print("   estimator alone (adcs.mekf.MEKF on the synthetic board's readings, median of %d steps):"
+          % len(d["filter"]["simultaneous"]["predict"]))
+    print("   %-13s %6s %10s %10s %12s %10s" % ("filter", "states", "predict", "update", "pred.+upd.", "@120 MHz"))
+    for k in FILTERS:
+        r = d["filter"][k]
+        p = _median(r["predict"])
+        u = _median(r["update"])
+        rej = "" if not r.get("rejected") else "  (rejected updates: %s)" % r["rejected"]
+        print("   %-13s %6d %10s %10s %12s %10s%s" % (k, r["n_states"], _m(p), _m(u), _m(p + u), _ms(p + u), rej))
+    r = d["filter"]["simultaneous"]
+    pu = _median(r["predict"]) + _median(r["update"])
+    print("   target: 33-state predict + update <= %s: %s (%s, %.1fx the target)" % (
+        _m(TARGET_FILTER_33), "MET" if pu <= TARGET_FILTER_33 else "MISSED", _m(pu), pu / TARGET_FILTER_33))
+    nv = d["naive"]
+    for label, c in nv["naive"].items():
+        print("   naive 33-state square-root step on ulab qr/cholesky/inv, %-22s %s (%s)" % (
+            label + ":", _m(min(c)), _ms(min(c))))
+    print("   ulab primitives: " + "; ".join("%s %s" % (k, ("%.3f M" % (x / 1e6)) if x >= 1e5 else "%d" % x)
+                                           for k, x in nv["primitives"].items()))
+
+    for name in ("DIODE_CAL_33", "DIODE_CAL_24", "MEKF"):
+        _breakdown(cyc[name])
+    return 0
+
+
+def _breakdown(r):
+    parts = r["parts"]
+    k = r["n_wrapped"]
+    wc = sum(r["wrapped_cycles"]) / float(k)
+    print()
+    print("   where the %s cycle goes (%d cycles with timing wrappers: %s per cycle, vs %s without;" % (
+        r["scenario"], k, _m(wc), _m(_median(r["cycles"]))))
+    print("   inclusive figures per cycle, children indented under their caller):")
+    present = [(lab, dep) for lab, dep in PARTS if lab in parts]
+    top = 0.0
+    for i, (lab, dep) in enumerate(present):
+        tot, calls = parts[lab]
+        x = tot / float(k)
+        if dep == 0:
+            top += x
+        print("     %-34s %10s %6.1f %%  %5.1f calls" % ("  " * dep + lab, _m(x), 100.0 * x / wc, calls / float(k)))
+        # remainder of a parent not covered by its children
+        kids = []
+        for lab2, dep2 in present[i + 1:]:
+            if dep2 <= dep:
+                break
+            if dep2 == dep + 1:
+                kids.append(parts[lab2][0] / float(k))
+        if kids:
+            rest = x - sum(kids)
+            print("     %-34s %10s %6.1f %%" % ("  " * (dep + 1) + "(rest of %s)" % lab, _m(rest), 100.0 * rest / wc))
+    rest = wc - top
+    print("     %-34s %10s %6.1f %%" % ("(step body, board reads, wrappers)", _m(rest), 100.0 * rest / wc))
+    unknown = sorted(set(parts) - set(lab for lab, _ in PARTS))
+    if unknown:
+        print("     (also timed: %s)" % ", ".join(unknown))
+
+
+def run(args):
+    from boards.micropython.qemu import host
+
+    if not os.path.isfile(host.ELF):
+        print("   not run: %s is missing; build it with `make device-qemu`" % host.ELF)
+        return 1
+    return report(collect())
+
+
+if __name__ == "__main__":
+    import sys
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    run(None)
