@@ -30,27 +30,13 @@ LOOP_S = 1.0              # flight loop period (config cycle_ms = 1000)
 TARGET_CYCLE_33 = 8e6     # issue 11 item 5
 TARGET_FILTER_33 = 5e6
 
-MODES = ("DETUMBLE", "MAG_CAL", "DIODE_CAL_24", "DIODE_CAL_33", "FINE_DETUMBLE", "MEKF", "POINTING")
+MODES = ("DETUMBLE", "MAG_CAL", "MAG_CAL_SAMPLE", "DIODE_CAL_24", "DIODE_CAL_33", "FINE_DETUMBLE", "MEKF", "POINTING")
 FILTERS = ("mekf", "diode-cal", "simultaneous")
 
-# breakdown labels (qdrive._instrument) and their nesting depth
-PARTS = (
-    ("sensing", 0),
-    ("mode logic", 0),
-    ("mode: estimator", 1),
-    ("models", 2),
-    ("models: IGRF", 3),
-    ("estimator: predict", 2),
-    ("predict: SqrtKF QR", 3),
-    ("albedo", 2),
-    ("estimator: update", 2),
-    ("update: magnetometer rows", 3),
-    ("update: diode rows", 3),
-    ("update: SqrtKF QRs", 3),
-    ("estimator: export", 2),
-    ("telemetry", 0),
-    ("gc.collect", 0),
-)
+# breakdown labels (qdrive._instrument), in the order they are printed among siblings
+ORDER = ("sensing", "mode logic", "mode: estimator", "models", "models: IGRF", "estimator: predict",
+         "predict: SqrtKF QR", "albedo", "estimator: update", "update: magnetometer rows",
+         "update: diode rows", "update: SqrtKF QRs", "estimator: export", "telemetry", "gc.collect")
 
 
 def _median(xs):
@@ -146,6 +132,10 @@ def report(d):
     pu = _median(r["predict"]) + _median(r["update"])
     print("   target: 33-state predict + update <= %s: %s (%s, %.1fx the target)" % (
         _m(TARGET_FILTER_33), "MET" if pu <= TARGET_FILTER_33 else "MISSED", _m(pu), pu / TARGET_FILTER_33))
+    k = r["n_wrapped"]
+    if r.get("parts"):
+        print("   33-state filter alone, inside predict and update (%d wrapped steps, per step):" % k)
+        _tree(r["parts"], k, pu, indent="       ")
     nv = d["naive"]
     for label, c in nv["naive"].items():
         print("   naive 33-state square-root step on ulab qr/cholesky/inv, %-22s %s (%s)" % (
@@ -158,37 +148,46 @@ def report(d):
     return 0
 
 
+def _tree(parts, k, total, indent="     "):
+    """Print per-call-path totals (keys "a/b/c", values [instructions, calls]) as a tree, each
+    parent followed by its children and the remainder the children do not cover."""
+    def rank(label):
+        return ORDER.index(label) if label in ORDER else len(ORDER)
+
+    def kids(prefix):
+        depth = prefix.count("/") + 1 if prefix else 0
+        out = [p for p in parts if p.count("/") == depth and (not prefix or p.startswith(prefix + "/"))]
+        return sorted(out, key=lambda p: rank(p.rsplit("/", 1)[-1]))
+
+    def show(path):
+        depth = path.count("/")
+        x = parts[path][0] / float(k)
+        print("%s%-40s %10s %6.1f %%  %5.1f calls" % (indent, "  " * depth + path.rsplit("/", 1)[-1], _m(x),
+                                                     100.0 * x / total, parts[path][1] / float(k)))
+        ch = kids(path)
+        for c in ch:
+            show(c)
+        if ch:
+            rest = x - sum(parts[c][0] / float(k) for c in ch)
+            print("%s%-40s %10s %6.1f %%" % (indent, "  " * (depth + 1) + "(rest of %s)" % path.rsplit("/", 1)[-1],
+                                             _m(rest), 100.0 * rest / total))
+
+    top = kids("")
+    for p in top:
+        show(p)
+    return sum(parts[p][0] / float(k) for p in top)
+
+
 def _breakdown(r):
-    parts = r["parts"]
     k = r["n_wrapped"]
     wc = sum(r["wrapped_cycles"]) / float(k)
     print()
     print("   where the %s cycle goes (%d cycles with timing wrappers: %s per cycle, vs %s without;" % (
         r["scenario"], k, _m(wc), _m(_median(r["cycles"]))))
-    print("   inclusive figures per cycle, children indented under their caller):")
-    present = [(lab, dep) for lab, dep in PARTS if lab in parts]
-    top = 0.0
-    for i, (lab, dep) in enumerate(present):
-        tot, calls = parts[lab]
-        x = tot / float(k)
-        if dep == 0:
-            top += x
-        print("     %-34s %10s %6.1f %%  %5.1f calls" % ("  " * dep + lab, _m(x), 100.0 * x / wc, calls / float(k)))
-        # remainder of a parent not covered by its children
-        kids = []
-        for lab2, dep2 in present[i + 1:]:
-            if dep2 <= dep:
-                break
-            if dep2 == dep + 1:
-                kids.append(parts[lab2][0] / float(k))
-        if kids:
-            rest = x - sum(kids)
-            print("     %-34s %10s %6.1f %%" % ("  " * (dep + 1) + "(rest of %s)" % lab, _m(rest), 100.0 * rest / wc))
+    print("   inclusive instructions per cycle, callees indented under their caller):")
+    top = _tree(r["parts"], k, wc)
     rest = wc - top
-    print("     %-34s %10s %6.1f %%" % ("(step body, board reads, wrappers)", _m(rest), 100.0 * rest / wc))
-    unknown = sorted(set(parts) - set(lab for lab, _ in PARTS))
-    if unknown:
-        print("     (also timed: %s)" % ", ".join(unknown))
+    print("     %-40s %10s %6.1f %%" % ("(step body, board reads, wrappers)", _m(rest), 100.0 * rest / wc))
 
 
 def run(args):

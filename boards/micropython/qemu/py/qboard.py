@@ -3,7 +3,7 @@
 # the board interface of boards/README.md with consistent readings from a simple model:
 #
 # * orbit: circular, radius R = R_E + alt_km, inclination incl_deg, RAAN 0; the initial argument
-#   of latitude is the one (of 36 candidates) nearest the Sun, so the first half hour is sunlit;
+#   of latitude is a sunlit one (of 36 candidates) where the field is far from the Sun line;
 # * attitude: constant body rate w_B from q0, q(t) = q0 (x) exp(w_B t / 2) (scalar first, body ->
 #   inertial, as the flight code); torque-free, the dipole commands are recorded, not applied;
 # * field: the flight code's own IGRF (adcs.igrf) at the orbit position, rotated into the body;
@@ -78,29 +78,41 @@ class Board:
         self.dipole = [0.0, 0.0, 0.0]
         self.n_dipole = 0
         self.n_coils_off = 0
-        # start on the sunlit side: argument of latitude nearest the Sun
+        # start where the Sun is well up and the field is far from the Sun line (TRIAD needs the
+        # two directions apart): of 36 arguments of latitude, the sunlit one with the smallest
+        # |B^ . s^| among those with r^ . s^ > 0.3
         _sun.sun_eci(t0_ns, self.s_E)
-        best = -2.0
+        best = 2.0
         self.u0 = 0.0
         for k in range(36):
-            u = k * math.pi / 18
-            c = (math.cos(u) * self.s_E[0] + math.sin(u) * self.ci * self.s_E[1]
-                 + math.sin(u) * self.si * self.s_E[2])
-            if c > best:
-                best = c
-                self.u0 = u
+            self.u0 = k * math.pi / 18
+            self._orbit(t0_ns)
+            c = (self.pos[0] * self.s_E[0] + self.pos[1] * self.s_E[1] + self.pos[2] * self.s_E[2]) / self.R
+            if c < 0.3:
+                continue
+            self.field.field_eci(self.pos, t0_ns, self.B_N)
+            b = self.B_N
+            bn = math.sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2])
+            cb = abs(b[0] * self.s_E[0] + b[1] * self.s_E[1] + b[2] * self.s_E[2]) / bn
+            if cb < best:
+                best = cb
+                u_best = self.u0
+        self.u0 = u_best
         self._truth()
 
     # ---- model ------------------------------------------------------------------------------
-    def _truth(self):
-        ts = (self.t - self.t0) / 1e9           # int difference first, then float (boards/README.md)
-        u = self.u0 + self.n * ts
-        cu = math.cos(u)
+    def _orbit(self, t):
+        u = self.u0 + self.n * ((t - self.t0) / 1e9)    # int difference first, then float
         su = math.sin(u)
         p = self.pos
-        p[0] = self.R * cu
+        p[0] = self.R * math.cos(u)
         p[1] = self.R * su * self.ci
         p[2] = self.R * su * self.si
+
+    def _truth(self):
+        ts = (self.t - self.t0) / 1e9           # int difference first, then float (boards/README.md)
+        self._orbit(self.t)
+        p = self.pos
         self.field.field_eci(p, self.t, self.B_N)
         _sun.sun_eci(self.t, self.s_E)
         _sun.sun_from_sat(p, self.t, self.s_N)

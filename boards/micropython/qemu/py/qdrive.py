@@ -23,6 +23,8 @@ _SLOW = {"rate_deg_s": (0.2, -0.15, 0.25)}
 SCENARIOS = {
     "DETUMBLE": ({"start_mode": "DETUMBLE"}, {"rate_deg_s": (6.0, -5.0, 7.0)}),
     "MAG_CAL": ({"start_mode": "MAG_CAL"}, {"rate_deg_s": (2.0, -1.5, 1.8)}),
+    # the same with a magnetometer sample taken every cycle (default: one per 60 s)
+    "MAG_CAL_SAMPLE": ({"start_mode": "MAG_CAL", "magcal_sample_s": 1}, {"rate_deg_s": (2.0, -1.5, 1.8)}),
     "DIODE_CAL_24": ({"start_mode": "DIODE_CAL", "diodecal_filter": "diode-cal"}, _SLOW),
     "DIODE_CAL_33": ({"start_mode": "DIODE_CAL", "diodecal_filter": "simultaneous"}, _SLOW),
     "FINE_DETUMBLE": ({"start_mode": "FINE_DETUMBLE"}, _SLOW),
@@ -32,7 +34,7 @@ SCENARIOS = {
     "POINTING": ({"start_mode": "MEKF", "mekf_min_s": 0, "mekf_sigma_att_deg": 180.0,
                   "mekf_sigma_bias_deg_s": 100.0, "pointing_max_sigma_deg": 180.0}, _SLOW),
 }
-TARGET = {"DIODE_CAL_24": "DIODE_CAL", "DIODE_CAL_33": "DIODE_CAL"}
+TARGET = {"DIODE_CAL_24": "DIODE_CAL", "DIODE_CAL_33": "DIODE_CAL", "MAG_CAL_SAMPLE": "MAG_CAL"}
 ESTIMATING = ("DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING")
 
 
@@ -60,20 +62,28 @@ class Acc:
             e[1] += 1
 
 
+_stack = []
+
+
 def wrap(obj, name, label, acc):
-    # replace the bound method obj.name by a timing wrapper (instance attribute); False if absent
+    # replace the bound method obj.name by a timing wrapper (an instance attribute); False if
+    # absent.  Totals are kept per call path ("caller/callee" of wrapped labels), so a function
+    # called from two places shows under both.
     if obj is None:
         return False
     f = getattr(obj, name, None)
-    if f is None or getattr(f, "_q_wrapped", False):
+    if f is None:
         return False
 
     def w(*a, **k):
+        _stack.append(label)
+        key = "/".join(_stack)
         t0 = _ns()
         try:
             return f(*a, **k)
         finally:
-            acc.add(label, _ns() - t0)
+            acc.add(key, _ns() - t0)
+            _stack.pop()
     try:
         setattr(obj, name, w)
     except (AttributeError, TypeError):
@@ -89,7 +99,7 @@ class _GcProxy:
     def collect(self):
         t0 = _ns()
         gc.collect()
-        self.acc.add("gc.collect", _ns() - t0)
+        self.acc.add("/".join(_stack + ["gc.collect"]), _ns() - t0)
 
     def __getattr__(self, name):
         return getattr(gc, name)
@@ -215,10 +225,10 @@ def cycle(name, n=5, n_wrapped=3, max_warm=30):
 
 def _take(acc):
     # sum of the board's wait_until instructions since the last call (then cleared)
-    e = acc.d.get("board")
-    if e is None:
-        return 0
-    v = e[0]
+    v = 0
+    for k in acc.d:
+        if k == "board" or k.endswith("/board"):
+            v += acc.d[k][0]
     acc.d.clear()
     return v
 
@@ -230,7 +240,7 @@ def _rejected(est):
     return f() if f is not None else None
 
 
-def filt(kind, n=5, warm=10):
+def filt(kind, n=5, warm=10, n_wrapped=2):
     # adcs.mekf.MEKF alone: instructions of predict and of update per step, median of n, on the
     # synthetic board's readings (tumbling at ~3 deg/s, sunlit), after warm steps
     from adcs.mekf import MEKF
@@ -244,7 +254,14 @@ def filt(kind, n=5, warm=10):
     pred = []
     upd = []
     codes = []
-    for k in range(warm + n):
+    acc = Acc()
+    for k in range(warm + n + n_wrapped):
+        if k == warm + n:
+            kf = getattr(f, "_kf", None)
+            wrap(kf, "predict", "predict: SqrtKF QR", acc)
+            wrap(kf, "update", "update: SqrtKF QRs", acc)
+            wrap(f, "_mag_rows", "update: magnetometer rows", acc)
+            wrap(f, "_sun_rows", "update: diode rows", acc)
         t += 1000000000
         board.wait_until(t)
         board.read_gyro(g)
@@ -257,12 +274,12 @@ def filt(kind, n=5, warm=10):
         c1 = _ns()
         r = f.update(m, s, board.B_N, board.s_N, lit, None)
         c2 = _ns()
-        if k >= warm:
+        if warm <= k < warm + n:
             pred.append(c1 - c0)
             upd.append(c2 - c1)
             codes.append(r)
     return {"kind": kind, "n_states": f.n, "predict": pred, "update": upd, "codes": codes,
-            "rejected": _rejected(f), "mem_free": gc.mem_free()}
+            "parts": acc.d, "n_wrapped": n_wrapped, "rejected": _rejected(f), "mem_free": gc.mem_free()}
 
 
 # ---- the naive square-root step on ulab's own qr (ground/benchmarks/bench_sqrkf.py) ------------
@@ -347,19 +364,46 @@ def naive():
     for label, fn in (("dot 33x33 . 33x33", lambda: np.dot(X, X)),
                       ("qr 66x33", lambda: np.linalg.qr(B66)),
                       ("cholesky 6x6", lambda: np.linalg.cholesky(np.eye(6))),
-                      ("a[i] = x (one element write, 1-D)", lambda: _elem(X)),
-                      ("dot 3x3 . 3", lambda: np.dot(A[0:3, 0:3], A[0, 0:3]))):
+                      ("a[i] = x, 1-D float array", lambda: _elem_write(100)),
+                      ("x = a[i], 1-D float array", lambda: _elem_read(100)),
+                      ("np.dot(3x3, 3)", lambda: _small_dot(100)),
+                      ("v * 2.0, 3-vector", lambda: _small_mul(100))):
         gc.collect()
         c0 = _ns()
-        fn()
-        prim[label] = _ns() - c0
+        k = fn()
+        prim[label] = (_ns() - c0) // (k if isinstance(k, int) else 1)
     gc.collect()
     return {"naive": out, "primitives": prim, "mem_free": gc.mem_free()}
 
 
-def _elem(X):
-    v = X[0]
-    v[1] = 0.5
+# per-operation costs of small-array work (loops of k, per operation, loop overhead included)
+def _elem_write(k):
+    v = np.zeros(6)
+    for _ in range(k):
+        v[2] = 0.5
+    return k
+
+
+def _elem_read(k):
+    v = np.zeros(6)
+    for _ in range(k):
+        x = v[2]
+    return k
+
+
+def _small_dot(k):
+    M = np.eye(3)
+    v = np.ones(3)
+    for _ in range(k):
+        np.dot(M, v)
+    return k
+
+
+def _small_mul(k):
+    v = np.ones(3)
+    for _ in range(k):
+        v * 2.0
+    return k
 
 
 def loop_n(n):
