@@ -1,5 +1,6 @@
 """`adcs bench`: print the flight-software figures (device heap from the twin's
-accountant, desktop time per step). Each benchmark is a module
+accountant, desktop time per step, and instructions per flight cycle on a Cortex-M4F from
+the ports/qemu build: `--only cycles`, needs `make device-qemu`). Each benchmark is a module
 `ground/benchmarks/bench_<topic>.py` with `TITLE` and `run(args)`; they run in
 name order and print their own tables."""
 import importlib
@@ -7,7 +8,7 @@ import pkgutil
 import time
 
 NAME = "bench"
-HELP = "flight-software benchmarks: device-heap peaks and desktop time per step"
+HELP = "flight-software benchmarks: device-heap peaks, desktop time per step, Cortex-M4F instructions per cycle"
 
 
 def add_arguments(parser):

@@ -11,6 +11,7 @@ Printed:
   the synthetic board's truth model taken out), the implied time at 120 MHz (SAMD51, one
   instruction per cycle: a lower bound, flash wait states and multi-cycle loads add to it) and
   the fraction of the 1 s loop;
+* the one-off cycle of the batch magnetometer calibration's solve (186 samples, one per cycle);
 * the estimator alone (adcs.mekf.MEKF predict and update per step) for 6, 24 and 33 states, and a
   naive 33-state square-root step on ulab's own qr (ground/benchmarks/bench_sqrkf.py's
   ``naive_step``), plus the ulab primitives it is made of;
@@ -62,11 +63,11 @@ def collect(jobs=2):
     from boards.micropython.qemu import host
 
     calls = [("validate", None)] + [("cycle", m) for m in MODES] + [("filter", f) for f in FILTERS] + \
-        [("naive", None)]
+        [("magcal", None), ("naive", None)]
     with ThreadPoolExecutor(max_workers=jobs) as ex:
         res = list(ex.map(lambda c: host.call(*c), calls))
-    out = {"validate": res[0], "cycle": {}, "filter": {}, "naive": res[-1]}
-    for (what, arg), r in zip(calls[1:-1], res[1:-1]):
+    out = {"validate": res[0], "cycle": {}, "filter": {}, "magcal": res[-2], "naive": res[-1]}
+    for (what, arg), r in zip(calls[1:-2], res[1:-2]):
         out[what][arg] = r
     return out
 
@@ -88,8 +89,9 @@ def report(d):
     v = d["validate"]
     b, a, w = _fit(v["spin"])
     print("   clock check (QEMU -icount shift=0, CMSDK timer at 25 MHz = 40 instructions per tick):")
-    print("     machine-code loop of 2 instructions/iteration, n = %s: slope %.5f instr/iteration, "
-          "intercept %d, worst residual %.1e" % ("/".join(str(p[0]) for p in v["spin"]), b, a, w))
+    print("     machine-code loop of 2 instructions/iteration, n = %s: slope %.5f instr/iteration;"
+          " count - 2n = %s (the call and clock reads)" % ("/".join(str(p[0]) for p in v["spin"]), b,
+                                                          "/".join(str(p[1] - 2 * p[0]) for p in v["spin"])))
     b2, a2, w2 = _fit(v["loop"])
     print("     empty Python `for _ in range(n)`, n = %s: %.2f instr/iteration, worst residual %.1e"
           % ("/".join(str(p[0]) for p in v["loop"]), b2, w2))
@@ -114,6 +116,16 @@ def report(d):
         print("   %-15s %6s %10s %19s %10s %9s %9s %8.1f KiB%s" % (
             name, r["n_states"] or "-", _m(med), "%s - %s" % (_m(min(c)), _m(max(c))), _ms(med), _pct(med),
             _m(r["init_instr"]), r["mem_free_run"] / 1024.0, note))
+    mc = d["magcal"]
+    if mc["solve_cycle"] is not None:
+        cs = mc["cycles"]
+        k = mc["solve_cycle"]
+        print("   %-15s %6s %10s  cycle %d of MAG_CAL (%d samples, one per cycle; others: median %s),"
+              " %s, %s of the loop; calibration %s" % (
+                  "MAG_CAL solve", "-", _m(cs[k]), k, mc["samples"], _m(_median(cs[:k] or [0])), _ms(cs[k]),
+                  _pct(cs[k]), "adopted" if mc["magcal_done"] else "not adopted (%s)" % mc["events"][-1:]))
+    else:
+        print("   MAG_CAL solve: no solve within %d cycles (%r)" % (len(mc["cycles"]), mc["events"][-2:]))
     c33 = _median(cyc["DIODE_CAL_33"]["cycles"])
     print("   target: 33-state cycle <= %s: %s (%s, %.1fx the target)" % (
         _m(TARGET_CYCLE_33), "MET" if c33 <= TARGET_CYCLE_33 else "MISSED", _m(c33), c33 / TARGET_CYCLE_33))

@@ -5,7 +5,9 @@
 # * orbit: circular, radius R = R_E + alt_km, inclination incl_deg, RAAN 0; the initial argument
 #   of latitude is a sunlit one (of 36 candidates) where the field is far from the Sun line;
 # * attitude: constant body rate w_B from q0, q(t) = q0 (x) exp(w_B t / 2) (scalar first, body ->
-#   inertial, as the flight code); torque-free, the dipole commands are recorded, not applied;
+#   inertial, as the flight code), optionally also turning about an inertial axis at w_N,
+#   q(t) = exp(w_N t / 2) (x) q0 (x) exp(w_B t / 2) (body rate w_B + Q^T w_N), so that the
+#   field sweeps the body sphere within minutes; torque-free, dipole commands are recorded only;
 # * field: the flight code's own IGRF (adcs.igrf) at the orbit position, rotated into the body;
 #   magnetometer = B_B (identity calibration) + noise; gyro = w_B + bias + noise;
 # * diodes: max(0, n_i . s_B) for the six nominal normals (boards/README.md), zero in umbra
@@ -41,11 +43,13 @@ class Lcg:
 class Board:
     name = "qemu-synthetic"
 
-    def __init__(self, rate_deg_s=(0.2, -0.15, 0.25), bias_deg_s=(0.3, -0.2, 0.25), seed=1,
+    def __init__(self, rate_deg_s=(0.2, -0.15, 0.25), bias_deg_s=(0.3, -0.2, 0.25), seed=1, rate_N_deg_s=None,
                  alt_km=420.0, incl_deg=51.6, t0_ns=T0_NS, igrf_degree=10,
                  sigma_gyro=2.73e-4, sigma_mag_uT=0.3, sigma_diode=0.01):
         d2r = math.pi / 180.0
         self.w = [r * d2r for r in rate_deg_s]
+        # optional second rotation about an inertial axis, so the body axis sweeps the sphere
+        self.wN = [r * d2r for r in rate_N_deg_s] if rate_N_deg_s else None
         self.bias = [b * d2r for b in bias_deg_s]
         self.rng = Lcg(seed)
         self.sg = sigma_gyro
@@ -118,24 +122,20 @@ class Board:
         _sun.sun_from_sat(p, self.t, self.s_N)
         self.lit = bool(_sun.in_sunlight(p, self.s_E))
         # q = q0 (x) exp(w t / 2)
-        wx, wy, wz = self.w
-        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
-        th = wn * ts
-        if wn > 0.0:
-            k = math.sin(0.5 * th) / wn
-        else:
-            k = 0.0
-        d = (math.cos(0.5 * th), k * wx, k * wy, k * wz)
-        a = self.q0
-        qs = a[0] * d[0] - a[1] * d[1] - a[2] * d[2] - a[3] * d[3]
-        qx = a[0] * d[1] + a[1] * d[0] + a[2] * d[3] - a[3] * d[2]
-        qy = a[0] * d[2] - a[1] * d[3] + a[2] * d[0] + a[3] * d[1]
-        qz = a[0] * d[3] + a[1] * d[2] - a[2] * d[1] + a[3] * d[0]
+        d = _qexp(self.w, ts)
+        qs, qx, qy, qz = _qmul(self.q0, d)
+        w = self.w
+        if self.wN is not None:
+            # q = exp(w_N t / 2) (x) q0 (x) exp(w_B t / 2): body rate w_B + Q(q)^T w_N
+            q = _qmul(_qexp(self.wN, ts), (qs, qx, qy, qz))
+            qs, qx, qy, qz = q
+            wb = _rot_inv(qs, qx, qy, qz, self.wN)
+            w = (w[0] + wb[0], w[1] + wb[1], w[2] + wb[2])
         BB = _rot_inv(qs, qx, qy, qz, self.B_N)
         sB = _rot_inv(qs, qx, qy, qz, self.s_N)
         g = self.rng
         for i in range(3):
-            self.gyro[i] = self.w[i] + self.bias[i] + self.sg * g.unit()
+            self.gyro[i] = w[i] + self.bias[i] + self.sg * g.unit()
             self.mag[i] = BB[i] + self.sm * g.unit()
         for j in range(6):
             nj = self.normals[j]
@@ -188,6 +188,22 @@ class Board:
     def coils_off(self):
         self.dipole[0] = self.dipole[1] = self.dipole[2] = 0.0
         self.n_coils_off += 1
+
+
+def _qexp(w, ts):
+    # exp(w ts / 2) as a unit quaternion (scalar first)
+    wx, wy, wz = w[0], w[1], w[2]
+    wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+    k = math.sin(0.5 * wn * ts) / wn if wn > 0.0 else 0.0
+    return (math.cos(0.5 * wn * ts), k * wx, k * wy, k * wz)
+
+
+def _qmul(a, d):
+    # Hamilton product a (x) d, scalar first
+    return (a[0] * d[0] - a[1] * d[1] - a[2] * d[2] - a[3] * d[3],
+            a[0] * d[1] + a[1] * d[0] + a[2] * d[3] - a[3] * d[2],
+            a[0] * d[2] - a[1] * d[3] + a[2] * d[0] + a[3] * d[1],
+            a[0] * d[3] + a[1] * d[2] - a[2] * d[1] + a[3] * d[0])
 
 
 def _rot_inv(qs, qx, qy, qz, v):

@@ -223,6 +223,39 @@ def cycle(name, n=5, n_wrapped=3, max_warm=30):
             "events": log.last}
 
 
+def magcal_solve(samples=186, max_cycles=400):
+    # MAG_CAL with one sample per cycle until the batch solve (adcs.magcal) runs: the solve's
+    # cycle is the largest; returns every cycle's instructions and the cycle index of the solve
+    from adcs import config
+    from adcs.app import ADCS
+    cfg = config.Config({"cal_path": "", "status_every": 0, "start_mode": "MAG_CAL",
+                         "magcal_sample_s": 1, "magcal_samples": samples})
+    # a body rate plus a turn about an inertial axis: the samples cover the sphere in 186 s
+    board = _board({"rate_deg_s": (2.0, -1.5, 1.8), "rate_N_deg_s": (0.0, 1.5, 1.0)})
+    bacc = Acc()
+    wrap(board, "wait_until", "board", bacc)
+    log = _Log()
+    a = ADCS(board, cfg, log=log)
+    period = int(cfg.cycle_ms) * 1000000
+    tick = board.time_ns()
+    cycles = []
+    k_solve = None
+    while len(cycles) < max_cycles:
+        tries = a.magcal_tries
+        board.wait_until(tick)
+        _take(bacc)
+        c0 = _ns()
+        a.step(tick)
+        cycles.append(_ns() - c0 - _take(bacc))
+        tick += period
+        if a.magcal_tries != tries:
+            k_solve = len(cycles) - 1
+            break
+    return {"samples": samples, "cycles": cycles, "solve_cycle": k_solve, "mode_after": a.mode_name,
+            "magcal_done": a.magcal_done, "faults": a.faults, "mem_errors": a.mem_errors,
+            "events": log.last, "mem_free": gc.mem_free()}
+
+
 def _take(acc):
     # sum of the board's wait_until instructions since the last call (then cleared)
     v = 0
@@ -366,6 +399,10 @@ def naive():
                       ("cholesky 6x6", lambda: np.linalg.cholesky(np.eye(6))),
                       ("a[i] = x, 1-D float array", lambda: _elem_write(100)),
                       ("x = a[i], 1-D float array", lambda: _elem_read(100)),
+                      ("M[i, j] = x, 2-D float array", lambda: _elem2_write(100)),
+                      ("x = M[i, j], 2-D float array", lambda: _elem2_read(100)),
+                      ("l[i] = x, Python list", lambda: _list_write(100)),
+                      ("x * y, Python floats", lambda: _float_mul(100)),
                       ("np.dot(3x3, 3)", lambda: _small_dot(100)),
                       ("v * 2.0, 3-vector", lambda: _small_mul(100))):
         gc.collect()
@@ -376,7 +413,8 @@ def naive():
     return {"naive": out, "primitives": prim, "mem_free": gc.mem_free()}
 
 
-# per-operation costs of small-array work (loops of k, per operation, loop overhead included)
+# per-operation costs of small-array work (loops of k; per operation, the loop's own ~170
+# instructions per iteration included)
 def _elem_write(k):
     v = np.zeros(6)
     for _ in range(k):
@@ -388,6 +426,35 @@ def _elem_read(k):
     v = np.zeros(6)
     for _ in range(k):
         x = v[2]
+    return k
+
+
+def _elem2_write(k):
+    M = np.zeros((3, 3))
+    for _ in range(k):
+        M[1, 2] = 0.5
+    return k
+
+
+def _elem2_read(k):
+    M = np.zeros((3, 3))
+    for _ in range(k):
+        x = M[1, 2]
+    return k
+
+
+def _list_write(k):
+    v = [0.0] * 6
+    for _ in range(k):
+        v[2] = 0.5
+    return k
+
+
+def _float_mul(k):
+    x = 1.5
+    y = 0.5
+    for _ in range(k):
+        x * y
     return k
 
 
@@ -467,10 +534,12 @@ def main(what, arg=None, **kw):
         r = cycle(arg, **kw)
     elif what == "filter":
         r = filt(arg, **kw)
+    elif what == "magcal":
+        r = magcal_solve(**kw)
     elif what == "naive":
         r = naive()
     elif what == "validate":
         r = validate()
     else:
-        raise ValueError("qdrive.main: unknown %r (cycle, filter, naive, validate)" % (what,))
+        raise ValueError("qdrive.main: unknown %r (cycle, filter, magcal, naive, validate)" % (what,))
     print("QRESULT " + json.dumps(r))
