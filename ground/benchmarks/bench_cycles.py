@@ -102,8 +102,8 @@ def report(d):
           % (_median(v["clock_read"]), v["wrap_overhead_per_call"]))
 
     print()
-    print("   %-15s %6s %10s %19s %10s %9s %9s %10s" % (
-        "mode", "states", "instr", "range", "@120 MHz", "of 1 s", "ADCS init", "heap free"))
+    print("   %-15s %6s %10s %19s %10s %9s %9s %10s %11s" % (
+        "mode", "states", "instr", "range", "@120 MHz", "of 1 s", "ADCS init", "heap free", "alloc/cycle"))
     cyc = d["cycle"]
     for name in MODES:
         r = cyc[name]
@@ -113,9 +113,9 @@ def report(d):
         note = "" if not bad else "  (left %s: %s)" % (r["mode"], bad[0])
         if r.get("faults") or r.get("mem_errors"):
             note += "  (faults %s, mem_errors %s: %r)" % (r["faults"], r["mem_errors"], r["events"][-2:])
-        print("   %-15s %6s %10s %19s %10s %9s %9s %8.1f KiB%s" % (
+        print("   %-15s %6s %10s %19s %10s %9s %9s %8.1f KiB %7.1f KiB%s" % (
             name, r["n_states"] or "-", _m(med), "%s - %s" % (_m(min(c)), _m(max(c))), _ms(med), _pct(med),
-            _m(r["init_instr"]), r["mem_free_run"] / 1024.0, note))
+            _m(r["init_instr"]), r["mem_free_run"] / 1024.0, _median(r["alloc_bytes"]) / 1024.0, note))
     mc = d["magcal"]
     if mc["solve_cycle"] is not None:
         cs = mc["cycles"]
@@ -133,13 +133,17 @@ def report(d):
     print()
     print("   estimator alone (adcs.mekf.MEKF on the synthetic board's readings, median of %d steps):"
           % len(d["filter"]["simultaneous"]["predict"]))
-    print("   %-13s %6s %10s %10s %12s %10s" % ("filter", "states", "predict", "update", "pred.+upd.", "@120 MHz"))
+    print("   %-13s %6s %10s %10s %12s %10s %19s" % ("filter", "states", "predict", "update", "pred.+upd.",
+                                                 "@120 MHz", "alloc pred./upd."))
     for k in FILTERS:
         r = d["filter"][k]
         p = _median(r["predict"])
         u = _median(r["update"])
+        ap = _median([x[0] for x in r["alloc_bytes"]]) / 1024.0
+        au = _median([x[1] for x in r["alloc_bytes"]]) / 1024.0
         rej = "" if not r.get("rejected") else "  (rejected updates: %s)" % r["rejected"]
-        print("   %-13s %6d %10s %10s %12s %10s%s" % (k, r["n_states"], _m(p), _m(u), _m(p + u), _ms(p + u), rej))
+        print("   %-13s %6d %10s %10s %12s %10s %8.1f / %5.1f KiB%s" % (
+            k, r["n_states"], _m(p), _m(u), _m(p + u), _ms(p + u), ap, au, rej))
     r = d["filter"]["simultaneous"]
     pu = _median(r["predict"]) + _median(r["update"])
     print("   target: 33-state predict + update <= %s: %s (%s, %.1fx the target)" % (
@@ -174,8 +178,9 @@ def _tree(parts, k, total, indent="     "):
     def show(path):
         depth = path.count("/")
         x = parts[path][0] / float(k)
-        print("%s%-40s %10s %6.1f %%  %5.1f calls" % (indent, "  " * depth + path.rsplit("/", 1)[-1], _m(x),
-                                                     100.0 * x / total, parts[path][1] / float(k)))
+        kib = parts[path][2] / float(k) / 1024.0 if len(parts[path]) > 2 else 0.0
+        print("%s%-40s %10s %6.1f %%  %5.1f calls %7.1f KiB" % (
+            indent, "  " * depth + path.rsplit("/", 1)[-1], _m(x), 100.0 * x / total, parts[path][1] / float(k), kib))
         ch = kids(path)
         for c in ch:
             show(c)
@@ -196,7 +201,8 @@ def _breakdown(r):
     print()
     print("   where the %s cycle goes (%d cycles with timing wrappers: %s per cycle, vs %s without;" % (
         r["scenario"], k, _m(wc), _m(_median(r["cycles"]))))
-    print("   inclusive instructions per cycle, callees indented under their caller):")
+    print("   inclusive instructions and bytes allocated per cycle, callees indented under their caller;")
+    print("   an automatic collection, when an allocation finds the heap full, counts where it happens):")
     top = _tree(r["parts"], k, wc)
     rest = wc - top
     print("     %-40s %10s %6.1f %%" % ("(step body, board reads, wrappers)", _m(rest), 100.0 * rest / wc))

@@ -13,10 +13,12 @@ import gc
 import json
 import math
 
+import micropython
 import qclock
 from ulab import numpy as np
 
 _ns = qclock.ns
+_mt = micropython.mem_total        # bytes allocated since boot (the port has MICROPY_MEM_STATS)
 
 # scenario per measured mode: (flight-config overrides, synthetic-board keyword arguments)
 _SLOW = {"rate_deg_s": (0.2, -0.15, 0.25)}
@@ -49,17 +51,18 @@ def mount_romfs():
 
 
 class Acc:
-    # instruction totals and call counts per label
+    # per label: [instructions, calls, bytes allocated]
     def __init__(self):
         self.d = {}
 
-    def add(self, label, n):
+    def add(self, label, n, b=0):
         e = self.d.get(label)
         if e is None:
-            self.d[label] = [n, 1]
+            self.d[label] = [n, 1, b]
         else:
             e[0] += n
             e[1] += 1
+            e[2] += b
 
 
 _stack = []
@@ -78,11 +81,12 @@ def wrap(obj, name, label, acc):
     def w(*a, **k):
         _stack.append(label)
         key = "/".join(_stack)
+        b0 = _mt()
         t0 = _ns()
         try:
             return f(*a, **k)
         finally:
-            acc.add(key, _ns() - t0)
+            acc.add(key, _ns() - t0, _mt() - b0)
             _stack.pop()
     try:
         setattr(obj, name, w)
@@ -99,7 +103,7 @@ class _GcProxy:
     def collect(self):
         t0 = _ns()
         gc.collect()
-        self.acc.add("/".join(_stack + ["gc.collect"]), _ns() - t0)
+        self.acc.add("/".join(_stack + ["gc.collect"]), _ns() - t0, 0)
 
     def __getattr__(self, name):
         return getattr(gc, name)
@@ -183,15 +187,21 @@ def cycle(name, n=5, n_wrapped=3, max_warm=30):
             return est is not None and est.initialized and a.cycle >= 2
         return a.cycle >= 2
 
+    alloc = []
+
     def one():
         nonlocal tick
         board.wait_until(tick)
         _take(bacc)
+        b0 = _mt()
         c0 = _ns()
         a.step(tick)
-        c = _ns() - c0 - _take(bacc)
+        c = _ns() - c0
+        b = _mt() - b0
+        ci, cb = _take2(bacc)              # the board's truth model, not the flight code's
+        alloc.append(b - cb)
         tick += period
-        return c
+        return c - ci
 
     while not ready():
         if warm >= max_warm:
@@ -214,7 +224,9 @@ def cycle(name, n=5, n_wrapped=3, max_warm=30):
         modes.append(a.mode_name)
     _uninstrument()
     est = getattr(a, "est", None)
+    na = len(alloc)
     return {"scenario": name, "mode": target, "modes": modes, "cycles": cycles,
+            "alloc_bytes": alloc[na - n - n_wrapped:na - n_wrapped],
             "wrapped_cycles": wcycles, "n_wrapped": n_wrapped, "parts": acc.d, "warm": warm,
             "init_instr": init_instr, "mem_free_before": free0, "mem_free_run": free_run,
             "n_states": getattr(est, "n", 0) if est is not None else 0,
@@ -241,29 +253,36 @@ def magcal_solve(samples=186, max_cycles=400):
     cycles = []
     k_solve = None
     while len(cycles) < max_cycles:
-        tries = a.magcal_tries
+        tries = getattr(a, "magcal_tries", None)
         board.wait_until(tick)
         _take(bacc)
         c0 = _ns()
         a.step(tick)
         cycles.append(_ns() - c0 - _take(bacc))
         tick += period
-        if a.magcal_tries != tries:
+        # the solve ran: a try was counted, or (if the app keeps no such counter) MAG_CAL ended
+        if getattr(a, "magcal_tries", None) != tries or a.mode_name != "MAG_CAL":
             k_solve = len(cycles) - 1
             break
     return {"samples": samples, "cycles": cycles, "solve_cycle": k_solve, "mode_after": a.mode_name,
-            "magcal_done": a.magcal_done, "faults": a.faults, "mem_errors": a.mem_errors,
+            "magcal_done": getattr(a, "magcal_done", None), "faults": a.faults, "mem_errors": a.mem_errors,
             "events": log.last, "mem_free": gc.mem_free()}
 
 
-def _take(acc):
-    # sum of the board's wait_until instructions since the last call (then cleared)
+def _take2(acc):
+    # (instructions, bytes) of the board's wait_until since the last call (then cleared)
     v = 0
+    b = 0
     for k in acc.d:
         if k == "board" or k.endswith("/board"):
             v += acc.d[k][0]
+            b += acc.d[k][2]
     acc.d.clear()
-    return v
+    return v, b
+
+
+def _take(acc):
+    return _take2(acc)[0]
 
 
 def _rejected(est):
@@ -287,6 +306,7 @@ def filt(kind, n=5, warm=10, n_wrapped=2):
     pred = []
     upd = []
     codes = []
+    alloc = []
     acc = Acc()
     for k in range(warm + n + n_wrapped):
         if k == warm + n:
@@ -301,17 +321,21 @@ def filt(kind, n=5, warm=10, n_wrapped=2):
         board.read_mag(m)
         board.read_sun(s)
         lit = 1.0 if board.lit else 0.0
+        b0 = _mt()
         c0 = _ns()
         if k > 0 and f.initialized:
             f.predict(g, 1.0)
         c1 = _ns()
+        b1 = _mt()
         r = f.update(m, s, board.B_N, board.s_N, lit, None)
         c2 = _ns()
+        b2 = _mt()
         if warm <= k < warm + n:
             pred.append(c1 - c0)
             upd.append(c2 - c1)
             codes.append(r)
-    return {"kind": kind, "n_states": f.n, "predict": pred, "update": upd, "codes": codes,
+            alloc.append((b1 - b0, b2 - b1))
+    return {"kind": kind, "n_states": f.n, "predict": pred, "update": upd, "codes": codes, "alloc_bytes": alloc,
             "parts": acc.d, "n_wrapped": n_wrapped, "rejected": _rejected(f), "mem_free": gc.mem_free()}
 
 
