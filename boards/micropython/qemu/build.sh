@@ -54,10 +54,15 @@ if [ ! -f "$SRC/.unpacked" ]; then
         tar -xJf "$ULAB_TAR" -C "$ULAB"
     else
         echo "device-qemu: $VENDOR has no archives; cloning the public repositories"
-        git clone -q https://github.com/micropython/micropython.git "$MP"
-        git -C "$MP" checkout -q "$MP_COMMIT"
-        git clone -q https://github.com/v923z/micropython-ulab.git "$ULAB"
-        git -C "$ULAB" checkout -q "$ULAB_COMMIT"
+        if ! { git clone -q https://github.com/micropython/micropython.git "$MP" &&
+               git -C "$MP" checkout -q "$MP_COMMIT" &&
+               git clone -q https://github.com/v923z/micropython-ulab.git "$ULAB" &&
+               git -C "$ULAB" checkout -q "$ULAB_COMMIT"; }; then
+            echo "device-qemu: no sources: put micropython-v1.25.0-subset.tar.xz and ulab-6.5.3-1d3ddd8.tar.xz" \
+                 "in <repo>/../shared/vendor (or set ADCS_SHARED_DIR to the folder holding vendor/)," \
+                 "or allow git clone from github.com" >&2
+            exit 2
+        fi
     fi
     touch "$SRC/.unpacked"
 fi

@@ -15,7 +15,9 @@ import subprocess
 import time
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-ELF = os.path.join(REPO, "build", "qemu", "firmware.elf")
+# the image `make device-qemu` builds; ADCS_QEMU_ELF selects another build (e.g. a different heap:
+# QEMU_HEAP_KIB=1024 boards/micropython/qemu/build.sh build/qemu-heap1m)
+ELF = os.environ.get("ADCS_QEMU_ELF") or os.path.join(REPO, "build", "qemu", "firmware.elf")
 MACHINE = "mps2-an386"
 ICOUNT = "shift=0"            # virtual clock: 1 ns per guest instruction
 
