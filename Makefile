@@ -24,7 +24,7 @@ venv: $(STAMP)
 ## The flight code on a Cortex-M4F: MicroPython v1.25.0 ports/qemu (MPS2-AN386, hard float) with
 ## ulab 6.5.3 and the flight code frozen in, for instruction counts under QEMU
 ## (boards/micropython/qemu/README.md).  Installs its Debian build dependencies when missing;
-## about 3 minutes on 2 cores the first time, a no-op when nothing changed.
+## 2-7 minutes on 2 cores the first time (1.5-2 min of CPU), a no-op when nothing changed.
 QEMU_ELF  := build/qemu/firmware.elf
 QEMU_DEPS := $(wildcard firmware/lib/adcs/*.py firmware/lib/adcs/*.txt boards/pycubed/*.py) \
              firmware/code.py ground/firmware_stage.py \
