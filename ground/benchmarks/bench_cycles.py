@@ -36,8 +36,9 @@ FILTERS = ("mekf", "diode-cal", "simultaneous")
 
 # breakdown labels (qdrive._instrument), in the order they are printed among siblings
 ORDER = ("sensing", "mode logic", "mode: estimator", "models", "models: IGRF", "estimator: predict",
-         "predict: SqrtKF QR", "albedo", "estimator: update", "update: magnetometer rows",
-         "update: diode rows", "update: SqrtKF QRs", "estimator: export", "telemetry", "gc.collect")
+         "predict: factor", "predict: SqrtKF QR", "albedo", "estimator: update", "update: batch",
+         "update: magnetometer rows", "update: diode rows", "update: chi-square gate", "update: apply",
+         "update: SqrtKF QRs", "estimator: export", "export: sigma_groups", "telemetry", "gc.collect")
 
 
 def _median(xs):
@@ -202,7 +203,8 @@ def _breakdown(r):
     print("   where the %s cycle goes (%d cycles with timing wrappers: %s per cycle, vs %s without;" % (
         r["scenario"], k, _m(wc), _m(_median(r["cycles"]))))
     print("   inclusive instructions and bytes allocated per cycle, callees indented under their caller;")
-    print("   an automatic collection, when an allocation finds the heap full, counts where it happens):")
+    print("   an automatic collection (~1 M, about four per 33-state cycle) counts in whichever part was")
+    print("   allocating when the heap filled, so a part can read ~1 M high; compare runs or parts' KiB):")
     top = _tree(r["parts"], k, wc)
     rest = wc - top
     print("     %-40s %10s %6.1f %%" % ("(step body, board reads, wrappers)", _m(rest), 100.0 * rest / wc))
