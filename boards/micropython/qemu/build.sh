@@ -101,13 +101,14 @@ mkdir -p "$OUT/no-micropython-lib" && touch "$OUT/no-micropython-lib/README.md"
 #   REPR_C (31-bit ints, 30-bit floats in one word), single-precision floats (the port's default),
 #   computed-goto dispatch, map-lookup cache and load-attr fast path on, built-in subpackages
 #   (`from ulab.scipy import linalg`, as the flight code does), ulab 2-D, no complex,
-#   no numpy.random, -O2 (CircuitPython's Cortex-M4 ports; the port's own default is -Os).
+#   no numpy.random, -Os -ftree-vrp (CircuitPython's atmel-samd port for the SAMD51).
 CFLAGS_QEMU="-DMICROPY_OBJ_REPR=MICROPY_OBJ_REPR_C -DMICROPY_OPT_COMPUTED_GOTO=1 \
 -DMICROPY_OPT_MAP_LOOKUP_CACHE=1 -DMICROPY_OPT_LOAD_ATTR_FAST_PATH=1 -DMICROPY_MODULE_BUILTIN_SUBPACKAGES=1 \
 -DULAB_MAX_DIMS=2 -DULAB_SUPPORTS_COMPLEX=0 -DULAB_NUMPY_HAS_RANDOM_MODULE=0 \
 -Wno-error=double-promotion -Wno-error=float-conversion"
+COPT_QEMU="-Os -ftree-vrp -DNDEBUG"
 # make does not track flags: a change of options rebuilds from scratch
-OPTS="heap=$HEAP_KIB cflags=$CFLAGS_QEMU"
+OPTS="heap=$HEAP_KIB copt=$COPT_QEMU cflags=$CFLAGS_QEMU"
 if [ "$(cat "$OUT/options.txt" 2>/dev/null)" != "$OPTS" ]; then
     rm -rf "$OUT/build-MPS2_AN386"
     printf '%s' "$OPTS" > "$OUT/options.txt"
@@ -116,7 +117,7 @@ make -s -C "$MP/ports/qemu" -j"$JOBS" \
     BOARD=MPS2_AN386 BOARD_DIR="$HERE/MPS2_AN386" BUILD="$OUT/build-MPS2_AN386" \
     MPY_LIB_DIR="$OUT/no-micropython-lib" \
     USER_C_MODULES="$OUT/usermods" FROZEN_MANIFEST="$OUT/manifest.py" \
-    MICROPY_HEAP_SIZE=$((HEAP_KIB * 1024)) COPT="-O2 -DNDEBUG" CFLAGS_EXTRA="$CFLAGS_QEMU"
+    MICROPY_HEAP_SIZE=$((HEAP_KIB * 1024)) COPT="$COPT_QEMU" CFLAGS_EXTRA="$CFLAGS_QEMU"
 cp -p "$OUT/build-MPS2_AN386/firmware.elf" "$OUT/firmware.elf"
 printf 'heap_kib=%s\nmicropython=%s\nulab=%s\n' "$HEAP_KIB" "$MP_COMMIT" "$ULAB_COMMIT" > "$OUT/build-info.txt"
 echo "device-qemu: $OUT/firmware.elf"
