@@ -119,5 +119,5 @@ make -s -C "$MP/ports/qemu" -j"$JOBS" \
     USER_C_MODULES="$OUT/usermods" FROZEN_MANIFEST="$OUT/manifest.py" \
     MICROPY_HEAP_SIZE=$((HEAP_KIB * 1024)) COPT="$COPT_QEMU" CFLAGS_EXTRA="$CFLAGS_QEMU"
 cp -p "$OUT/build-MPS2_AN386/firmware.elf" "$OUT/firmware.elf"
-printf 'heap_kib=%s\nmicropython=%s\nulab=%s\n' "$HEAP_KIB" "$MP_COMMIT" "$ULAB_COMMIT" > "$OUT/build-info.txt"
+printf 'micropython=%s\nulab=%s\n%s\n' "$MP_COMMIT" "$ULAB_COMMIT" "$OPTS" > "$OUT/build-info.txt"
 echo "device-qemu: $OUT/firmware.elf"
