@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 SEED   ?= 1
 FILE   ?=
 
-.PHONY: all venv test test-full run twin-run bench bench-sim deploy clean
+.PHONY: all venv test test-full run twin-run bench bench-sim deploy firmware clean
 
 all: test
 
@@ -49,6 +49,14 @@ bench-sim: $(STAMP)
 ## Copy the flight software to a mounted CIRCUITPY drive: make deploy DRIVE=/media/$$USER/CIRCUITPY
 deploy: $(STAMP)
 	$(ADCS) deploy --drive "$(DRIVE)"
+
+## Build the pycubed_adcs CircuitPython image (flight code frozen in) from a CircuitPython checkout:
+## make firmware CP=/path/to/circuitpython  -> $(CP)/ports/atmel-samd/build-pycubed_adcs/firmware.uf2
+## (requirements: boards/pycubed/firmware/README.md); then `adcs flash` that file.
+firmware: $(STAMP)
+	@test -n "$(CP)" || (echo "usage: make firmware CP=/path/to/circuitpython" >&2; exit 2)
+	PATH="$(CURDIR)/$(VENV)/bin:$$PATH" boards/pycubed/firmware/build.sh "$(CP)"
+	@echo "image: $(CP)/ports/atmel-samd/build-pycubed_adcs/firmware.uf2 (flash it with: $(ADCS) flash FILE)"
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .hypothesis
