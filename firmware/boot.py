@@ -9,6 +9,18 @@
 # read-only drive.  Delete ``flight`` from the REPL (``import os;
 # os.remove('/flight')`` after ``storage.remount('/', readonly=False)``) to go
 # back.
+#
+# USB: the REPL (console) and a second CDC serial channel, usb_cdc.data, which carries the
+# binary telemetry beacons (adcs/beacon.py; the ground's adcs monitor reads both).  The host
+# sees two serial ports, "CircuitPython CDC control" (REPL) and "CircuitPython CDC2 control"
+# (data); the change takes effect when the board re-enumerates after this boot.py.
+try:
+    import usb_cdc
+
+    usb_cdc.enable(console=True, data=True)
+except ImportError:  # not on CircuitPython
+    pass
+
 try:
     import os
     import storage

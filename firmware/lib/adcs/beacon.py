@@ -6,10 +6,24 @@
 #     bc.update(cycle, clock, modes, meas, env, est, cal, health, counters, dipole, coils_on)
 #     bc.last                                  # the last packed beacon (bytes) or None
 #
+# The data port: when boot.py has enabled CircuitPython's second USB CDC channel
+# (usb_cdc.enable(console=True, data=True)) and a host has it open, every packed beacon is also
+# written there as one binary frame: exactly the BEACON_SIZE bytes of the dictionary's layout
+# (sync b"AB", version, hash, sequence, channels), no other framing; the ground finds frames
+# by that 7-byte header (ground/monitor.py).  The write is the preallocated buffer with a zero
+# write timeout (never blocks, allocates nothing); with no data channel (stock boot.py, the
+# twin) nothing changes.  The REPL keeps its text lines only.
+#
 # CircuitPython only.
 from adcs import telemetry as tlm
 from adcs.events import NS
 from adcs.linalg import norm3
+
+try:
+    import usb_cdc
+    _DATA = usb_cdc.data           # None unless boot.py enabled the data channel
+except (ImportError, AttributeError):
+    _DATA = None
 
 _NAMES = ("t_s", "cycle", "mode", "mode_time_s", "flags", "dipole_Am2", "rate_deg_s", "q_est",
           "bias_est_rad_s", "sigma_att_deg", "sigma_bias_deg_s", "mag_body_uT", "sun_body",
@@ -48,6 +62,13 @@ class Beacon:
         self.log = log
         self.packer = tlm.BeaconPacker()
         self.last = None
+        self.port = _DATA
+        self.port_errors = 0           # data-port writes that raised (the port is then dropped)
+        if self.port is not None:
+            try:
+                self.port.write_timeout = 0
+            except Exception:  # noqa: BLE001 - a port without the attribute still works
+                pass
         bi = self.packer.index
         self._ti = {}
         for name in _NAMES:
@@ -99,6 +120,13 @@ class Beacon:
             v[ti["slips"]] = counters.slips
             v[ti["last_event"]] = self.log.last_event
             self.last = self.packer.pack()
+            port = self.port
+            if port is not None and port.connected:
+                try:
+                    port.write(self.last)
+                except Exception:  # noqa: BLE001 - telemetry never stops the ADCS
+                    self.port_errors += 1
+                    self.port = None
         se = int(cfg.status_every)
         if se > 0 and n % se == 0 and self.log.printing():
             self.log.say(status_line(clock, modes, meas, env, est, cal, health, counters.mem_free))
