@@ -79,7 +79,6 @@ def plot(log, out=None):
     ax[0].set_ylabel("mode")
     ax[1].plot(*s["rate"], ".-", ms=3)
     ax[1].set_ylabel("rate [deg/s]")
-    ax[1].set_yscale("symlog", linthresh=0.1)
     ax[2].semilogy(*s["sig_att"], ".-", ms=3, label="attitude 1-sigma [deg]")
     if s["sig_bias"][0]:
         ax[2].semilogy(*s["sig_bias"], ".-", ms=3, label="gyro bias 1-sigma [deg/s]")
