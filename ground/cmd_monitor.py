@@ -129,8 +129,14 @@ class Keys:
 
     def __enter__(self):
         import signal
-        self._old_sig = signal.signal(signal.SIGINT, lambda *a: self.send(b"\x03"))
+        self._old_sig = None
         if sys.stdin.isatty():
+            # at a terminal Ctrl-C is for the board; q or Ctrl-] quits.  Otherwise (a pipe, a test)
+            # Ctrl-C keeps its meaning and stops the monitor.
+            try:
+                self._old_sig = signal.signal(signal.SIGINT, lambda *a: self.send(b"\x03"))
+            except ValueError:       # not the main thread
+                pass
             import termios
             import tty
             fd = sys.stdin.fileno()
@@ -149,7 +155,8 @@ class Keys:
 
     def __exit__(self, *exc):
         import signal
-        signal.signal(signal.SIGINT, self._old_sig)
+        if self._old_sig is not None:
+            signal.signal(signal.SIGINT, self._old_sig)
         if self.old is not None:
             import termios
             termios.tcsetattr(sys.stdin.fileno(), termios.TCSADRAIN, self.old)
@@ -219,6 +226,9 @@ def run(args, stop=None, until=None):
     def done(s):
         return (t_end is not None and time.monotonic() >= t_end) or (until is not None and until(s))
     plain = args.plain or not sys.stdout.isatty()
+    for name, p in ports.items():
+        if os.name == "posix" and not os.path.exists(p):
+            print("adcs monitor: %s port %s is not there (yet): waiting for it" % (name, p), flush=True)
     print("adcs monitor: REPL %s%s, recording to %s" % (repl, ", data %s" % data if data else " (no data port: "
                                                         "no beacons)", record), flush=True)
     try:

@@ -4,7 +4,6 @@ import json
 import queue
 import random
 import re
-import threading
 import time
 
 import pytest
