@@ -30,8 +30,11 @@ def ptyboard(tmp_path):
     cfg = json.loads((drive / "adcs_config.json").read_text())
     cfg.update(status_every=2, beacon_every=1)          # a line every 2 cycles, a beacon every cycle
     (drive / "adcs_config.json").write_text(json.dumps(cfg))
-    proc = subprocess.Popen([sys.executable, "-m", "boards.twin.pty_board", "--dir", str(root), "--reset-gap", "0.5",
-                             "--", "--duration", "5000"], cwd=REPO)
+    # ADCS_PTY_INTERP: another interpreter command for code.py (pty_board --interp), e.g. the
+    # device interpreter; default the CPython twin
+    interp = ["--interp", os.environ["ADCS_PTY_INTERP"]] if os.environ.get("ADCS_PTY_INTERP") else []
+    proc = subprocess.Popen([sys.executable, "-m", "boards.twin.pty_board", "--dir", str(root), "--reset-gap", "0.5"]
+                            + interp + ["--", "--duration", "5000"], cwd=REPO)
     t_end = time.monotonic() + 30
     while not (root / "board.json").exists():
         assert proc.poll() is None and time.monotonic() < t_end, "pty board did not start"
