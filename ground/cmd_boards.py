@@ -36,7 +36,8 @@ def run(args):
         from rich.table import Table
         t = Table(title="%d board%s" % (len(rows), "" if len(rows) == 1 else "s"))
         for col in ("serial", "state", "REPL port", "data port", "drive", "firmware", "board id", "USB"):
-            t.add_column(col)
+            t.add_column(col, no_wrap=col in ("REPL port", "data port", "drive", "board id"),
+                         overflow="fold")
         for d in rows:
             fw = d["version"] and "CircuitPython %s (%s)" % (d["version"], d["firmware"])
             if d["state"] == "bootloader":
@@ -44,7 +45,9 @@ def run(args):
             usb = "%s:%s %s" % (d["vid"], d["pid"], d["product"] or "") if d["vid"] else None
             t.add_row(*(_fmt(x) for x in (d["serial_number"], d["state"], d["repl_port"], d["data_port"],
                                           d["drive"], fw, d["board_id"], usb)))
-        Console(soft_wrap=True).print(t)
+        import sys
+        # at a terminal rich fits the table to its width; in a pipe or a log, keep paths whole
+        Console(width=None if sys.stdout.isatty() else 240).print(t)
     except ImportError:       # rich is a dependency; plain text all the same
         for d in rows:
             print(" ".join("%s=%s" % (k, _fmt(v)) for k, v in d.items()))

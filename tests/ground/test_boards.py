@@ -16,7 +16,7 @@ def vols(tmp_path, monkeypatch):
     return root
 
 
-def test_ports_of_a_pycubed_are_found_and_grouped(monkeypatch, vols):
+def test_ports_of_a_pycubed_are_found_and_grouped(monkeypatch, vols, capsys):
     install_ports(monkeypatch, recorded())
     make_circuitpy(vols, label="PYCUBED")
     (vols / "USBSTICK").mkdir()                        # an unrelated drive is not a board
@@ -29,6 +29,10 @@ def test_ports_of_a_pycubed_are_found_and_grouped(monkeypatch, vols):
     assert (d["vid"], d["pid"]) == ("0x04D8", "0xEC44")
     assert (d["version"], d["board_id"], d["firmware"]) == ("10.2.1", "pycubed_v05", "stock")
     assert d["drive"] == str(vols / "PYCUBED")
+    assert cli.main(["boards"]) == 0
+    out = capsys.readouterr().out
+    assert "1 board" in out and "/dev/ttyACM0" in out and "/dev/ttyACM1" in out and "pycubed_v05" in out
+    assert "ttyUSB0" not in out
 
 
 def test_two_boards_need_a_choice(monkeypatch, vols):
