@@ -222,7 +222,8 @@ def load_code_module():
 
 
 def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, config=None, config_path=None,
-                sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0, keep_cal=False):
+                sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0, keep_cal=False,
+                board_wrapper=None):
     """Fly the flight software on the twin.
 
     scenario: sim scenario name or path; seed: int; duration_s: mission length
@@ -230,7 +231,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     overrides (validated by adcs.config; bad keys reported in the summary),
     config_path: a config file to load instead; sim_overrides: dotted scenario
     overrides; progress: tqdm bar; log: callable for the flight REPL output
-    (default: collected, not printed).  Returns a dict with 'summary' (JSON-able)
+    (default: collected, not printed); board_wrapper: ``f(board, cfg) -> board`` puts a wrapper
+    between the flight and the twin board (boards/twin/recorder.py records the traffic).  Returns a dict with 'summary' (JSON-able)
     and 'arrays' (numpy).
     """
     shimpath.activate()
@@ -260,6 +262,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         if stale and os.path.exists(cfg.cal_path) and not keep_cal:
             os.remove(cfg.cal_path)        # a fresh mission starts uncalibrated
     board = Board(sim, duration_s=duration_s)
+    if board_wrapper is not None:
+        board = board_wrapper(board, cfg)
     n_cycles = int(duration_s * 1000 / cfg.cycle_ms) + 2
     pbar = None
     if progress:

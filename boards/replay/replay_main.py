@@ -1,0 +1,62 @@
+# Replay a recorded board tape through firmware/code.py's main() on the device interpreter
+# (boards/micropython/README.md, "Replay"); run by boards/micropython/interp.py as
+#
+#   micropython -X heapsize=N replay_main.py TAPE OUT DRIVE FORM
+#
+# TAPE: the board tape (boards/replay/adcs_board.py), OUT: the flight outputs written here
+# (boards/replay/flight_out.py), DRIVE: a folder laid out like the CIRCUITPY drive, mounted as
+# "/" (so the flight code finds /lib/adcs/igrf14.txt as on the board), FORM: py, mpy or frozen
+# (frozen: firmware/code.py is the frozen module adcs_main).  Prints REPLAY <status> <cycles>
+# last; exit status 0 when the tape was played to its end.
+import gc
+import sys
+
+_args = sys.argv[1:]
+if len(_args) != 4:
+    print("usage: replay_main.py TAPE OUT DRIVE py|mpy|frozen")
+    sys.exit(2)
+_tape = open(_args[0], "rb")
+_outf = open(_args[1], "wb")
+_form = _args[3]
+
+import vfs  # noqa: E402 - after the files are open: they stay valid when / is remounted
+
+vfs.umount("/")
+vfs.mount(vfs.VfsPosix(_args[2]), "/")
+sys.path.clear()
+sys.path.extend(["", "/", ".frozen", "/lib"])      # CircuitPython 10's sys.path
+
+from flight_out import FlightOut  # noqa: E402
+from replay_board import Board, ReplayDivergence, ReplayEnd  # noqa: E402
+
+out = FlightOut(_outf)
+board = Board(_tape, out)
+status = "error"
+try:
+    from adcs import config
+    cfg = config.Config(board.header["config"])
+    if _form == "frozen":
+        import adcs_main as code
+    else:
+        import code
+    gc.collect()
+    code.main(board=board, cfg=cfg)
+    status = "returned"
+    out.stop("main() returned")
+except ReplayEnd:
+    status = "end"
+except ReplayDivergence as e:
+    status = "divergence"
+    out.stop("divergence: %s" % e)
+except Exception as e:  # noqa: BLE001 - MemoryError at start-up included: reported, not raised
+    status = "exception"
+    out.stop("%s: %s" % (type(e).__name__, e))
+    sys.print_exception(e)
+try:
+    out.final()
+except Exception as e:  # noqa: BLE001
+    out.stop("final: %s: %s" % (type(e).__name__, e))
+_outf.close()
+gc.collect()
+print("REPLAY", status, board.cycles, gc.mem_free(), gc.mem_alloc())
+sys.exit(0 if status == "end" else 1)

@@ -1,0 +1,152 @@
+"""Record a twin mission's board traffic to a tape, and its flight outputs, for replay on the
+device interpreter (boards/micropython/README.md, "Replay").
+
+    from boards.twin.recorder import record_mission
+    res = record_mission("out/r/tape.bin", "out/r/twin.out", config={...}, duration_s=1500)
+
+:class:`RecorderBoard` wraps the twin board (boards/twin/adcs_board.py): every call of the board
+interface goes through to the twin and is written to the tape (format in boards/replay/
+adcs_board.py): each ``read_*`` result with its ok flag (float32 bytes of what the flight's array
+holds after the call), ``time_ns``, ``coils_off``, ``set_dipole`` with its command,
+``wait_until`` with its target, and the end of the mission.  Its ``on_cycle`` writes the flight
+outputs with the same writer the device runs (boards/replay/flight_out.py) and then calls the
+mission recorder's hook (``run_mission`` sets it).  Desktop (CPython) side.
+"""
+import json
+import os
+import struct
+
+import numpy as np
+
+from boards.twin import shimpath
+
+shimpath.activate()             # boards.replay imports ulab: the shim on CPython
+from boards.replay.adcs_board import TAPE_MAGIC  # noqa: E402
+from boards.replay.flight_out import FlightOut  # noqa: E402
+
+
+def _f32(a, n):
+    b = np.asarray(a, dtype=np.float32).reshape(-1)
+    if b.size != n:
+        raise ValueError("recorder: expected %d values, got %d" % (n, b.size))
+    return b.astype("<f4").tobytes()
+
+
+class RecorderBoard:
+    """The twin board with every interface call written to ``tape`` (a file opened 'wb')."""
+
+    def __init__(self, inner, tape, out=None, config=None, meta=None):
+        self.inner = inner
+        self.tape = tape
+        self.out = out              # FlightOut for the twin's own flight outputs, or None
+        self.name = getattr(inner, "name", "twin")
+        self.n_calls = 0
+        self._next_hook = None
+        head = {"config": config or {}, "board_name": self.name, "meta": meta or {}}
+        tape.write(TAPE_MAGIC)
+        tape.write(json.dumps(head, sort_keys=True).encode() + b"\n")
+
+    # the ADCS reads board.on_cycle once at start-up; run_mission assigns its Recorder to it
+    @property
+    def on_cycle(self):
+        return self._on_cycle
+
+    @on_cycle.setter
+    def on_cycle(self, hook):
+        self._next_hook = hook
+
+    def _on_cycle(self, adcs):
+        if self.out is not None:
+            self.out.hook(adcs)
+        if self._next_hook is not None:
+            self._next_hook(adcs)
+
+    def _w(self, tag, payload=b""):
+        self.n_calls += 1
+        self.tape.write(tag + payload)
+
+    def _reading(self, tag, fn, out, n):
+        ok = bool(fn(out))
+        self._w(tag, (b"\x01" + _f32(out, n)) if ok else b"\x00")
+        return ok
+
+    # -- the interface ----------------------------------------------------------------------
+    def time_ns(self):
+        t = int(self.inner.time_ns())
+        self._w(b"t", struct.pack("<q", t))
+        return t
+
+    def read_gyro(self, out):
+        return self._reading(b"g", self.inner.read_gyro, out, 3)
+
+    def read_mag(self, out):
+        return self._reading(b"m", self.inner.read_mag, out, 3)
+
+    def read_sun(self, out):
+        return self._reading(b"s", self.inner.read_sun, out, 6)
+
+    def read_position(self, out):
+        return self._reading(b"p", self.inner.read_position, out, 3)
+
+    def set_dipole(self, m):
+        self._w(b"d", _f32(m, 3))
+        return self.inner.set_dipole(m)
+
+    def coils_off(self):
+        self._w(b"c")
+        return self.inner.coils_off()
+
+    def wait_until(self, t_ns):
+        self._w(b"w", struct.pack("<q", int(t_ns)))
+        try:
+            return self.inner.wait_until(t_ns)
+        except BaseException as e:
+            from boards.twin.adcs_board import MissionComplete
+            if isinstance(e, MissionComplete):
+                self._w(b"E")
+            raise
+
+    # -- twin extras, passed through ------------------------------------------------------------
+    def mem_free(self):
+        return self.inner.mem_free()
+
+    def __getattr__(self, name):        # sim, t0_ns, dipole_cmd, n_reads ... of the twin board
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+
+def record_mission(tape_path, out_path, scenario="pycubed_1u", seed=1, duration_s=None, config=None,
+                   sim_overrides=None, **kw):
+    """Fly a twin mission (boards/twin/mission.run_mission) with its board recorded: the tape to
+    ``tape_path``, the twin's flight outputs to ``out_path``.  -> run_mission's result dict."""
+    from boards.twin.mission import run_mission
+
+    for p in (tape_path, out_path):
+        d = os.path.dirname(os.path.abspath(p))
+        os.makedirs(d, exist_ok=True)
+    holder = {}
+    with open(tape_path, "wb") as tape, open(out_path, "wb") as outf:
+        out = FlightOut(outf)
+
+        def wrap(board, cfg):
+            rb = RecorderBoard(board, tape, out, config=_jsonable(cfg.as_dict()),
+                               meta={"scenario": scenario, "seed": int(seed), "duration_s": duration_s,
+                                     "sim_overrides": sim_overrides or {}})
+            holder["board"] = rb
+            return rb
+
+        res = run_mission(scenario, seed=seed, duration_s=duration_s, config=config,
+                          sim_overrides=sim_overrides, board_wrapper=wrap, **kw)
+        out.final(res.get("adcs"))
+    res["tape_calls"] = holder["board"].n_calls if holder else 0
+    return res
+
+
+def _jsonable(d):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, tuple):
+            v = list(v)
+        out[k] = v
+    return out
