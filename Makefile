@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 SEED   ?= 1
 FILE   ?=
 
-.PHONY: all venv test test-full run twin-run bench bench-sim deploy clean
+.PHONY: all venv device test test-full run twin-run bench bench-sim deploy clean
 
 all: test
 
@@ -21,12 +21,18 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+## The device-like interpreter: MicroPython 1.25 unix port, 32-bit, float32, REPR_C, the real
+## ulab 6.5.3 (build/micropython/micropython), the same with the flight code frozen in
+## (micropython-frozen) and mpy-cross; boards/micropython/README.md.  Incremental (a few s when built).
+device:
+	PYTHON=$(PYTHON) bash boards/micropython/build.sh build/micropython
+
 ## The test suite (what CI runs). Slow Monte Carlo checks run in a reduced form
 ## unless ADCS_FULL=1.
-test: $(STAMP)
+test: $(STAMP) device
 	$(PY) -m pytest -q -n 2 tests
 
-test-full: $(STAMP)
+test-full: $(STAMP) device
 	ADCS_FULL=1 $(PY) -m pytest -q -n 2 tests
 
 ## The main job: a software-in-the-loop mission flown by the unchanged flight
@@ -40,7 +46,7 @@ twin-run: $(STAMP)
 	$(PY) -m boards.twin.run $(FILE)
 
 ## Benchmarks (figures, not tests).
-bench: $(STAMP)
+bench: $(STAMP) device
 	$(ADCS) bench
 
 bench-sim: $(STAMP)

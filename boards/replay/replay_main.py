@@ -19,10 +19,12 @@ _tape = open(_args[0], "rb")
 _outf = open(_args[1], "wb")
 _form = _args[3]
 
+import os  # noqa: E402
 import vfs  # noqa: E402 - after the files are open: they stay valid when / is remounted
 
 vfs.umount("/")
 vfs.mount(vfs.VfsPosix(_args[2]), "/")
+os.chdir("/")                    # the VFS's current directory was the unmounted root
 sys.path.clear()
 sys.path.extend(["", "/", ".frozen", "/lib"])      # CircuitPython 10's sys.path
 

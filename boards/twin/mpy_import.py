@@ -18,9 +18,9 @@ its normal import system (``-X heapsize=N``, the same streaming lexer as on the 
 firmware and costs no heap; the stand-in's own cost is in :func:`baseline`.
 
 Interpreters: :func:`exe64` is the venv's MicroPython 1.29 unix port (64-bit: 8-byte pointers,
-boxed double floats); :func:`exe32` is a 32-bit build (REPR_C, float32, CircuitPython's parser
-settings) taken from the environment variable ``ADCS_MICROPYTHON32`` when set (built by hand in
-/tmp, see ground/benchmarks/bench_device_import.py).  Desktop (CPython) side only.
+boxed double floats); :func:`exe32` is the project's 32-bit build (REPR_C, float32, CircuitPython's
+parser settings, real ulab 6.5.3: ``make device``, boards/micropython/), or the one the environment
+variable ``ADCS_MICROPYTHON32`` names.  Desktop (CPython) side only.
 """
 import os
 import re
@@ -55,13 +55,14 @@ def exe64():
 
 
 def exe32_frozen():
-    """A 32-bit MicroPython with the staged flight set frozen in ($ADCS_MICROPYTHON32F: the
-    adcs32f variant of boards/twin/README.md, manifest from ``python -m ground.firmware_stage``),
-    or None."""
+    """A 32-bit MicroPython with the staged flight set frozen in: $ADCS_MICROPYTHON32F when set,
+    else the adcs32f build of ``make device`` (boards/micropython/, build/micropython/
+    micropython-frozen: exactly what ``python -m ground.firmware_stage`` stages), or None."""
     exe = os.environ.get("ADCS_MICROPYTHON32F")
-    if exe and os.path.exists(exe):
-        return exe
-    return None
+    if exe:
+        return exe if os.path.exists(exe) else None
+    from boards.micropython import interp
+    return interp.exe(frozen=True)
 
 
 FROZEN_ORDER = tuple("adcs_main" if m == "code" else m for m in DEVICE_ORDER)
@@ -93,11 +94,13 @@ def frozen_sequence_heap(exe):
 
 
 def exe32():
-    """The 32-bit MicroPython from $ADCS_MICROPYTHON32, or None when unset or missing."""
+    """The 32-bit MicroPython: $ADCS_MICROPYTHON32 when set, else the adcs32 build of
+    ``make device`` (boards/micropython/, build/micropython/micropython), or None."""
     exe = os.environ.get("ADCS_MICROPYTHON32")
-    if exe and os.path.exists(exe):
-        return exe
-    return None
+    if exe:
+        return exe if os.path.exists(exe) else None
+    from boards.micropython import interp
+    return interp.exe()
 
 
 def source_file(module):

@@ -16,14 +16,13 @@ boards/twin/mpy_ulab/):
 * the device order (firmware/code.py, then adcs/app.py's module loop): resident after each import
   and the smallest heap in which the whole sequence imports (the figure that must fit).
 
-Two interpreters: the venv's MicroPython 1.29 (64-bit: 8-byte pointers, boxed floats) and,
-when ``ADCS_MICROPYTHON32`` names one, a 32-bit build (4-byte pointers, REPR_C 30-bit floats,
-CircuitPython's parser settings), which is what the SAMD51 does.  Build it (not committed):
-
-    git clone <micropython> /tmp/mp125 && cd /tmp/mp125 && git checkout v1.25.0   # CircuitPython 10's core
-    # ports/unix/variants/adcs32/mpconfigvariant.{h,mk}: see boards/twin/README.md
-    apt-get install -y gcc-multilib && make -C ports/unix VARIANT=adcs32
-    ADCS_MICROPYTHON32=/tmp/mp125/ports/unix/build-adcs32/micropython adcs bench --only device_import
+Interpreters: the venv's MicroPython 1.29 (64-bit: 8-byte pointers, boxed floats) and the
+project's 32-bit build (4-byte pointers, REPR_C 30-bit floats, CircuitPython's parser settings,
+the real ulab 6.5.3), which is what the SAMD51 does: ``make device`` builds it
+(boards/micropython/, build/micropython/micropython; ``make bench`` builds it first), or set
+``ADCS_MICROPYTHON32`` to another one.  With the frozen build (build/micropython/
+micropython-frozen, or ``ADCS_MICROPYTHON32F``) the frozen deployment's resident size and
+sequence heap are printed too.
 
 Device heap: about 157 KB free at boot (ulab-on-circuitpython.md 6.2).
 """
@@ -65,7 +64,7 @@ def run(args):
 
     interps = _interpreters()
     if len(interps) == 1:
-        print("   (ADCS_MICROPYTHON32 not set: 64-bit figures only; device ~ 0.68 x 64-bit, see the test)")
+        print("   (no 32-bit build: run `make device`; 64-bit figures only; device ~ 0.68 x 64-bit, see the test)")
     res = [(name, measure(exe)) for name, exe in interps]
     names = [n for n, _ in res]
     print("   interpreter baseline (harness + ulab stand-in), smallest heap: "
@@ -100,4 +99,9 @@ def run(args):
         print("   32/64 ratio: own compile of files > 5 KB %.2f-%.2f (median %.2f), resident %.2f, whole sequence %.2f"
               % (min(rt), max(rt), sorted(rt)[len(rt) // 2], (b["total"] - b["rbase"]) / float(a["total"] - a["rbase"]),
                  b["whole"] / float(a["whole"])))
+    ef = mi.exe32_frozen()
+    if ef:
+        base, rows = mi.frozen_resident(ef)
+        print("   32-bit, flight code frozen in (adcs32f): resident after the device order %s KiB, the whole "
+              "sequence imports in %s KiB" % (_kib(rows[-1][1] - base), _kib(mi.frozen_sequence_heap(ef))))
     return res

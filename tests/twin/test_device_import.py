@@ -29,18 +29,20 @@ MicroPython 1.25 build (REPR_C, float32, CircuitPython's parser settings; boards
 32-bit / 64-bit: per-file compile 0.64-0.69 for every file above 10 KB, resident 0.67-0.68, whole
 sequence 0.62-0.73 (fragmentation).  The test divides the device budgets by 0.70 (0.66 for the
 sequence), slightly stricter than the calibration for files and resident.  With
-``ADCS_MICROPYTHON32`` set, the 32-bit build is also checked directly against the device budgets.
+the project's 32-bit build (``make device``, boards/micropython/) the figures are also checked directly
+against the device budgets.
 
 Status (32-bit build, after the splits): every file <= 36.5 KiB (was app.py 122, mekf.py 115,
 magcal.py 78 KiB); whole sequence 174 KiB (was 235-245); resident 134 KiB (was 137).  The resident
 size is bytecode, qstrs (~26 KiB) and module dicts: splitting cannot shrink it (each extra file
 costs ~0.5-1 KiB), so RESIDENT and SEQUENCE stay over budget as .py (strict xfails below).  The
 flight deployment freezes the code into the firmware (boards/pycubed/firmware): 21.8 KiB resident,
-28 KiB sequence at bd4129e, checked with ``ADCS_MICROPYTHON32F`` set (the adcs32f build).
+28 KiB sequence at bd4129e, checked on the adcs32f build of ``make device``.
 """
 import pytest
 
 from boards.twin import mpy_import as mi
+from tests.twin.devinterp import device_exe
 
 KIB = 1024
 FREE = 153
@@ -124,9 +126,7 @@ def test_harness_sees_memory_errors():
 
 
 def test_32bit_build_against_the_device_budgets():
-    exe = mi.exe32()
-    if exe is None:
-        pytest.skip("ADCS_MICROPYTHON32 not set (32-bit MicroPython build, boards/twin/README.md)")
+    exe = mi.exe32() or device_exe()
     base = mi.baseline(exe)
     over = [m for m in mi.flight_modules() + ["code"] if not mi.own_fits(exe, m, base + FILE * KIB)]
     assert not over, "over the %d KiB device budget per file on the 32-bit build: %s" % (FILE, over)
@@ -137,10 +137,7 @@ def test_32bit_build_against_the_device_budgets():
 def test_frozen_flight_set_within_the_device_budgets():
     """The flight deployment (boards/pycubed/firmware: the code frozen into the firmware) meets the
     budgets the .py deployment misses: resident <= RESIDENT and the whole sequence <= SEQUENCE."""
-    exe = mi.exe32_frozen()
-    if exe is None:
-        pytest.skip("ADCS_MICROPYTHON32F not set (32-bit MicroPython with the flight set frozen in, "
-                    "variant adcs32f of boards/twin/README.md)")
+    exe = mi.exe32_frozen() or device_exe(frozen=True)
     base, rows = mi.frozen_resident(exe)
     assert [r[0] for r in rows] == list(mi.FROZEN_ORDER)
     net = (rows[-1][1] - base) / float(KIB)

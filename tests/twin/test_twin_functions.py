@@ -31,7 +31,9 @@ def test_array_manipulation():
     assert close(np.roll(A, 1), numpy.roll(AN, 1))
     assert close(np.diff(A), numpy.diff(AN))
     assert close(np.sort(A), numpy.sort(AN))
-    assert np.argsort(A).tolist() == numpy.argsort(AN).tolist() and np.argsort(A).dtype == np.uint16
+    assert np.argsort(A, axis=0).tolist() == numpy.argsort(AN).tolist() and np.argsort(A, axis=0).dtype == np.uint16
+    with pytest.raises(NotImplementedError):          # ulab 6.5.3's default axis is None: not implemented
+        np.argsort(A)
     assert close(np.delete(A, 1), numpy.delete(AN, 1))
     assert close(np.compress(np.array([1, 0, 1, 0]), A), AN[[0, 2]])
     assert [t.tolist() for t in np.nonzero(np.array([0.0, 1.0, 0.0, 2.0]))] == [[1, 3]]

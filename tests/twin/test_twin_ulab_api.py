@@ -69,8 +69,13 @@ def test_dtypes_are_int_typecodes_and_default_float():
 def test_at_most_two_dimensions():
     with pytest.raises(ValueError, match="at most 2 dimensions"):
         np.array([[[1.0]]])
-    with pytest.raises(ValueError, match="1 or 2 dimensions"):
-        np.zeros((2, 2, 2))
+    # ulab 6.5.3: the shape-taking constructors raise TypeError, array() and reshape ValueError
+    # (tests/twin/test_ulab_device_diff.py checks both against the device interpreter)
+    for make in (np.zeros, np.ones, np.empty, lambda s: np.full(s, 1.0)):
+        with pytest.raises(TypeError, match="too many dimensions"):
+            make((2, 2, 2))
+    with pytest.raises(ValueError):
+        np.zeros(3).reshape((1, 1, 3))
 
 
 def test_list_and_float_indices_raise_saying_device_returns_none():

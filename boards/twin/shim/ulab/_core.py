@@ -20,6 +20,7 @@ it.  Behaviour choices (documented in boards/twin/README.md):
   ``ADCS_SHIM_SCALAR30=0`` before import to keep full float32 scalars.
 """
 
+import dis as _dis
 import os as _os
 import struct as _struct
 import sys as _sys
@@ -111,6 +112,39 @@ def _scalar_out(v, code):
     if code == BOOL:
         return bool(v)
     return int(v)
+
+
+# --- operators ulab 6.5.3 does not reflect ----------------------------------------------
+def _unsupported(name, left, right):
+    return TypeError("unsupported types for %s: '%s', 'ndarray' (ulab 6.5.3 has no reflected %s: put the "
+                     "array on the left)" % (name, type(left).__name__, name))
+
+
+_CMP_AT = {}            # code object -> {instruction offset: comparison operator}
+_CMP_NAME = {"<": "__lt__", "<=": "__le__", ">": "__gt__", ">=": "__ge__"}
+
+
+def _not_reflected(other, op, mirrored, arr):
+    """``other`` unchanged, or TypeError when the comparison being evaluated is the reflection of
+    ``scalar OP array`` (Python calls ``array.__gt__(2)`` for ``2 < array``; ulab 6.5.3 does not
+    reflect comparisons, so on the device ``2 < array`` raises TypeError).  The two cases are told
+    apart by the operator of the COMPARE_OP the caller is executing."""
+    if isinstance(other, ndarray):
+        return other
+    f = _sys._getframe(2)
+    code = f.f_code
+    ops = _CMP_AT.get(code)
+    if ops is None:
+        ops = {}
+        for ins in _dis.get_instructions(code):
+            if ins.opname == "COMPARE_OP":
+                ops[ins.offset] = ins.argrepr.replace("bool(", "").rstrip(")")
+        _CMP_AT[code] = ops
+    src = ops.get(f.f_lasti)
+    if src is not None and src != op:
+        raise TypeError("unsupported types for %s: '%s', 'ndarray' (ulab 6.5.3 does not reflect comparisons: "
+                        "write the array on the left)" % (_CMP_NAME.get(src, mirrored), type(other).__name__))
+    return other
 
 
 # --- ndarray ----------------------------------------------------------------
@@ -229,7 +263,9 @@ class ndarray:
 
     @property
     def dtype(self):
-        return self._code
+        # ulab 6.5.3 keeps booleans as uint8 with a flag: .dtype of a boolean array reads uint8
+        # (66), even for np.array(..., dtype=np.bool); so `m.dtype == np.bool` is False there too
+        return UINT8 if self._code == BOOL else self._code
 
     @property
     def T(self):
@@ -369,21 +405,25 @@ class ndarray:
     def __truediv__(self, o): return self._binop(o, "div")
     def __rtruediv__(self, o): return self._binop(o, "div", True)
     def __floordiv__(self, o): return self._binop(o, "fdiv")
-    def __rfloordiv__(self, o): return self._binop(o, "fdiv", True)
+    # ulab 6.5.3 implements only the reflected + - * / ** (REVERSE_* in ndarray_binary_op):
+    # `2 // a`, `2 & a`, `2 | a`, `2 ^ a` raise TypeError on the device
+    def __rfloordiv__(self, o): raise _unsupported("__floordiv__", o, self)
     def __pow__(self, o): return self._binop(o, "pow")
     def __rpow__(self, o): return self._binop(o, "pow", True)
-    def __lt__(self, o): return self._binop(o, "lt")
-    def __le__(self, o): return self._binop(o, "le")
-    def __gt__(self, o): return self._binop(o, "gt")
-    def __ge__(self, o): return self._binop(o, "ge")
+    def __lt__(self, o): return self._binop(_not_reflected(o, "<", "__gt__", self), "lt")
+    def __le__(self, o): return self._binop(_not_reflected(o, "<=", "__ge__", self), "le")
+    def __gt__(self, o): return self._binop(_not_reflected(o, ">", "__lt__", self), "gt")
+    def __ge__(self, o): return self._binop(_not_reflected(o, ">=", "__le__", self), "ge")
     def __and__(self, o): return self._binop(o, "and")
-    def __rand__(self, o): return self._binop(o, "and", True)
+    def __rand__(self, o): raise _unsupported("__and__", o, self)
     def __or__(self, o): return self._binop(o, "or")
-    def __ror__(self, o): return self._binop(o, "or", True)
+    def __ror__(self, o): raise _unsupported("__or__", o, self)
     def __xor__(self, o): return self._binop(o, "xor")
-    def __rxor__(self, o): return self._binop(o, "xor", True)
-    def __lshift__(self, o): raise absent("'<<' on ndarrays", "use np.left_shift(a, b)")
-    def __rshift__(self, o): raise absent("'>>' on ndarrays", "use np.right_shift(a, b)")
+    def __rxor__(self, o): raise _unsupported("__xor__", o, self)
+    def __lshift__(self, o): raise TypeError("'<<' on ndarrays does not exist in ulab 6.5.3: use np.left_shift(a, b)")
+    def __rshift__(self, o): raise TypeError("'>>' on ndarrays does not exist in ulab 6.5.3: use np.right_shift(a, b)")
+    __rlshift__ = __lshift__
+    __rrshift__ = __rshift__
 
     def _inplace(self, other, op):
         y, cy = _operand(other, self._code)

@@ -167,7 +167,10 @@ def _shape_arg(shape):
         shape = (shape,)
     if not isinstance(shape, tuple):
         raise TypeError("shape must be an int or a tuple of ints, got %s" % type(shape).__name__)
-    if len(shape) == 0 or len(shape) > MAX_DIMS:
+    if len(shape) > MAX_DIMS:      # ulab 6.5.3: TypeError from zeros/ones/empty/full (array() and reshape: ValueError)
+        raise TypeError("too many dimensions: ulab on the PyCubed supports 1 or 2 (ULAB_MAX_DIMS=2), got shape %r"
+                        % (shape,))
+    if len(shape) == 0:
         raise ValueError("ulab on the PyCubed supports 1 or 2 dimensions (ULAB_MAX_DIMS=2), got shape %r" % (shape,))
     for s in shape:
         if not isinstance(s, int) or isinstance(s, bool) or s < 0:
@@ -196,7 +199,7 @@ def full(shape, fill_value, dtype=FLOAT):
     return _W(_cast(_np.full(_shape_arg(shape), fill_value, dtype=_np.float64), dtype), dtype)
 
 
-def eye(N, M=None, k=0, dtype=FLOAT):
+def eye(N, *, M=None, k=0, dtype=FLOAT):      # ulab 6.5.3: M and k are keyword-only
     check_dtype(dtype)
     for v in (N, M if M is not None else 0, k):
         if not isinstance(v, int) or isinstance(v, bool):
@@ -450,10 +453,10 @@ argmax = _argmm(_np.argmax, "argmax")
 argmin = _argmm(_np.argmin, "argmin")
 
 
-def argsort(a, axis=-1):
+def argsort(a, axis=None):
     a = _arr(a, "argsort")
-    if axis is None:
-        raise ValueError("argsort needs an axis (flattened sorting is not supported)")
+    if axis is None:      # ulab 6.5.3's default: np.argsort(v) raises, np.argsort(v, axis=0) works
+        raise NotImplementedError("argsort is not implemented for flattened arrays: pass axis=")
     ax = _axis(a, axis)
     return _W(_np.argsort(a._a, axis=ax, kind="stable").astype(_np.uint16), UINT16)
 

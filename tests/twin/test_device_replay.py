@@ -1,0 +1,107 @@
+"""The flight code on the real interpreter, in the loop (issue 11, item 2): a twin mission's board
+traffic is recorded (boards/twin/recorder.py), replayed through firmware/code.py's main() on the
+device interpreter (boards/micropython/, boards/replay/), and the flight outputs of the two runs
+must agree cycle by cycle within float32 tolerance (boards/twin/replay_compare.py).
+
+Missions are short versions of the real one (faster magnetometer sampling, shorter phase caps);
+recorded at test time, so they follow the flight code.  About 1 min of twin and 1 min of device
+time in all.
+"""
+import pytest
+
+from boards.micropython import interp
+from boards.twin import replay_compare as rc
+from boards.twin.recorder import record_mission
+from tests.twin.devinterp import device_exe
+
+MODES = ["DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING"]
+PHASES = {"fine_exit_deg_s": 2.0, "fine_max_s": 300, "mekf_min_s": 60}
+# 24-state calibrating filter after the batch magnetometer calibration, through every mode
+M24 = dict(PHASES, magcal_sample_s=5, magcal_samples=60, diodecal_min_s=200, diodecal_max_s=400)
+M24_S = 1200
+# 33-state simultaneous filter from the start of DIODE_CAL (its TRIAD needs the Sun: the orbit
+# is shifted out of the first eclipse), then FINE_DETUMBLE, MEKF and POINTING
+S33 = dict(PHASES, start_mode="DIODE_CAL", diodecal_filter="simultaneous", simcal_min_s=300, diodecal_min_s=200,
+           diodecal_max_s=500)
+S33_S = 600
+S33_SIM = {"orbit.M_deg_mean": 20.0}
+HEAP = {"py": 300 * 1024, "mpy": 300 * 1024, "frozen": 200 * 1024}
+
+
+def _replay(tmp_path, tape, twin_out, form):
+    dev_out = str(tmp_path / ("device_%s.out" % form))
+    r = interp.replay(tape, dev_out, form=form, heap=HEAP[form])
+    assert r.ok, "replay on the device interpreter (%s) ended %s:\n%s\n%s" % (form, r.status, r.stdout[-2000:],
+                                                                              r.stderr[-2000:])
+    twin, dev = rc.read(twin_out), rc.read(dev_out)
+    diff = rc.compare(twin, dev)
+    assert diff is None, "%s form: %s" % (form, diff)
+    return twin, dev
+
+
+def _record(tmp_path, config, duration_s, sim=None):
+    tape, twin_out = str(tmp_path / "mission.tape"), str(tmp_path / "twin.out")
+    res = record_mission(tape, twin_out, duration_s=duration_s, config=config, sim_overrides=sim)
+    s = res["summary"]
+    assert not s["config_errors"] and s["faults"] == 0, s
+    return tape, twin_out, s
+
+
+def test_24_state_mission_replays_equal_on_the_device(tmp_path):
+    device_exe()
+    device_exe(frozen=True)
+    tape, twin_out, s = _record(tmp_path, M24, M24_S)
+    assert [p["mode"] for p in s["timeline"]] == MODES, s["timeline"]
+    for form in ("py", "frozen"):
+        twin, dev = _replay(tmp_path, tape, twin_out, form)
+        assert len(dev) == s["cycles"] and dev.final and dev.mag_params is not None
+        assert int(dev.mem_errors[-1]) == 0
+    assert [rc.MODE_NAMES[m] for _, m in dev.timeline] == MODES
+
+
+def test_33_state_simultaneous_filter_replays_equal_on_the_device(tmp_path):
+    device_exe()
+    device_exe(frozen=True)
+    tape, twin_out, s = _record(tmp_path, S33, S33_S, S33_SIM)
+    assert [p["mode"] for p in s["timeline"]][:1] == ["DIODE_CAL"] and "POINTING" in [p["mode"] for p in s["timeline"]]
+    assert "simcal" in s and not s["simcal"]["rejected"], s.get("simcal")   # the 33-state filter flew and was adopted
+    for form in ("py", "mpy", "frozen"):
+        twin, dev = _replay(tmp_path, tape, twin_out, form)
+        assert dev.mag_params is not None and dev.C_est is not None
+
+
+# payload bytes after each tape tag (boards/replay/adcs_board.py); read_* carry data only when ok
+_FIXED = {b"t": 8, b"w": 8, b"d": 12, b"c": 0, b"E": 0}
+_READ = {b"g": 12, b"m": 12, b"p": 12, b"s": 24}
+
+
+def _first_record(data, tag):
+    k = data.index(b"\n", len(b"ADCSTAPE1\n")) + 1       # past the magic and the JSON header line
+    while bytes(data[k:k + 1]) != tag:
+        t = bytes(data[k:k + 1])
+        k += 1 + (_FIXED[t] if t in _FIXED else 1 + (_READ[t] if data[k + 1] else 0))
+    return k
+
+
+def test_a_difference_is_named_by_cycle_and_field(tmp_path):
+    """The comparison can fail: a perturbed device record is reported at its first bad cycle."""
+    device_exe()
+    tape, twin_out, _ = _record(tmp_path, dict(S33, diodecal_max_s=60), 80, S33_SIM)
+    twin, dev = _replay(tmp_path, tape, twin_out, "py")
+    bad = rc.read(str(tmp_path / "device_py.out"))
+    bad.q_est[40] = bad.q_est[40] * [1.0, 1.0, 1.0, -1.0]
+    d = rc.compare(twin, bad)
+    assert d is not None and d.cycle == 40 and d.field == "q_est", d
+    bad = rc.read(str(tmp_path / "device_py.out"))
+    bad.mode[55] = 5
+    d = rc.compare(twin, bad)
+    assert d is not None and d.cycle == 55 and d.field == "mode" and "MEKF" in str(d), d
+    # a tape whose first wait_until target was changed: the device run stops, naming the call
+    data = bytearray(open(tape, "rb").read())
+    k = _first_record(data, b"w")
+    data[k + 1] ^= 1
+    bad_tape = str(tmp_path / "bad.tape")
+    open(bad_tape, "wb").write(bytes(data))
+    r = interp.replay(bad_tape, str(tmp_path / "bad.out"), form="py", heap=HEAP["py"])
+    assert r.status == "divergence" and not r.ok, r
+    assert any("wait_until" in x for x in rc.read(str(tmp_path / "bad.out")).stops)
