@@ -21,8 +21,9 @@ M24 = dict(PHASES, magcal_sample_s=5, magcal_samples=60, diodecal_min_s=200, dio
 M24_S = 1200
 # 33-state simultaneous filter from the start of DIODE_CAL (its TRIAD needs the Sun: the orbit
 # is shifted out of the first eclipse), then FINE_DETUMBLE, MEKF and POINTING
+# (its magnetometer check uses the magcal samples taken meanwhile: 24, one per 5 s)
 S33 = dict(PHASES, start_mode="DIODE_CAL", diodecal_filter="simultaneous", simcal_min_s=300, diodecal_min_s=200,
-           diodecal_max_s=500)
+           diodecal_max_s=500, magcal_sample_s=5, magcal_samples=24, detumble_hold_s=10, fine_hold_s=10)
 S33_S = 600
 S33_SIM = {"orbit.M_deg_mean": 20.0}
 HEAP = {"py": 300 * 1024, "mpy": 300 * 1024, "frozen": 200 * 1024}
