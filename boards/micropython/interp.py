@@ -86,15 +86,25 @@ def make_drive(form, root):
 
 class ReplayRun:
     """One replay: ``status`` (end, divergence, exception, returned, crashed), ``cycles``,
-    ``mem_free``/``mem_alloc`` after the run, ``returncode``, ``stdout``, ``stderr``, ``out``."""
+    ``mem_free``/``mem_alloc`` after the run, ``returncode``, ``stdout``, ``stderr``, ``out``; with
+    ``probe_every``: ``mem_free_min`` (smallest gc.mem_free() after a cycle's collection, bytes),
+    ``max_block`` (largest allocated block seen, bytes) and ``max_free_min`` (smallest
+    largest-free-block seen, bytes), from micropython.mem_info() (16-byte blocks)."""
 
     def __init__(self, rc, stdout, stderr, out):
         self.returncode, self.stdout, self.stderr, self.out = rc, stdout, stderr, out
         self.status, self.cycles, self.mem_free, self.mem_alloc = "crashed", 0, None, None
+        self.mem_free_min = self.max_block = self.max_free_min = None
         for line in stdout.splitlines():
             p = line.split()
-            if len(p) == 5 and p[0] == "REPLAY":
+            if len(p) == 6 and p[0] == "REPLAY":
                 self.status, self.cycles, self.mem_free, self.mem_alloc = p[1], int(p[2]), int(p[3]), int(p[4])
+                self.mem_free_min = None if int(p[5]) < 0 else int(p[5])
+            elif "max blk sz:" in line and "max free sz:" in line:
+                blk = int(line.split("max blk sz:")[1].split(",")[0]) * 16
+                fre = int(line.split("max free sz:")[1].split(",")[0]) * 16
+                self.max_block = blk if self.max_block is None else max(self.max_block, blk)
+                self.max_free_min = fre if self.max_free_min is None else min(self.max_free_min, fre)
 
     @property
     def ok(self):
@@ -104,7 +114,7 @@ class ReplayRun:
         return "ReplayRun(status=%r, cycles=%d, rc=%r)" % (self.status, self.cycles, self.returncode)
 
 
-def replay(tape, out, form="py", heap=300 * 1024, timeout=1800, drive=None):
+def replay(tape, out, form="py", heap=300 * 1024, timeout=1800, drive=None, probe_every=0):
     """Play ``tape`` through firmware/code.py's main() on the device interpreter (``form``) in a
     heap of ``heap`` bytes; the flight outputs go to ``out``.  -> :class:`ReplayRun`."""
     e = require(frozen=(form == "frozen"))
@@ -115,6 +125,8 @@ def replay(tape, out, form="py", heap=300 * 1024, timeout=1800, drive=None):
     try:
         cmd = [e, "-X", "heapsize=%d" % int(heap), os.path.join(drive, "replay_main.py"),
                os.path.abspath(tape), os.path.abspath(out), os.path.abspath(drive), form]
+        if probe_every:
+            cmd.append(str(int(probe_every)))
         env = dict(os.environ)
         env.pop("MICROPYPATH", None)
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)

@@ -24,6 +24,7 @@
 #   b'd' set_dipole(m)      3 float32, what the flight commanded
 #   b'w' wait_until(t)      '<q' the target the flight asked for
 #   b'E' end of mission (after the last wait_until)
+import gc
 import json
 import struct
 
@@ -56,8 +57,11 @@ def read_header(f):
 class Board:
     name = "replay"
 
-    def __init__(self, f, out=None):
-        # f: the tape, opened 'rb'; out: a flight_out.FlightOut (its hook becomes on_cycle)
+    def __init__(self, f, out=None, probe_every=0):
+        # f: the tape, opened 'rb'; out: a flight_out.FlightOut (its hook becomes on_cycle);
+        # probe_every > 0: after every that many cycles' garbage collection, print the heap
+        # (micropython.mem_info(): free, largest allocated and largest free block) and keep the
+        # smallest gc.mem_free() seen after a collection (mem_free_min); a measurement aid
         self.f = f
         self.header = read_header(f)
         self.name = self.header.get("board_name", "replay")
@@ -69,12 +73,29 @@ class Board:
         self._b12 = bytearray(12)
         self._b24 = bytearray(24)
         self._pending = None
+        self.probe_every = probe_every
+        self._probe = False
+        self.mem_free_min = None
         if out is not None:
             self.on_cycle = self._hook
 
     def _hook(self, adcs):
         self.cycles += 1
         self.out.hook(adcs)
+        if self.probe_every and self.cycles % self.probe_every == 0:
+            self._probe = True       # at the next time_ns(): after this cycle's gc.collect()
+
+    def _heap_probe(self):
+        self._probe = False
+        f = gc.mem_free()
+        if self.mem_free_min is None or f < self.mem_free_min:
+            self.mem_free_min = f
+        try:
+            import micropython
+            print("HEAP cycle", self.cycles, "mem_free", f)
+            micropython.mem_info()
+        except (ImportError, AttributeError):
+            pass
 
     # -- tape ------------------------------------------------------------------------------
     def _next(self):
@@ -118,6 +139,8 @@ class Board:
 
     # -- the interface ------------------------------------------------------------------------
     def time_ns(self):
+        if self._probe:
+            self._heap_probe()
         self._expect("t")
         return self._int()
 

@@ -1,19 +1,21 @@
 # Replay a recorded board tape through firmware/code.py's main() on the device interpreter
 # (boards/micropython/README.md, "Replay"); run by boards/micropython/interp.py as
 #
-#   micropython -X heapsize=N replay_main.py TAPE OUT DRIVE FORM
+#   micropython -X heapsize=N replay_main.py TAPE OUT DRIVE FORM [PROBE_EVERY]
 #
 # TAPE: the board tape (boards/replay/adcs_board.py), OUT: the flight outputs written here
 # (boards/replay/flight_out.py), DRIVE: a folder laid out like the CIRCUITPY drive, mounted as
 # "/" (so the flight code finds /lib/adcs/igrf14.txt as on the board), FORM: py, mpy or frozen
-# (frozen: firmware/code.py is the frozen module adcs_main).  Prints REPLAY <status> <cycles>
-# last; exit status 0 when the tape was played to its end.
+# (frozen: firmware/code.py is the frozen module adcs_main); PROBE_EVERY: print the heap every
+# that many cycles (adcs_board.Board).  Prints REPLAY <status> <cycles> <mem_free> <mem_alloc>
+# <smallest mem_free after a cycle's collection, or -1> last; exit status 0 when the tape was
+# played to its end.
 import gc
 import sys
 
 _args = sys.argv[1:]
-if len(_args) != 4:
-    print("usage: replay_main.py TAPE OUT DRIVE py|mpy|frozen")
+if len(_args) not in (4, 5):
+    print("usage: replay_main.py TAPE OUT DRIVE py|mpy|frozen [PROBE_EVERY]")
     sys.exit(2)
 _tape = open(_args[0], "rb")
 _outf = open(_args[1], "wb")
@@ -32,7 +34,7 @@ from flight_out import FlightOut  # noqa: E402
 from replay_board import Board, ReplayDivergence, ReplayEnd  # noqa: E402
 
 out = FlightOut(_outf)
-board = Board(_tape, out)
+board = Board(_tape, out, probe_every=int(_args[4]) if len(_args) > 4 else 0)
 status = "error"
 try:
     from adcs import config
@@ -60,5 +62,6 @@ except Exception as e:  # noqa: BLE001
     out.stop("final: %s: %s" % (type(e).__name__, e))
 _outf.close()
 gc.collect()
-print("REPLAY", status, board.cycles, gc.mem_free(), gc.mem_alloc())
+print("REPLAY", status, board.cycles, gc.mem_free(), gc.mem_alloc(),
+      -1 if board.mem_free_min is None else board.mem_free_min)
 sys.exit(0 if status == "end" else 1)

@@ -25,6 +25,24 @@ from boards.replay.adcs_board import TAPE_MAGIC  # noqa: E402
 from boards.replay.flight_out import FlightOut  # noqa: E402
 
 
+# Short missions for replay on the device interpreter (tests/twin/test_device_replay.py, adcs bench
+# --only device_heap): the real mission's phases with faster magnetometer sampling and shorter caps.
+_PHASES = {"fine_exit_deg_s": 2.0, "fine_max_s": 300, "mekf_min_s": 60}
+SHORT_MISSIONS = {
+    # 24-state calibrating MEKF after the batch magnetometer calibration, through every mode into POINTING
+    "24-state": {"config": dict(_PHASES, magcal_sample_s=5, magcal_samples=60, diodecal_min_s=200,
+                                diodecal_max_s=400),
+                 "duration_s": 1200, "sim_overrides": None},
+    # 33-state simultaneous filter from the start of DIODE_CAL (its TRIAD needs the Sun: the orbit is
+    # shifted out of the first eclipse; its magnetometer check uses the magcal samples taken meanwhile,
+    # 24 one per 5 s), then FINE_DETUMBLE, MEKF and POINTING
+    "33-state": {"config": dict(_PHASES, start_mode="DIODE_CAL", diodecal_filter="simultaneous", simcal_min_s=300,
+                                diodecal_min_s=200, diodecal_max_s=500, magcal_sample_s=5, magcal_samples=24,
+                                detumble_hold_s=10, fine_hold_s=10),
+                 "duration_s": 600, "sim_overrides": {"orbit.M_deg_mean": 20.0}},
+}
+
+
 def _f32(a, n):
     b = np.asarray(a, dtype=np.float32).reshape(-1)
     if b.size != n:

@@ -3,29 +3,20 @@ traffic is recorded (boards/twin/recorder.py), replayed through firmware/code.py
 device interpreter (boards/micropython/, boards/replay/), and the flight outputs of the two runs
 must agree cycle by cycle within float32 tolerance (boards/twin/replay_compare.py).
 
-Missions are short versions of the real one (faster magnetometer sampling, shorter phase caps);
-recorded at test time, so they follow the flight code.  About 1 min of twin and 1 min of device
+Missions (boards/twin/recorder.SHORT_MISSIONS) are short versions of the real one (faster
+magnetometer sampling, shorter phase caps); recorded at test time, so they follow the flight code.  About 1 min of twin and 1 min of device
 time in all.
 """
-import pytest
+import os
 
 from boards.micropython import interp
 from boards.twin import replay_compare as rc
-from boards.twin.recorder import record_mission
+from boards.twin.recorder import SHORT_MISSIONS, record_mission
 from tests.twin.devinterp import device_exe
 
 MODES = ["DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING"]
-PHASES = {"fine_exit_deg_s": 2.0, "fine_max_s": 300, "mekf_min_s": 60}
-# 24-state calibrating filter after the batch magnetometer calibration, through every mode
-M24 = dict(PHASES, magcal_sample_s=5, magcal_samples=60, diodecal_min_s=200, diodecal_max_s=400)
-M24_S = 1200
-# 33-state simultaneous filter from the start of DIODE_CAL (its TRIAD needs the Sun: the orbit
-# is shifted out of the first eclipse), then FINE_DETUMBLE, MEKF and POINTING
-# (its magnetometer check uses the magcal samples taken meanwhile: 24, one per 5 s)
-S33 = dict(PHASES, start_mode="DIODE_CAL", diodecal_filter="simultaneous", simcal_min_s=300, diodecal_min_s=200,
-           diodecal_max_s=500, magcal_sample_s=5, magcal_samples=24, detumble_hold_s=10, fine_hold_s=10)
-S33_S = 600
-S33_SIM = {"orbit.M_deg_mean": 20.0}
+M24 = SHORT_MISSIONS["24-state"]
+S33 = SHORT_MISSIONS["33-state"]
 HEAP = {"py": 300 * 1024, "mpy": 300 * 1024, "frozen": 200 * 1024}
 
 
@@ -40,9 +31,11 @@ def _replay(tmp_path, tape, twin_out, form):
     return twin, dev
 
 
-def _record(tmp_path, config, duration_s, sim=None):
+def _record(tmp_path, mission, **change):
     tape, twin_out = str(tmp_path / "mission.tape"), str(tmp_path / "twin.out")
-    res = record_mission(tape, twin_out, duration_s=duration_s, config=config, sim_overrides=sim)
+    m = dict(mission, **change)
+    res = record_mission(tape, twin_out, duration_s=m["duration_s"], config=m["config"],
+                         sim_overrides=m["sim_overrides"])
     s = res["summary"]
     assert not s["config_errors"] and s["faults"] == 0, s
     return tape, twin_out, s
@@ -51,7 +44,7 @@ def _record(tmp_path, config, duration_s, sim=None):
 def test_24_state_mission_replays_equal_on_the_device(tmp_path):
     device_exe()
     device_exe(frozen=True)
-    tape, twin_out, s = _record(tmp_path, M24, M24_S)
+    tape, twin_out, s = _record(tmp_path, M24)
     assert [p["mode"] for p in s["timeline"]] == MODES, s["timeline"]
     for form in ("py", "frozen"):
         twin, dev = _replay(tmp_path, tape, twin_out, form)
@@ -63,7 +56,7 @@ def test_24_state_mission_replays_equal_on_the_device(tmp_path):
 def test_33_state_simultaneous_filter_replays_equal_on_the_device(tmp_path):
     device_exe()
     device_exe(frozen=True)
-    tape, twin_out, s = _record(tmp_path, S33, S33_S, S33_SIM)
+    tape, twin_out, s = _record(tmp_path, S33)
     assert [p["mode"] for p in s["timeline"]][:1] == ["DIODE_CAL"] and "POINTING" in [p["mode"] for p in s["timeline"]]
     assert "simcal" in s and not s["simcal"]["rejected"], s.get("simcal")   # the 33-state filter flew and was adopted
     for form in ("py", "mpy", "frozen"):
@@ -87,7 +80,7 @@ def _first_record(data, tag):
 def test_a_difference_is_named_by_cycle_and_field(tmp_path):
     """The comparison can fail: a perturbed device record is reported at its first bad cycle."""
     device_exe()
-    tape, twin_out, _ = _record(tmp_path, dict(S33, diodecal_max_s=60), 80, S33_SIM)
+    tape, twin_out, _ = _record(tmp_path, S33, config=dict(S33["config"], diodecal_max_s=60), duration_s=80)
     twin, dev = _replay(tmp_path, tape, twin_out, "py")
     bad = rc.read(str(tmp_path / "device_py.out"))
     bad.q_est[40] = bad.q_est[40] * [1.0, 1.0, 1.0, -1.0]
@@ -106,3 +99,13 @@ def test_a_difference_is_named_by_cycle_and_field(tmp_path):
     r = interp.replay(bad_tape, str(tmp_path / "bad.out"), form="py", heap=HEAP["py"])
     assert r.status == "divergence" and not r.ok, r
     assert any("wait_until" in x for x in rc.read(str(tmp_path / "bad.out")).stops)
+
+
+def test_replay_board_is_circuitpython_code():
+    """The replay board and its output writer pass the flight-code lint (they run on the device)."""
+    from tests.twin import flightlint as fl
+
+    for name in ("adcs_board.py", "flight_out.py"):
+        path = os.path.join(interp.REPLAY, name)
+        with open(path) as f:
+            assert fl.lint_source(f.read(), path, local_modules={"flight_out"}) == []
