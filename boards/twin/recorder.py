@@ -168,3 +168,50 @@ def _jsonable(d):
             v = list(v)
         out[k] = v
     return out
+
+
+def record_short_in_subprocess(name, tape_path, out_path, **change):
+    """Record ``SHORT_MISSIONS[name]`` (keys of it replaced by ``change``) in a fresh Python
+    process (no state left by other code in this one can change the twin's run) -> the
+    mission summary (dict)."""
+    import subprocess
+    import sys
+
+    m = dict(SHORT_MISSIONS[name], **change)
+    summ = out_path + ".summary.json"
+    spec = json.dumps({"tape": tape_path, "out": out_path, "summary": summ, "mission": m})
+    p = subprocess.run([sys.executable, "-m", "boards.twin.recorder", "--json", spec], capture_output=True,
+                       text=True, cwd=shimpath.REPO, timeout=3600)
+    if p.returncode != 0:
+        raise RuntimeError("recording %s failed:\n%s%s" % (name, p.stdout[-3000:], p.stderr[-3000:]))
+    with open(summ) as f:
+        return json.load(f)
+
+
+def main(argv=None):
+    """python -m boards.twin.recorder NAME TAPE OUT: record SHORT_MISSIONS[NAME]; prints the timeline.
+    (--json SPEC: the form record_short_in_subprocess uses.)"""
+    import sys
+
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) == 2 and argv[0] == "--json":
+        spec = json.loads(argv[1])
+        m, tape, out, summ = spec["mission"], spec["tape"], spec["out"], spec["summary"]
+    elif len(argv) == 3 and argv[0] in SHORT_MISSIONS:
+        m, tape, out, summ = SHORT_MISSIONS[argv[0]], argv[1], argv[2], None
+    else:
+        print("usage: python -m boards.twin.recorder {%s} TAPE OUT" % ",".join(SHORT_MISSIONS), file=sys.stderr)
+        return 2
+    res = record_mission(tape, out, duration_s=m["duration_s"], config=m["config"], sim_overrides=m["sim_overrides"])
+    s = res["summary"]
+    if summ:
+        from boards.twin.mission import _json_default
+        with open(summ, "w") as f:
+            json.dump(s, f, default=_json_default)
+    print("recorded %d cycles, %d board calls: %s" % (s["cycles"], res["tape_calls"],
+                                                      ", ".join("%s@%.0fs" % (p["mode"], p["t_s"]) for p in s["timeline"])))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

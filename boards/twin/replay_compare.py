@@ -30,7 +30,7 @@ MODE_NAMES = ("BOOT", "DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF
 # field: (absolute, relative) tolerance; a value passes when |a - b| <= abs + rel * |a|
 TOL = {
     "q_est": 0.01,              # rotation angle between the two estimates, deg (see q_angle_deg)
-    "bias_est": (2e-7, 2e-3),   # rad/s (0.01 deg/h absolute)
+    "bias_est": (1e-6, 2e-3),   # rad/s (0.2 deg/h absolute; the filter's own sigma is >= 1e-4 rad/s)
     "dipole": (2e-5, 2e-3),     # A m^2 (saturation 0.1-0.2 A m^2)
     "sigma_att_deg": (1e-5, 2e-3),
     "mag_params": (1e-4, 1e-3),

@@ -11,13 +11,15 @@ import os
 
 from boards.micropython import interp
 from boards.twin import replay_compare as rc
-from boards.twin.recorder import SHORT_MISSIONS, record_mission
+from boards.twin.recorder import SHORT_MISSIONS, record_short_in_subprocess
 from tests.twin.devinterp import device_exe
 
 MODES = ["DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING"]
 M24 = SHORT_MISSIONS["24-state"]
 S33 = SHORT_MISSIONS["33-state"]
-HEAP = {"py": 300 * 1024, "mpy": 300 * 1024, "frozen": 200 * 1024}
+# heaps with room to spare: the correctness of the numerics is checked here, the heap budget by
+# `adcs bench --only device_heap` (.py needs ~300 KiB for the 33-state filter, frozen ~150 KiB)
+HEAP = {"py": 400 * 1024, "mpy": 400 * 1024, "frozen": 256 * 1024}
 
 
 def _replay(tmp_path, tape, twin_out, form):
@@ -31,12 +33,11 @@ def _replay(tmp_path, tape, twin_out, form):
     return twin, dev
 
 
-def _record(tmp_path, mission, **change):
+def _record(tmp_path, name, **change):
+    # in a fresh process: nothing another test left in this one (patched modules, shim state) may
+    # change the twin's run
     tape, twin_out = str(tmp_path / "mission.tape"), str(tmp_path / "twin.out")
-    m = dict(mission, **change)
-    res = record_mission(tape, twin_out, duration_s=m["duration_s"], config=m["config"],
-                         sim_overrides=m["sim_overrides"])
-    s = res["summary"]
+    s = record_short_in_subprocess(name, tape, twin_out, **change)
     assert not s["config_errors"] and s["faults"] == 0, s
     return tape, twin_out, s
 
@@ -44,7 +45,7 @@ def _record(tmp_path, mission, **change):
 def test_24_state_mission_replays_equal_on_the_device(tmp_path):
     device_exe()
     device_exe(frozen=True)
-    tape, twin_out, s = _record(tmp_path, M24)
+    tape, twin_out, s = _record(tmp_path, "24-state")
     assert [p["mode"] for p in s["timeline"]] == MODES, s["timeline"]
     for form in ("py", "frozen"):
         twin, dev = _replay(tmp_path, tape, twin_out, form)
@@ -56,7 +57,7 @@ def test_24_state_mission_replays_equal_on_the_device(tmp_path):
 def test_33_state_simultaneous_filter_replays_equal_on_the_device(tmp_path):
     device_exe()
     device_exe(frozen=True)
-    tape, twin_out, s = _record(tmp_path, S33)
+    tape, twin_out, s = _record(tmp_path, "33-state")
     assert [p["mode"] for p in s["timeline"]][:1] == ["DIODE_CAL"] and "POINTING" in [p["mode"] for p in s["timeline"]]
     assert "simcal" in s and not s["simcal"]["rejected"], s.get("simcal")   # the 33-state filter flew and was adopted
     for form in ("py", "mpy", "frozen"):
@@ -80,7 +81,7 @@ def _first_record(data, tag):
 def test_a_difference_is_named_by_cycle_and_field(tmp_path):
     """The comparison can fail: a perturbed device record is reported at its first bad cycle."""
     device_exe()
-    tape, twin_out, _ = _record(tmp_path, S33, config=dict(S33["config"], diodecal_max_s=60), duration_s=80)
+    tape, twin_out, _ = _record(tmp_path, "33-state", config=dict(S33["config"], diodecal_max_s=60), duration_s=80)
     twin, dev = _replay(tmp_path, tape, twin_out, "py")
     bad = rc.read(str(tmp_path / "device_py.out"))
     bad.q_est[40] = bad.q_est[40] * [1.0, 1.0, 1.0, -1.0]
