@@ -112,6 +112,9 @@ mkdir -p "$MPYLIB"
 [ -f "$MPYLIB/README.md" ] || echo "micropython-lib is not used by the adcs32 variants" > "$MPYLIB/README.md"
 
 # ---- build ----------------------------------------------------------------------------------
+# MicroPython's makeversionhdr.py asks git for the version: keep it from finding the project's own
+# repository above OUT (its commit would change mpversion.h, and relink everything, at every commit)
+export GIT_CEILING_DIRECTORIES="$OUT"
 # (make -s: only warnings and errors; the unix port builds with -Werror)
 make -s -C "$SRC/mpy-cross" -j"$JOBS" >&2
 make -s -C "$SRC/ports/unix" VARIANT=adcs32 USER_C_MODULES="$ULAB" -j"$JOBS" >&2
