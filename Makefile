@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 SEED   ?= 1
 FILE   ?=
 
-.PHONY: all venv test test-full run twin-run bench bench-sim deploy firmware clean device-qemu
+.PHONY: all venv device test test-full run twin-run bench bench-sim deploy firmware clean device-qemu
 
 all: test
 
@@ -20,6 +20,12 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+## The device-like interpreter: MicroPython 1.25 unix port, 32-bit, float32, REPR_C, the real
+## ulab 6.5.3 (build/micropython/micropython), the same with the flight code frozen in
+## (micropython-frozen) and mpy-cross; boards/micropython/README.md.  Incremental (a few s when built).
+device:
+	PYTHON=$(PYTHON) bash boards/micropython/build.sh build/micropython
 
 ## The flight code on a Cortex-M4F: MicroPython v1.25.0 ports/qemu (MPS2-AN386, hard float) with
 ## ulab 6.5.3 and the flight code frozen in, for instruction counts under QEMU
@@ -40,10 +46,10 @@ $(QEMU_ELF): $(QEMU_DEPS)
 
 ## The test suite (what CI runs). Slow Monte Carlo checks run in a reduced form
 ## unless ADCS_FULL=1.
-test: $(STAMP) testbed-fw device-qemu
+test: $(STAMP) device device-qemu testbed-fw
 	$(PY) -m pytest -q -n 2 tests
 
-test-full: $(STAMP) testbed-fw device-qemu
+test-full: $(STAMP) device device-qemu testbed-fw
 	ADCS_FULL=1 $(PY) -m pytest -q -n 2 tests
 
 ## The main job: a software-in-the-loop mission flown by the unchanged flight
@@ -57,7 +63,7 @@ twin-run: $(STAMP)
 	$(PY) -m boards.twin.run $(FILE)
 
 ## Benchmarks (figures, not tests).
-bench: $(STAMP) device-qemu
+bench: $(STAMP) device device-qemu
 	$(ADCS) bench
 
 bench-sim: $(STAMP)
