@@ -1,0 +1,81 @@
+# The flight code on the device interpreter over the PIL link (boards/link/README.md); started by
+# ground/pil_host.py as
+#
+#   micropython -X heapsize=N pil_main.py RX TX DRIVE FORM CONFIG [TIMEOUT_S]
+#
+# RX/TX: the link's two pipe ends (/dev/fd/N, host->flight and flight->host), opened before the
+# drive is mounted; DRIVE: a folder laid out like CIRCUITPY (boards/micropython/interp.py), mounted
+# as "/"; FORM: py, mpy or frozen (frozen: code.py is the frozen module adcs_main); CONFIG: the
+# flight configuration as JSON.  stdout stays the REPL (status and event lines); last line
+# PIL <status> <cycles> <link errors> <mem_free>.  On a real PyCubed nothing of this runs: code.py
+# builds ``adcs_board.Board()`` (this folder's adcs_board.py), which talks over usb_cdc.data.
+import gc
+import json
+import sys
+
+_args = sys.argv[1:]
+if len(_args) not in (5, 6):
+    print("usage: pil_main.py RX TX DRIVE py|mpy|frozen CONFIG [TIMEOUT_S]")
+    sys.exit(2)
+_rx = open(_args[0], "rb")
+_tx = open(_args[1], "wb")
+with open(_args[4]) as _f:
+    _cfg = json.load(_f)
+_form = _args[3]
+_timeout_ms = int(float(_args[5]) * 1000) if len(_args) > 5 else 5000
+
+import os  # noqa: E402
+import select  # noqa: E402
+import vfs  # noqa: E402
+
+vfs.umount("/")
+vfs.mount(vfs.VfsPosix(_args[2]), "/")
+os.chdir("/")
+sys.path.clear()
+sys.path.extend(["", "/", ".frozen", "/lib"])      # CircuitPython 10's sys.path
+
+
+class PipeStream:
+    # a pipe pair with usb_cdc.data's read semantics: readinto returns what is there within the
+    # timeout (0 when nothing came)
+    def __init__(self, rx, tx, timeout_ms):
+        self.rx, self.tx, self.timeout_ms = rx, tx, timeout_ms
+        self.poll = select.poll()
+        self.poll.register(rx, select.POLLIN)
+
+    def readinto(self, mv):
+        if not self.poll.poll(self.timeout_ms):
+            return 0
+        return self.rx.readinto(mv) or 0
+
+    def write(self, b):
+        n = 0
+        while n < len(b):
+            k = self.tx.write(b[n:])
+            n += k if k else 0
+        return n
+
+
+from link_board import Board, LinkEnd  # noqa: E402
+
+board = Board(PipeStream(_rx, _tx, _timeout_ms))
+status = "error"
+try:
+    from adcs import config
+    cfg = config.Config(_cfg)
+    if _form == "frozen":
+        import adcs_main as code
+    else:
+        import code
+    gc.collect()
+    code.main(board=board, cfg=cfg)
+    status = "returned"
+except LinkEnd:
+    status = "end"
+except Exception as e:  # noqa: BLE001 - MemoryError at start-up included: reported, not raised
+    status = "exception"
+    sys.print_exception(e)
+gc.collect()
+print("PIL", status, board.cycles, board.link_errors, gc.mem_free())
+print("PIL_ERRORS", " ".join("%s=%d" % (k, board.errors[k]) for k in sorted(board.errors)))
+sys.exit(0 if status == "end" else 1)
