@@ -53,6 +53,14 @@ class Board:
         self._ok = 0                    # ok bits of the last good SENS frame (0: none / link error)
         self.cycles = 0
         self.ended = False
+        # the SENS frame's float32 blocks, as views made once (ulab's frombuffer wants the exact
+        # buffer: it refuses a buffer whose size is not a multiple of 4 even with count/offset)
+        mv = memoryview(self.link.rx)
+        h = P.HEADER_SIZE
+        self._views = {P.OK_GYRO: mv[h + P.SENS_GYRO:h + P.SENS_GYRO + 12],
+                       P.OK_MAG: mv[h + P.SENS_MAG:h + P.SENS_MAG + 12],
+                       P.OK_SUN: mv[h + P.SENS_SUN:h + P.SENS_SUN + 24],
+                       P.OK_POS: mv[h + P.SENS_POS:h + P.SENS_POS + 12]}
         for _ in range(hello_tries):    # a first sample (F_WAIT clear), so that time_ns is the host's
             if self._exchange(0, 0):
                 break
@@ -87,11 +95,11 @@ class Board:
         self._ok = rx[P.HEADER_SIZE + 8]
         return True
 
-    def _copy(self, bit, off, out, n):
+    def _copy(self, bit, out, n):
         # the frame's float32 values into out, bit for bit (no 30-bit Python float between)
         if not self._ok & bit:
             return False
-        out[0:n] = np.frombuffer(self.link.rx, dtype=np.float, count=n, offset=P.HEADER_SIZE + off)
+        out[0:n] = np.frombuffer(self._views[bit], dtype=np.float)
         return True
 
     # -- the interface ------------------------------------------------------------------------
@@ -99,16 +107,16 @@ class Board:
         return self._t_ns
 
     def read_gyro(self, out):
-        return self._copy(P.OK_GYRO, P.SENS_GYRO, out, 3)
+        return self._copy(P.OK_GYRO, out, 3)
 
     def read_mag(self, out):
-        return self._copy(P.OK_MAG, P.SENS_MAG, out, 3)
+        return self._copy(P.OK_MAG, out, 3)
 
     def read_sun(self, out):
-        return self._copy(P.OK_SUN, P.SENS_SUN, out, 6)
+        return self._copy(P.OK_SUN, out, 6)
 
     def read_position(self, out):
-        return self._copy(P.OK_POS, P.SENS_POS, out, 3)
+        return self._copy(P.OK_POS, out, 3)
 
     def set_dipole(self, m):
         d = self._dip
