@@ -210,6 +210,7 @@ class Server:
         self._m = np.zeros(3)
         self._s = np.zeros(6)
         self._p = np.zeros(3)
+        self._zeros = (0.0,) * 15
 
     def _sample(self):
         b = self.board
@@ -225,9 +226,14 @@ class Server:
 
         flags, d0, d1, d2, target = req
         b = self.board
-        if flags & P.F_COILS:
+        # the flight's coil calls since the last request, in its order (the twin board resamples the
+        # sensors after a coil call, as the flight's own calls make it do in `adcs mission`)
+        off, st = flags & P.F_OFF, flags & P.F_SET
+        if off and not (st and flags & P.F_OFF_LAST):
+            b.coils_off()
+        if st:
             b.set_dipole([d0, d1, d2])
-        else:
+        if off and st and flags & P.F_OFF_LAST:
             b.coils_off()
         if flags & P.F_WAIT:
             try:
@@ -236,8 +242,11 @@ class Server:
                 self.ended = True
                 self.link.send(P.encode(self.link.tx, P.END, seq, 0))
                 return
-        self.sens = self._sample()
-        self.link.send(P.encode(self.link.tx, P.SENS, seq, *self.sens))
+        if flags & P.F_SAMPLE:
+            self.sens = self._sample()
+            self.link.send(P.encode(self.link.tx, P.SENS, seq, *self.sens))
+        else:
+            self.link.send(P.encode(self.link.tx, P.SENS, seq, int(b.time_ns()), 0, *self._zeros))
 
     def serve(self, alive=lambda: True, max_timeouts=3):
         """Until the END frame is sent (and the flight's last TLM taken) or the flight is gone."""

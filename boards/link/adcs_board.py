@@ -48,9 +48,11 @@ class Board:
         self.link = P.Link(stream if stream is not None else default_stream(timeout_s))
         self.seq = 0
         self.coils_on = False
+        self._act = 0                   # F_SET / F_OFF / F_OFF_LAST since the last request
         self._dip = [0.0, 0.0, 0.0]
         self._t_ns = 0
         self._ok = 0                    # ok bits of the last good SENS frame (0: none / link error)
+        self._fresh = False             # a sample was asked for since time last moved
         self.cycles = 0
         self.ended = False
         # the SENS frame's float32 blocks, as views made once (ulab's frombuffer wants the exact
@@ -61,7 +63,7 @@ class Board:
                        P.OK_MAG: mv[h + P.SENS_MAG:h + P.SENS_MAG + 12],
                        P.OK_SUN: mv[h + P.SENS_SUN:h + P.SENS_SUN + 24],
                        P.OK_POS: mv[h + P.SENS_POS:h + P.SENS_POS + 12]}
-        for _ in range(hello_tries):    # a first sample (F_WAIT clear), so that time_ns is the host's
+        for _ in range(hello_tries):    # the host's time (flags clear), so that time_ns is right from the start
             if self._exchange(0, 0):
                 break
 
@@ -83,6 +85,7 @@ class Board:
         d = self._dip
         struct.pack_into(P.FMT[P.REQ], tx, P.HEADER_SIZE, flags, d[0], d[1], d[2], target_ns)
         L.send(P.seal(tx, n))
+        self._act = 0
         t = L.recv(P.SENS, self.seq)
         if t is None:
             self._ok = 0
@@ -96,7 +99,12 @@ class Board:
         return True
 
     def _copy(self, bit, out, n):
-        # the frame's float32 values into out, bit for bit (no 30-bit Python float between)
+        # the frame's float32 values into out, bit for bit (no 30-bit Python float between).  The
+        # first read after time moved asks the host for a sample (one exchange; the other reads of
+        # the cycle use the same frame), so the sensors are sampled when the flight reads them
+        if not self._fresh:
+            self._fresh = True
+            self._exchange(P.F_SAMPLE | self._act, 0)
         if not self._ok & bit:
             return False
         out[0:n] = np.frombuffer(self._views[bit], dtype=np.float)
@@ -127,17 +135,18 @@ class Board:
             if v != 0.0:
                 on = True
         self.coils_on = on
+        self._act = (self._act | P.F_SET) & ~P.F_OFF_LAST
         return True
 
     def coils_off(self):
-        d = self._dip
-        d[0] = d[1] = d[2] = 0.0
         self.coils_on = False
+        self._act |= P.F_OFF | P.F_OFF_LAST
         return True
 
     def wait_until(self, t_ns):
         t_ns = int(t_ns)
-        ok = self._exchange(P.F_WAIT | (P.F_COILS if self.coils_on else 0), t_ns)
+        self._fresh = False
+        ok = self._exchange(P.F_WAIT | self._act, t_ns)
         if not ok and t_ns > self._t_ns:
             self._t_ns = t_ns           # the link is down: the time the flight asked for has come
         return True

@@ -27,8 +27,13 @@ SENS = 0x02
 TLM = 0x03
 END = 0x04
 # REQ flags
-F_WAIT = 0x01                   # step the simulation to `target_ns` (wait_until); else sample now
-F_COILS = 0x02                  # coils energised with `dipole` (clear: coils off)
+F_WAIT = 0x01                   # step the simulation to `target_ns` (wait_until)
+F_SAMPLE = 0x10                 # sample the sensors (after the wait, if any); else SENS carries t_ns only
+F_SET = 0x02                    # set_dipole was called since the last request; `dipole` is its last command
+F_OFF = 0x04                    # coils_off was called since the last request
+F_OFF_LAST = 0x08               # both were called and coils_off came last
+# (the host repeats the flight's calls, in order, on the simulated coils: the same calls as the
+# twin board sees in `adcs mission`, so the same seed flies the same mission)
 # SENS ok bits
 OK_GYRO = 0x01
 OK_MAG = 0x02
@@ -37,9 +42,9 @@ OK_POS = 0x08
 
 MESSAGES = (
     (REQ, "REQ", "<B3fq", "flight->host",
-     "request/actuator: flags (F_WAIT, F_COILS), dipole m_B A m^2 x3 f32, wait_until target t_ns i64"),
+     "request/actuator: flags (F_WAIT, F_SET, F_OFF, F_OFF_LAST, F_SAMPLE), dipole m_B A m^2 x3 f32, wait_until target t_ns i64"),
     (SENS, "SENS", "<qB3f3f6f3f", "host->flight",
-     "sensor sample after the request: t_ns i64, ok bits (OK_*), gyro rad/s x3, mag uT x3, "
+     "answer to a REQ: t_ns i64, ok bits (OK_*; 0 without F_SAMPLE), gyro rad/s x3, mag uT x3, "
      "diodes x6, position km x3 (f32)"),
     (TLM, "TLM", "<IBBHHHHI4f3f3ff", "flight->host",
      "flight outputs of one cycle: cycle u32, mode u8, est_ready u8, mem_errors u16, faults u16, "

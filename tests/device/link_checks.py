@@ -64,7 +64,7 @@ def checks_codec():
             if v[i] != x:
                 same = False
     check("round_trip_sens", t == P.SENS and same and L.n_errors == 0, (t, v, L.errors))
-    req = (P.F_WAIT | P.F_COILS, 0.125, -0.25, 0.0625, 9000000000)
+    req = (P.F_WAIT | P.F_SET, 0.125, -0.25, 0.0625, 9000000000)
     L = P.Link(Stream(frame(P.REQ, 65535, *req)))
     t = L.recv(P.REQ)
     check("round_trip_req", t == P.REQ and L.payload() == req and L.rx_seq == 65535, L.errors)
@@ -108,47 +108,48 @@ def checks_board():
         import link_board as B
     except ImportError:
         from boards.link import adcs_board as B
-    g = frame(P.SENS, 1, *SENS_VALUES)
-    bad = bytearray(frame(P.SENS, 2, *SENS_VALUES))
-    bad[20] ^= 1
-    late = frame(P.SENS, 2, *SENS_VALUES)        # answers request 2 while the board waits for 3
-    v4 = list(SENS_VALUES)
-    v4[0] += 1000000000
-    v4[1] = P.OK_GYRO | P.OK_SUN                  # mag and position not ok
-    good4 = frame(P.SENS, 4, *v4)
-    end = frame(P.END, 5, 0)
-    s = Stream(g + bytes(bad) + late + good4 + end)
+    T0 = SENS_VALUES[0]
+    only_t = (0,) + (0.0,) * 15
+    hello = frame(P.SENS, 1, T0, *only_t)                   # request 1: the host's time
+    sample = frame(P.SENS, 2, *SENS_VALUES)                 # request 2: the first read's sample
+    bad = bytearray(frame(P.SENS, 3, T0 + 500000000, *only_t))
+    bad[12] ^= 1                                            # request 3 (wait): bad CRC
+    late = frame(P.SENS, 3, T0 + 500000000, *only_t)        # request 4 (sample): request 3's answer
+    v6 = list(SENS_VALUES)
+    v6[0] = T0 + 1000000000
+    v6[1] = P.OK_GYRO | P.OK_SUN                            # mag and position not ok
+    s = Stream(hello + sample + bytes(bad) + late + frame(P.SENS, 5, T0 + 1000000000, *only_t)
+               + frame(P.SENS, 6, *v6) + frame(P.END, 7, 0))
     b = B.Board(s)
     out = np.zeros(3)
     out6 = np.zeros(6)
-    check("board_hello", b.time_ns() == SENS_VALUES[0] and b.read_gyro(out) and b.link_errors == 0, b.errors)
+    check("board_hello", b.time_ns() == T0 and b.read_gyro(out) and b.link_errors == 0, b.errors)
     check("board_gyro_bits", out.tobytes() == struct.pack("<3f", *SENS_VALUES[2:5]), out)
+    check("board_one_sample_per_wait", b.read_mag(out) and b.read_sun(out6) and b.read_position(out)
+          and b.seq == 2, b.seq)
     b.set_dipole(np.array([0.1, 0.0, -0.2]))
-    b.wait_until(SENS_VALUES[0] + 500000000)      # request 2: bad CRC
-    ok = b.read_gyro(out) or b.read_mag(out) or b.read_sun(out6) or b.read_position(out)
-    check("board_crc_read_false", not ok and b.errors["crc"] == 1 and b.time_ns() == SENS_VALUES[0] + 500000000,
-          b.errors)
+    b.wait_until(T0 + 500000000)                            # request 3: bad CRC
+    ok = b.read_gyro(out) or b.read_mag(out) or b.read_sun(out6) or b.read_position(out)   # 4: stale
+    check("board_crc_read_false", not ok and b.errors["crc"] == 1 and b.time_ns() == T0 + 500000000, b.errors)
+    check("board_seq_read_false", b.errors["seq"] == 1 and b.seq == 4 and b.link_errors == 2, b.errors)
     b.coils_off()
-    b.wait_until(SENS_VALUES[0] + 1000000000)     # request 3: the stale answer to request 2
-    check("board_seq_read_false", not b.read_mag(out) and b.errors["seq"] == 1, b.errors)
-    b.wait_until(SENS_VALUES[0] + 1000000000)     # request 4: good, mag/position flagged bad
+    b.wait_until(T0 + 1000000000)                           # requests 5 and 6: good, two ok bits clear
     check("board_ok_bits", b.read_gyro(out) and b.read_sun(out6) and not b.read_mag(out)
-          and not b.read_position(out) and b.time_ns() == v4[0], b.errors)
-    # what the board sent: 4 REQ frames; the second with the coils energised and the dipole
+          and not b.read_position(out) and b.time_ns() == v6[0], b.errors)
+    try:
+        b.wait_until(T0 + 2000000000)                       # request 7: END
+        check("board_end", False, "no LinkEnd")
+    except B.LinkEnd:
+        check("board_end", b.ended)
+    # what the board sent: the coil calls with the request that follows them, samples flagged
     L = P.Link(Stream(bytes(s.out)))
     reqs = []
     while L.recv(P.REQ) == P.REQ:
         reqs.append((L.rx_seq, L.payload()))
-    check("board_requests", len(reqs) == 4 and [r[0] for r in reqs] == [1, 2, 3, 4]
-          and reqs[0][1][0] == 0 and reqs[1][1][0] == P.F_WAIT | P.F_COILS
-          and abs(reqs[1][1][1] - 0.1) < 1e-6 and abs(reqs[1][1][3] + 0.2) < 1e-6
-          and reqs[2][1][0] == P.F_WAIT and reqs[2][1][1:4] == (0.0, 0.0, 0.0)
-          and reqs[1][1][4] == SENS_VALUES[0] + 500000000, reqs)
-    try:
-        b.wait_until(SENS_VALUES[0] + 2000000000)
-        check("board_end", False, "no LinkEnd")
-    except B.LinkEnd:
-        check("board_end", b.ended)
+    want = [0, P.F_SAMPLE, P.F_WAIT | P.F_SET, P.F_SAMPLE, P.F_WAIT | P.F_OFF | P.F_OFF_LAST, P.F_SAMPLE, P.F_WAIT]
+    check("board_requests", [r[0] for r in reqs] == [1, 2, 3, 4, 5, 6, 7] and [r[1][0] for r in reqs] == want
+          and abs(reqs[2][1][1] - 0.1) < 1e-6 and abs(reqs[2][1][3] + 0.2) < 1e-6
+          and reqs[2][1][4] == T0 + 500000000 and reqs[4][1][4] == T0 + 1000000000, reqs)
     b2 = B.Board(Stream(b""), hello_tries=2)      # no host at all: counted timeouts, no crash
     check("board_no_host", b2.errors["timeout"] == 2 and not b2.read_gyro(out) and b2.time_ns() == 0, b2.errors)
 

@@ -16,7 +16,7 @@ REPO = os.path.dirname(os.path.dirname(HERE))
 EXPECTED = {"crc_check_value", "round_trip_sens", "round_trip_req", "round_trip_tlm", "reject_crc_79",
             "reject_version_79", "reject_length_79", "reject_seq_79", "reject_type_79", "reject_truncated_74",
             "reject_truncated_5", "reject_timeout_0", "resync_after_crc", "board_hello", "board_gyro_bits",
-            "board_crc_read_false", "board_seq_read_false", "board_ok_bits", "board_requests", "board_end",
+            "board_one_sample_per_wait", "board_crc_read_false", "board_seq_read_false", "board_ok_bits", "board_requests", "board_end",
             "board_no_host"}
 
 
