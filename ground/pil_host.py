@@ -273,8 +273,10 @@ class Server:
 
 
 def run_pil(scenario="pycubed_1u", seed=1, duration_s=None, config=None, sim_overrides=None, form="py",
-            heap=300 * 1024, port=None, timeout_s=10.0, orbits=3.0):
-    """A closed-loop PIL mission -> dict(summary=..., arrays=..., device=..., repl=...)."""
+            heap=300 * 1024, port=None, timeout_s=10.0, orbits=3.0, flight_timeout_s=30.0, stream_wrapper=None):
+    """A closed-loop PIL mission -> dict(summary=..., arrays=..., repl=...).  ``flight_timeout_s``:
+    the device side's link timeout; ``stream_wrapper``: ``f(stream) -> stream`` between the host
+    and the link (tests inject corruption with it)."""
     from boards.twin import shimpath
 
     shimpath.activate()
@@ -294,11 +296,11 @@ def run_pil(scenario="pycubed_1u", seed=1, duration_s=None, config=None, sim_ove
     wall0 = time.perf_counter()
     dev = None
     if port is None:
-        dev = Device(config, form=form, heap=heap, timeout_s=timeout_s)
+        dev = Device(config, form=form, heap=heap, timeout_s=timeout_s, flight_timeout_s=flight_timeout_s)
         stream, alive = dev.stream, dev.alive
     else:
         stream, alive = SerialStream(port, timeout_s), (lambda: True)
-    srv = Server(stream, board, rec)
+    srv = Server(stream if stream_wrapper is None else stream_wrapper(stream), board, rec)
     try:
         ended = srv.serve(alive)
     finally:

@@ -37,16 +37,26 @@ sys.path.extend(["", "/", ".frozen", "/lib"])      # CircuitPython 10's sys.path
 
 class PipeStream:
     # a pipe pair with usb_cdc.data's read semantics: readinto returns what is there within the
-    # timeout (0 when nothing came)
+    # timeout (0 when nothing came).  Byte by byte after a poll: a file's readinto on this port
+    # reads exactly len(buf) (mp_stream_read_exactly) and would block on a frame cut short
     def __init__(self, rx, tx, timeout_ms):
         self.rx, self.tx, self.timeout_ms = rx, tx, timeout_ms
         self.poll = select.poll()
         self.poll.register(rx, select.POLLIN)
+        self._one = bytearray(1)
 
     def readinto(self, mv):
-        if not self.poll.poll(self.timeout_ms):
-            return 0
-        return self.rx.readinto(mv) or 0
+        n = len(mv)
+        i = 0
+        one = self._one
+        while i < n:
+            if not self.poll.poll(self.timeout_ms if i == 0 else 0):
+                break
+            if self.rx.readinto(one) != 1:
+                break
+            mv[i] = one[0]
+            i += 1
+        return i
 
     def write(self, b):
         n = 0
