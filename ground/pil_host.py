@@ -272,6 +272,20 @@ class Server:
                 return "end"
 
 
+def repl_events(text, t_boot_ns):
+    """The flight's events from its REPL lines ``[t] EVT text`` (firmware/lib/adcs/events.py) as
+    (t_ns, None, text), the form boards/twin/mission.summarize reads; whole seconds since boot."""
+    out = []
+    for line in text.splitlines():
+        if line.startswith("[") and "] EVT " in line:
+            head, _, msg = line.partition("] EVT ")
+            try:
+                out.append((t_boot_ns + int(head[1:]) * 1000000000, None, msg))
+            except ValueError:
+                continue
+    return out
+
+
 def run_pil(scenario="pycubed_1u", seed=1, duration_s=None, config=None, sim_overrides=None, form="py",
             heap=300 * 1024, port=None, timeout_s=10.0, orbits=3.0, flight_timeout_s=30.0, stream_wrapper=None):
     """A closed-loop PIL mission -> dict(summary=..., arrays=..., repl=...).  ``flight_timeout_s``:
@@ -314,7 +328,7 @@ def run_pil(scenario="pycubed_1u", seed=1, duration_s=None, config=None, sim_ove
     last = rec.last or {}
     t_boot = rec.timeline[0][0] if rec.timeline else board.t0_ns
     adcs = types.SimpleNamespace(
-        timeline=rec.timeline, t_boot_ns=t_boot, events=[], faults=last.get("faults"),
+        timeline=rec.timeline, t_boot_ns=t_boot, events=repl_events(repl, t_boot), faults=last.get("faults"),
         mem_errors=last.get("mem_errors"), read_errors=last.get("read_errors"),
         mode_name=MODE_NAMES[last["mode"]] if last else None, magcal=None,
         cal=types.SimpleNamespace(simcal_rms_uT=-1.0, simcal_rejected=False),

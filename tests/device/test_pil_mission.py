@@ -35,6 +35,9 @@ def test_pil_mission_24_state_reaches_pointing(tmp_path):
     modes = [e["mode"] for e in s["timeline"]]
     assert modes == MODES, (modes, res["repl"][-2000:])
     assert s["final_mode"] == "POINTING"
+    texts = [e["text"] for e in s["events"]]          # from the device's REPL lines
+    assert any(t.startswith("magnetometer calibrated") for t in texts), texts
+    assert any(t.startswith("diodes calibrated") for t in texts), texts
     assert s["faults"] == 0 and s["mem_errors"] == 0, (s["faults"], s["mem_errors"], res["repl"][-2000:])
     lk = s["link"]
     assert not any(lk["host_errors"].values()) and not any(lk["flight_errors"].values()), lk
