@@ -63,3 +63,13 @@ def test_link_checks_device_interpreter(tmp_path):
                        capture_output=True, text=True, timeout=120, env=env, cwd=str(d))
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     _check_lines(p.stdout.splitlines())
+
+
+def test_link_board_files_are_circuitpython_code():
+    # the flight-side files go onto a real PyCubed: the flight-code lint (tests/twin/flightlint.py)
+    from tests.twin import flightlint as fl
+
+    for rel in ("boards/link/adcs_board.py", "boards/link/link_protocol.py"):
+        with open(os.path.join(REPO, rel)) as f:
+            errs = fl.lint_source(f.read(), rel, local_modules={"link_protocol", "boards"})
+        assert errs == [], errs
