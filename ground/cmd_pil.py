@@ -65,7 +65,7 @@ def run(args):
     if args.verbose:
         print(res["repl"])
     print("PIL target: %s; ended: %s" % (s["target"], s["ended"]))
-    print_report(s, out=lambda line: print(line.replace("(twin accountant)", "(device: heap - min mem_free)")))
+    print_report(s, out=lambda line: print(line.replace("(twin accountant)", "(device mem_free)")))
     lk = s["link"]
     print("  link: %d requests, %d telemetry frames; host-side errors %s; flight-side errors %s"
           % (lk["requests"], lk["telemetry"], _errs(lk["host_errors"]), _errs(lk["flight_errors"])))
