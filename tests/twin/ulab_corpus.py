@@ -34,6 +34,11 @@ CASES = [
     ("reshape_3d", "a.reshape((1, 1, 3))"), ("zeros_0d", "np.zeros(())"),
     ("arange", "np.arange(4)"), ("arange_f", "np.arange(0.0, 1.0, 0.25)"), ("linspace", "np.linspace(0, 1, 5)"),
     ("frombuffer", "np.frombuffer(bytearray(b'\\x00\\x00\\x80\\x3f\\x00\\x00\\x00\\x40'), dtype=np.float)"),
+    ("frombuffer count into a longer buffer",
+     "np.frombuffer(bytearray(b'\\x00\\x00\\x80\\x3f\\x00\\x00\\x00\\x40\\x00'), dtype=np.float, count=1)"),
+    ("frombuffer offset, whole elements after it",
+     "np.frombuffer(bytearray(b'\\x00\\x00\\x00\\x80\\x3f'), dtype=np.float, offset=1)"),
+    ("frombuffer count positional", "np.frombuffer(bytearray(8), np.float, 1)"),
     ("diag_v", "np.diag(a)"), ("diag_m", "np.diag(M)"),
     # --- properties and views ---------------------------------------------------------------
     ("T", "M.T"), ("transpose", "A.transpose()"), ("shape", "A.shape"), ("size", "A.size"), ("len", "len(A)"),

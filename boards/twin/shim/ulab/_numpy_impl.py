@@ -239,11 +239,22 @@ def logspace(start, stop, num=50, endpoint=True, base=10.0, dtype=FLOAT):
     return _W(_cast(r, dtype), dtype)
 
 
-def frombuffer(buffer, dtype=FLOAT, count=-1, offset=0):
-    """Shares memory with ``buffer`` like ulab (charged as a view header)."""
+def frombuffer(buffer, dtype=FLOAT, *, count=-1, offset=0):
+    """Shares memory with ``buffer`` like ulab (charged as a view header).  As ulab 6.5.3
+    (numpy/create.c): ``count`` and ``offset`` are keyword-only, and the bytes after ``offset``
+    must be a whole number of elements even when ``count`` asks for fewer."""
     check_dtype(dtype)
     if not isinstance(buffer, (bytes, bytearray, memoryview)):
         raise TypeError("frombuffer needs a bytes-like object")
+    n = len(buffer) if not isinstance(buffer, memoryview) else buffer.nbytes
+    sz = _np.dtype(_NP_OF[dtype]).itemsize
+    if not (0 <= offset <= n):
+        raise ValueError("offset must be non-negative and no greater than buffer length")
+    if (n - offset) % sz:
+        raise ValueError("buffer size must be a multiple of element size (ulab checks the whole "
+                         "buffer after offset, whatever count is: use an exact-size memoryview)")
+    if count >= 0 and count > (n - offset) // sz:
+        raise ValueError("buffer is smaller than requested size")
     a = _np.frombuffer(buffer, dtype=_NP_OF[dtype], count=count, offset=offset)
     return _W(a, dtype, view=True)
 
