@@ -39,7 +39,7 @@ from adcs.calibration import Calibration
 from adcs.control import Control
 from adcs.environment import Environment
 from adcs.estimation import Estimation
-from adcs.events import EV_BOOT, EV_CONFIG, EV_MEM, EV_MISSING, Clock, EventLog, Health
+from adcs.events import EV_BOOT, EV_CONFIG, EV_MISSING, Clock, EventLog, Health
 from adcs.modes import (  # noqa: F401 - the mode numbers and MODE_NAMES are this module's API too
     BOOT, DETUMBLE, DIODE_CAL, EXIT, FINE_DETUMBLE, FINISH_DIODECAL, GUARD, MAG_CAL, MEKF, MODE_NAMES,
     POINTING, SAFE, ModeManager)
@@ -382,12 +382,11 @@ class ADCS:
             self.modes.set_mode(DIODE_CAL if cal.magcal_done else MAG_CAL, "simultaneous calibration rejected")
 
     def _on_memory_error(self, where):
-        # Free the big consumers first, then collect, then degrade to SAFE.
-        self.health.mem_errors += 1
+        # Free the big consumers first, then count, collect and log (Health.memory), then
+        # degrade to SAFE.
         self.est.drop()
         self.ctl.stop_pointing()
-        gc.collect()
-        self.log.event(EV_MEM, "MemoryError in %s" % where)
+        self.health.memory(where)
         if self.modes.mode != SAFE:
             self.modes.enter_safe("MemoryError in %s" % where)
         return True
