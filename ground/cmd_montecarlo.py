@@ -116,9 +116,9 @@ def flight_config(filt, cycle_ms=1000, magcal_samples=None, extra=None, profile=
         if magcal_samples:
             cfg["magcal_samples"] = int(magcal_samples)
     elif filt == "simultaneous":
-        key = next((k for k in FILTER_KEYS if k in fconfig.SPEC), None)
+        key = next((k for k in FILTER_KEYS if fconfig.spec(k) is not None), None)
         if key is None:
-            raise RuntimeError("the flight config (firmware/lib/adcs/config_spec.py SPEC) has no key selecting the "
+            raise RuntimeError("the flight config (firmware/lib/adcs/config_spec.py KEYS) has no key selecting the "
                                "'simultaneous' calibrating filter (looked for %s)" % ", ".join(FILTER_KEYS))
         cfg[key] = "simultaneous"
         cfg["start_mode"] = "DIODE_CAL"
@@ -394,7 +394,7 @@ def check(args, extra, sim_extra):
     fconfig = V._fconfig()
     for opt, key, v in (("--cycle-ms", "cycle_ms", args.cycle_ms), ("--magcal-samples", "magcal_samples",
                                                                       args.magcal_samples)):
-        _d, _t, lo, hi = fconfig.SPEC[key]
+        _d, _t, lo, hi = fconfig.spec(key)
         V.number(opt, v, lo=lo, hi=hi, integer=True, unit="(flight config %s)" % key)
     for key, opt in (("sensors.profile", "--profile"), ("epoch.utc", "--epoch")):
         if key in sim_extra:      # each run sets it from the option, which would win silently

@@ -20,6 +20,7 @@ import shutil
 import struct
 import subprocess
 import tempfile
+import threading
 import time
 import types
 
@@ -86,9 +87,12 @@ def make_pil_drive(form, root):
 
 class Device:
     """The device interpreter running firmware/code.py with the link board; its REPL (stdout and
-    stderr) goes to ``repl_path``."""
+    stderr) goes to ``repl_path``, and also, live, to ``repl_live`` (a binary file, e.g. the pty
+    board's REPL) when given; ``data_fd``: a pipe end that becomes the flight's ``usb_cdc.data``
+    (its beacons), else the flight has no data channel."""
 
-    def __init__(self, cfg_dict, form="py", heap=300 * 1024, timeout_s=10.0, flight_timeout_s=30.0):
+    def __init__(self, cfg_dict, form="py", heap=300 * 1024, timeout_s=10.0, flight_timeout_s=30.0,
+                 repl_live=None, data_fd=None):
         from boards.micropython import interp
 
         exe = interp.require(frozen=(form == "frozen"))
@@ -105,12 +109,34 @@ class Device:
         env.pop("MICROPYPATH", None)
         cmd = [exe, "-X", "heapsize=%d" % int(heap), os.path.join(drive, "pil_main.py"),
                "/dev/fd/%d" % h2f_r, "/dev/fd/%d" % f2h_w, drive, form, cfg_path, str(flight_timeout_s)]
-        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=self.repl, stderr=subprocess.STDOUT,
-                                     pass_fds=(h2f_r, f2h_w), env=env)
+        fds = (h2f_r, f2h_w)
+        if data_fd is not None:
+            cmd.append("/dev/fd/%d" % data_fd)
+            fds += (data_fd,)
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stderr=subprocess.STDOUT, pass_fds=fds, env=env,
+                                     stdout=self.repl if repl_live is None else subprocess.PIPE)
         os.close(h2f_r)
         os.close(f2h_w)
+        self._tee = None
+        if repl_live is not None:
+            self._tee = threading.Thread(target=self._tee_repl, args=(self.proc.stdout, repl_live), daemon=True)
+            self._tee.start()
         self.stream = FdStream(f2h_r, h2f_w, timeout_s)
         self._fds = (f2h_r, h2f_w)
+
+    def _tee_repl(self, src, live):
+        # the REPL to the file (parsed at the end) and, as it comes, to ``live``
+        while True:
+            b = os.read(src.fileno(), 4096)
+            if not b:
+                break
+            self.repl.write(b.decode("utf-8", "replace"))
+            try:
+                live.write(b)
+                live.flush()
+            except (OSError, ValueError):
+                pass
+        self.repl.flush()
 
     def alive(self):
         return self.proc.poll() is None
@@ -121,6 +147,8 @@ class Device:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        if self._tee is not None:
+            self._tee.join(10)
         for fd in self._fds:
             try:
                 os.close(fd)
@@ -287,10 +315,12 @@ def repl_events(text, t_boot_ns):
 
 
 def run_pil(scenario="pycubed_1u", seed=1, duration_s=None, config=None, sim_overrides=None, form="py",
-            heap=300 * 1024, port=None, timeout_s=10.0, orbits=3.0, flight_timeout_s=30.0, stream_wrapper=None):
+            heap=300 * 1024, port=None, timeout_s=10.0, orbits=3.0, flight_timeout_s=30.0, stream_wrapper=None,
+            repl_live=None, data_fd=None):
     """A closed-loop PIL mission -> dict(summary=..., arrays=..., repl=...).  ``flight_timeout_s``:
     the device side's link timeout; ``stream_wrapper``: ``f(stream) -> stream`` between the host
-    and the link (tests inject corruption with it)."""
+    and the link (tests inject corruption with it); ``repl_live``, ``data_fd``: see Device (the
+    pty board on the device interpreter, boards/twin/pty_pil.py)."""
     from boards.twin import shimpath
 
     shimpath.activate()
@@ -310,7 +340,8 @@ def run_pil(scenario="pycubed_1u", seed=1, duration_s=None, config=None, sim_ove
     wall0 = time.perf_counter()
     dev = None
     if port is None:
-        dev = Device(config, form=form, heap=heap, timeout_s=timeout_s, flight_timeout_s=flight_timeout_s)
+        dev = Device(config, form=form, heap=heap, timeout_s=timeout_s, flight_timeout_s=flight_timeout_s,
+                     repl_live=repl_live, data_fd=data_fd)
         stream, alive = dev.stream, dev.alive
     else:
         stream, alive = SerialStream(port, timeout_s), (lambda: True)

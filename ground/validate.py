@@ -9,7 +9,7 @@ value came from; ``ground/cli.py`` prints it as ``adcs COMMAND: ...`` and exits 
   (:func:`parse_value`: integers, floats, true/false, TOML lists and quoted strings,
   else the bare text);
 * the flight config (``--config FILE``, ``--set KEY=VALUE``) through the flight's own
-  validator, ``firmware/lib/adcs/config.py`` (the same SPEC and ranges the board
+  validator, ``firmware/lib/adcs/config.py`` (the same KEYS and ranges the board
   applies, so ground and flight agree), with the near key for a misspelt one:
   :func:`flight_config`;
 * the truth scenario and its ``--sim`` overrides through ``sim/scenario.py``:
@@ -148,7 +148,7 @@ def flight_config(sets=None, config_path=None, base=None, set_opt="--set"):
     ``base``: dict of the command's own settings (e.g. --quick's); ``config_path``: a
     config file as on the drive (must exist; every error in it is refused); ``sets``:
     the ``--set`` dict (overrides both).  Each key goes through the flight's own
-    ``adcs.config.validate`` (SPEC types and ranges), then the flight's cross-checks
+    ``adcs.config.validate`` (config_spec.py KEYS: types and ranges), then the flight's cross-checks
     (e.g. settle_ms < cycle_ms).  Returns the validated ``adcs.config.Config``.
     """
     fconfig = _fconfig()
@@ -166,7 +166,7 @@ def flight_config(sets=None, config_path=None, base=None, set_opt="--set"):
             try:
                 setattr(cfg, k, fconfig.validate(k, v))
             except fconfig.ConfigError as e:
-                hint = near(k, fconfig.SPEC) if k not in fconfig.SPEC else _range(fconfig, k)
+                hint = (near(k, [r[0] for r in fconfig.KEYS]) if fconfig.spec(k) is None else _range(fconfig, k))
                 raise UsageError("%s %s=%s: %s%s (flight config, firmware/lib/adcs/config_spec.py)"
                                  % (set_opt if src == set_opt else "flight config", k, v, _strip(e), hint))
     fconfig.cross_check(cfg)
@@ -183,7 +183,7 @@ def _strip(e):
 
 
 def _range(fconfig, k):
-    _d, typ, lo, hi = fconfig.SPEC[k]
+    _d, typ, lo, hi = fconfig.spec(k)
     if typ in (int, float) and (lo is not None or hi is not None):
         return " (allowed %s in [%s, %s])" % (typ.__name__, lo, hi)
     return ""

@@ -1,12 +1,14 @@
 # The flight code on the device interpreter over the PIL link (boards/link/README.md); started by
 # ground/pil_host.py as
 #
-#   micropython -X heapsize=N pil_main.py RX TX DRIVE FORM CONFIG [TIMEOUT_S]
+#   micropython -X heapsize=N pil_main.py RX TX DRIVE FORM CONFIG [TIMEOUT_S [DATA]]
 #
 # RX/TX: the link's two pipe ends (/dev/fd/N, host->flight and flight->host), opened before the
 # drive is mounted; DRIVE: a folder laid out like CIRCUITPY (boards/micropython/interp.py), mounted
 # as "/"; FORM: py, mpy or frozen (frozen: code.py is the frozen module adcs_main); CONFIG: the
-# flight configuration as JSON.  stdout stays the REPL (status and event lines); last line
+# flight configuration as JSON; DATA: where CircuitPython's ``usb_cdc.data`` writes (the flight's
+# beacons; a pipe end /dev/fd/N, e.g. the pty board's data port), else there is no data channel.
+# stdout stays the REPL (status and event lines); last line
 # PIL <status> <cycles> <link errors> <mem_free>.  On a real PyCubed nothing of this runs: code.py
 # builds ``adcs_board.Board()`` (this folder's adcs_board.py), which talks over usb_cdc.data.
 import gc
@@ -14,8 +16,8 @@ import json
 import sys
 
 _args = sys.argv[1:]
-if len(_args) not in (5, 6):
-    print("usage: pil_main.py RX TX DRIVE py|mpy|frozen CONFIG [TIMEOUT_S]")
+if len(_args) not in (5, 6, 7):
+    print("usage: pil_main.py RX TX DRIVE py|mpy|frozen CONFIG [TIMEOUT_S [DATA]]")
     sys.exit(2)
 _rx = open(_args[0], "rb")
 _tx = open(_args[1], "wb")
@@ -23,6 +25,31 @@ with open(_args[4]) as _f:
     _cfg = json.load(_f)
 _form = _args[3]
 _timeout_ms = int(float(_args[5]) * 1000) if len(_args) > 5 else 5000
+
+
+class _DataPort:
+    # usb_cdc.Serial on a file: what adcs/beacon.py uses (connected, write)
+    def __init__(self, f):
+        self.f = f
+        self.connected = True
+
+    def write(self, buf):
+        try:
+            return self.f.write(buf)        # unbuffered (no flush: fsync on a pipe is EINVAL)
+        except OSError:                     # the host closed its end: as a CDC nobody reads
+            self.connected = False
+            return 0
+
+
+class _UsbCdc:
+    # CircuitPython's usb_cdc module with its data channel on the DATA file
+    def __init__(self, path):
+        self.console = None
+        self.data = _DataPort(open(path, "wb"))
+
+
+if len(_args) > 6:
+    sys.modules["usb_cdc"] = _UsbCdc(_args[6])
 
 import os  # noqa: E402
 import select  # noqa: E402

@@ -1,6 +1,7 @@
 """A CircuitPython board on pseudo-terminals, for testing the ground's board tools without one.
 
-    python -m boards.twin.pty_board --dir DIR [--interp CMD] [--banner-version 10.2.1] [-- code args]
+    python -m boards.twin.pty_board --dir DIR [--device FORM | --interp CMD] [--banner-version 10.2.1]
+                                    [-- code args]
 
 What it makes under DIR:
 
@@ -29,11 +30,11 @@ the REPL and a cut-off frame on the data port; SIGTERM ends it.
     {python} -m boards.twin.run --clock sim --desktop-imports --drive {drive} {code}
 
 with ``{code}`` = ``boards/twin/pty_code.py`` (the flight's code.py main on the twin board) and
-the arguments after ``--`` appended.  The device interpreter (MicroPython + ulab, ``make device``)
-is used by giving its command line instead, e.g. ``--interp "path/to/micropython -X heapsize=192k
-{drive}/code.py"`` with ``MICROPYPATH`` set to the drive's ``lib`` and a board module for it; the
-supervisor only needs a process whose stdout is the REPL and which writes beacons to the file
-descriptor in ``$ADCS_PTY_DATA_FD``.
+the arguments after ``--`` appended.  ``--device FORM`` (py, mpy, frozen) runs the flight code on
+the device interpreter instead (MicroPython + ulab, ``make device``), closed-loop over the
+processor-in-the-loop link (``boards/twin/pty_pil.py``: DEVICE_INTERP); any other command works
+too: the supervisor only needs a process whose stdout is the REPL and which writes beacons to the
+file descriptor in ``$ADCS_PTY_DATA_FD``.
 """
 import argparse
 import json
@@ -49,6 +50,7 @@ import tty
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEFAULT_INTERP = "{python} -m boards.twin.run --clock sim --desktop-imports --drive {drive} {code}"
+DEVICE_INTERP = "{python} -m boards.twin.pty_pil --drive {drive} --form %s"
 CODE = os.path.join(REPO, "boards", "twin", "pty_code.py")
 BOARD_NAME = "PyCubed ADCS (pty twin)"
 
@@ -266,12 +268,16 @@ def main(argv=None):
         argv, code_args = argv[:i], argv[i + 1:]
     ap = argparse.ArgumentParser(prog="python -m boards.twin.pty_board", description=__doc__.split("\n\n")[0])
     ap.add_argument("--dir", required=True, help="folder for the drive, the port links and board.json")
-    ap.add_argument("--interp", default=DEFAULT_INTERP, help="command that runs code.py (template, see above)")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--interp", default=DEFAULT_INTERP, help="command that runs code.py (template, see above)")
+    g.add_argument("--device", choices=("py", "mpy", "frozen"), default=None,
+                   help="run the flight code on the device interpreter (make device) in this form")
     ap.add_argument("--banner-version", default="10.2.1", help="CircuitPython version in boot_out.txt and the banner")
     ap.add_argument("--reset-gap", type=float, default=1.0, help="seconds the ports stay away on a reset (SIGUSR1)")
     ns = ap.parse_args(argv)
     os.makedirs(ns.dir, exist_ok=True)
-    PtyBoard(ns.dir, ns.interp, code_args, ns.banner_version, ns.reset_gap).run()
+    interp = DEVICE_INTERP % ns.device if ns.device else ns.interp
+    PtyBoard(ns.dir, interp, code_args, ns.banner_version, ns.reset_gap).run()
     return 0
 
 

@@ -1,5 +1,7 @@
 """The board tools against a CircuitPython board on pseudo-terminals (boards/twin/pty_board.py):
-the flight code flies the twin behind a REPL pty and a data pty, with a fake CIRCUITPY drive.
+the flight code flies behind a REPL pty and a data pty, with a fake CIRCUITPY drive, on the
+CPython twin and on the device interpreter (MicroPython + ulab, the flight code frozen in,
+closed-loop over the processor-in-the-loop link: ``pty_board --device frozen``).
 
 adcs monitor decodes the live mission (status lines, events, beacons through the flight's
 dictionary), survives a reset mid-stream (the ports vanish and come back: it reconnects and
@@ -17,22 +19,25 @@ import time
 import pytest
 
 from ground import boardfind, cli, cmd_monitor
+from tests.twin.devinterp import device_exe
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 pytestmark = pytest.mark.skipif(not hasattr(os, "openpty") or sys.platform == "win32", reason="needs POSIX ptys")
 
 
-@pytest.fixture
-def ptyboard(tmp_path):
+@pytest.fixture(params=["twin", "device"])
+def ptyboard(tmp_path, request):
     root = tmp_path / "board"
     drive = root / "CIRCUITPY"
     shutil.copytree(os.path.join(REPO, "firmware"), drive, ignore=shutil.ignore_patterns("__pycache__"))
     cfg = json.loads((drive / "adcs_config.json").read_text())
     cfg.update(status_every=2, beacon_every=1)          # a line every 2 cycles, a beacon every cycle
     (drive / "adcs_config.json").write_text(json.dumps(cfg))
-    # ADCS_PTY_INTERP: another interpreter command for code.py (pty_board --interp), e.g. the
-    # device interpreter; default the CPython twin
-    interp = ["--interp", os.environ["ADCS_PTY_INTERP"]] if os.environ.get("ADCS_PTY_INTERP") else []
+    if request.param == "device":
+        device_exe(frozen=True)                          # built by make device (fails in CI if not)
+        interp = ["--device", "frozen"]
+    else:
+        interp = []
     proc = subprocess.Popen([sys.executable, "-m", "boards.twin.pty_board", "--dir", str(root), "--reset-gap", "0.5"]
                             + interp + ["--", "--duration", "5000"], cwd=REPO)
     t_end = time.monotonic() + 30
@@ -40,6 +45,7 @@ def ptyboard(tmp_path):
         assert proc.poll() is None and time.monotonic() < t_end, "pty board did not start"
         time.sleep(0.05)
     info = json.loads((root / "board.json").read_text())
+    info["kind"] = request.param
     yield info, proc, root
     proc.send_signal(signal.SIGTERM)
     try:
@@ -83,7 +89,8 @@ def test_monitor_decodes_a_live_mission_through_reset_and_noise(ptyboard, tmp_pa
     status = [r for r in recs if r["kind"] == "status"]
     assert status[0]["mode"] == "DETUMBLE" and status[0]["mag_target"] == 186
     events = [r for r in recs if r["kind"] == "event"]
-    assert events[0]["text"].startswith("ADCS start, board twin")
+    # the twin's board, or the PIL link board on the device interpreter
+    assert events[0]["text"].startswith("ADCS start, board %s" % ("twin" if info["kind"] == "twin" else "link"))
     assert any(e.get("mode_to") == "DETUMBLE" for e in events)
     # the noise, recorded as what it is
     assert "garbage" in kinds and "bad_frame" in kinds and "truncated" in kinds

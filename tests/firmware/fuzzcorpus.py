@@ -52,10 +52,10 @@ def _mutate(rng, b):
 
 def config_corpus(n=400, seed=15):
     """``n`` config files: the nasty cases above, then seeded JSON / key = value files of
-    SPEC keys with nasty values, byte-mutated copies of them and random bytes."""
-    from adcs.config_spec import SPEC
+    KEYS with nasty values, byte-mutated copies of them and random bytes."""
+    from adcs.config_spec import KEYS
 
-    keys = sorted(SPEC) + ["no_such_key", "errors", "source", "__class__", ""]
+    keys = sorted(r[0] for r in KEYS) + ["no_such_key", "errors", "source", "__class__", ""]
     rng = random.Random(seed)
     out = [("nasty%03d.%s" % (i, ext), b) for i, b in enumerate(NASTY_BYTES) for ext in ("json", "txt")]
     while len(out) < n:

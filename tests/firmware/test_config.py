@@ -11,7 +11,7 @@ from adcs import config
 def test_defaults_are_valid_and_typed():
     cfg = config.Config()
     assert cfg.errors == []
-    for k, (default, typ, lo, hi) in config.SPEC.items():
+    for k, (default, typ, lo, hi) in [(r[0], config.spec(r[0])) for r in config.KEYS]:
         assert config.validate(k, default) == default, k
         assert isinstance(getattr(cfg, k), typ), k
     assert cfg.settle_ms < cfg.cycle_ms
@@ -48,7 +48,7 @@ def test_string_forms_are_converted():
 def test_load_missing_file_gives_defaults(tmp_path):
     cfg = config.load(str(tmp_path / "absent.json"))
     assert cfg.errors == [] and cfg.source is None
-    assert cfg.cycle_ms == config.SPEC["cycle_ms"][0]
+    assert cfg.cycle_ms == config.spec("cycle_ms")[0]
 
 
 def test_load_text_file_with_bad_lines(tmp_path):
@@ -58,7 +58,7 @@ def test_load_text_file_with_bad_lines(tmp_path):
     cfg = config.load(str(p))
     assert cfg.source == str(p)
     assert cfg.cycle_ms == 500 and cfg.detumble_exit_deg_s == 10.0
-    assert cfg.settle_ms == config.SPEC["settle_ms"][0]       # bad value -> default
+    assert cfg.settle_ms == config.spec("settle_ms")[0]       # bad value -> default
     text = " | ".join(cfg.errors)
     assert "settle_ms" in text and "line 4" in text
 
@@ -67,7 +67,7 @@ def test_load_malformed_json_keeps_defaults(tmp_path):
     p = tmp_path / "adcs_config.json"
     p.write_text('{"cycle_ms": 500,, }')
     cfg = config.load(str(p))
-    assert cfg.cycle_ms == config.SPEC["cycle_ms"][0]
+    assert cfg.cycle_ms == config.spec("cycle_ms")[0]
     assert any("malformed JSON" in e for e in cfg.errors)
     p.write_text("[1, 2]")
     assert any("object" in e for e in config.load(str(p)).errors)

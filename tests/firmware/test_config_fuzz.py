@@ -19,7 +19,7 @@ HYPOTHESIS_CASES = 1500          # per strategy below (3 strategies x 2 file kin
 def _check_loaded(cfg):
     assert isinstance(cfg, config.Config)
     assert all(isinstance(e, str) for e in cfg.errors)
-    for k in config.SPEC:
+    for k in [r[0] for r in config.KEYS]:
         v = getattr(cfg, k)
         assert config.validate(k, v) == v, k
     assert cfg.settle_ms < cfg.cycle_ms and cfg.sun_off <= cfg.sun_on
@@ -47,7 +47,7 @@ def test_bom_huge_and_overflowing_files(tmp_path):
     cfg = _load_bytes(tmp_path, b"{\"detumble_exit_deg_s\": 1" + b"0" * 400 + b", \"cycle_ms\": 500}", "json")
     assert cfg.cycle_ms == 500 and any("detumble_exit_deg_s" in e for e in cfg.errors)
     cfg = _load_bytes(tmp_path, b"fine_hold_s = " + b"9" * 5000 + b"\n", "txt")
-    assert cfg.fine_hold_s == config.SPEC["fine_hold_s"][0] and any("fine_hold_s" in e for e in cfg.errors)
+    assert cfg.fine_hold_s == config.spec("fine_hold_s")[0] and any("fine_hold_s" in e for e in cfg.errors)
     cfg = _load_bytes(tmp_path, b"[" * 100000, "json")
     _check_loaded(cfg)
     assert cfg.errors
@@ -59,7 +59,7 @@ _json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=12),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=3),
     max_leaves=8)
-_keys = st.sampled_from(sorted(config.SPEC)) | st.text(max_size=12)
+_keys = st.sampled_from(sorted(r[0] for r in config.KEYS)) | st.text(max_size=12)
 
 
 @_SETTINGS
@@ -104,7 +104,7 @@ for p in open(sys_argv_list).read().split("\\n"):
         continue
     try:
         cfg = config.load(p)
-        for k in config.SPEC:
+        for k in [r[0] for r in config.KEYS]:
             v = getattr(cfg, k)
             if config.validate(k, v) != v:
                 raise AssertionError("key %s holds %r" % (k, v))

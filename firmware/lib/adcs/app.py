@@ -67,6 +67,28 @@ def _finite3(v):
     return True
 
 
+# The ground's view of the ADCS (read only; ADCS.__getattr__): (name, component, attribute).
+_VIEW = (
+    ("mode", "modes", "mode"),
+    ("mode_name", "modes", "mode_name"),
+    ("timeline", "modes", "timeline"),
+    ("q_est", "est", "q_est"),
+    ("bias_est", "est", "bias_est"),
+    ("sigma_att_deg", "est", "sigma_att_deg"),
+    ("magcal", "cal", "magcal"),
+    ("mag_params", "cal", "mag_params"),
+    ("C_est", "cal", "C_est"),
+    ("alpha_est", "cal", "alpha_est"),
+    ("eps_est", "cal", "eps_est"),
+    ("events", "log", "events"),
+    ("t_boot_ns", "clock", "t_boot_ns"),
+    ("faults", "health", "faults"),
+    ("mem_errors", "health", "mem_errors"),
+    ("read_errors", "sense", "read_errors"),
+    ("last_beacon", "beacon", "last"),
+)
+
+
 class ADCS:
     # The flight ADCS.  Components: ``sense`` (its record ``meas``), ``env``, ``est``, ``cal``,
     # ``ctl``, ``modes``, ``log``, ``health``, ``beacon``, ``clock``.  The ground's view (read
@@ -125,73 +147,15 @@ class ADCS:
         self.modes.set_mode(MODE_NAMES.index(start) if start in MODE_NAMES else DETUMBLE, "boot")
 
     # ------------------------------------------------------------------ the ground's view
-    @property
-    def mode(self):
-        return self.modes.mode
-
-    @property
-    def mode_name(self):
-        return self.modes.mode_name
-
-    @property
-    def q_est(self):
-        return self.est.q_est
-
-    @property
-    def bias_est(self):
-        return self.est.bias_est
-
-    @property
-    def sigma_att_deg(self):
-        return self.est.sigma_att_deg
-
-    @property
-    def magcal(self):
-        return self.cal.magcal
-
-    @property
-    def mag_params(self):
-        return self.cal.mag_params
-
-    @property
-    def C_est(self):
-        return self.cal.C_est
-
-    @property
-    def alpha_est(self):
-        return self.cal.alpha_est
-
-    @property
-    def eps_est(self):
-        return self.cal.eps_est
-
-    @property
-    def events(self):
-        return self.log.events
-
-    @property
-    def timeline(self):
-        return self.modes.timeline
-
-    @property
-    def t_boot_ns(self):
-        return self.clock.t_boot_ns
-
-    @property
-    def faults(self):
-        return self.health.faults
-
-    @property
-    def mem_errors(self):
-        return self.health.mem_errors
-
-    @property
-    def read_errors(self):
-        return self.sense.read_errors
-
-    @property
-    def last_beacon(self):
-        return self.beacon.last
+    def __getattr__(self, name):
+        # Read-only names the ground reads off the ADCS (_VIEW: name -> component attribute).
+        # One lookup instead of a property per name: 17 properties cost ~0.8 KiB of device RAM
+        # even frozen; this table is a constant and stays in flash.  Only called for names the
+        # instance does not have itself.
+        for row in _VIEW:
+            if row[0] == name:
+                return getattr(getattr(self, row[1]), row[2])
+        raise AttributeError(name)
 
     def flags(self):
         return flags(self.meas, self.env, self.cal, self.sense.coils_on)

@@ -3,7 +3,7 @@
 # The configuration is a small file on the CIRCUITPY drive, either JSON
 # (``/adcs_config.json``: one object) or ``key = value`` lines
 # (``/adcs_config.txt``; ``#`` starts a comment).  Every key is checked against
-# ``SPEC`` (type and range).  A bad value, an unknown key or a malformed file
+# ``KEYS`` (type and range; ``spec(key)``).  A bad value, an unknown key or a malformed file
 # never stops the ADCS: the offending key keeps its default and a clear message
 # naming the key goes into ``Config.errors`` (the app logs them as events).
 #
@@ -13,9 +13,9 @@
 # CircuitPython + plain Python only (no ulab needed here).
 import os
 
-# The keys with their defaults, types, ranges and descriptions (one place; ground tools read it as
-# adcs.config.SPEC).
-from adcs.config_spec import SPEC
+# The keys with their defaults, ranges and descriptions (one place, a constant table that stays in
+# flash when frozen; ground tools read it through spec() and KEYS).
+from adcs.config_spec import KEYS
 
 try:
     import json
@@ -36,13 +36,13 @@ class ConfigError(ValueError):
 
 
 class Config:
-    # Validated configuration: one attribute per key of SPEC, plus ``errors``
+    # Validated configuration: one attribute per key of KEYS, plus ``errors``
     # (list of messages naming each rejected key) and ``source`` (path or None).
 
     def __init__(self, values=None):
-        for k in SPEC:
-            d = SPEC[k][0]
-            setattr(self, k, list(d) if isinstance(d, list) else d)
+        for row in KEYS:
+            d = row[1]
+            setattr(self, row[0], list(d) if isinstance(d, tuple) else d)
         self.errors = []
         self.source = None
         if values:
@@ -64,20 +64,35 @@ class Config:
 
     def as_dict(self):
         d = {}
-        for k in SPEC:
-            d[k] = getattr(self, k)
+        for row in KEYS:
+            d[row[0]] = getattr(self, row[0])
         return d
 
     def get(self, key, default=None):
         return getattr(self, key, default)
 
 
+def spec(key):
+    # -> (default, type, lo, hi) of ``key`` (a list key's default as a new list), or None when
+    # there is no such key.  The type is the default's (config_spec.py).
+    for row in KEYS:
+        if row[0] == key:
+            d = row[1]
+            if isinstance(d, bool):
+                return d, bool, None, None
+            if isinstance(d, tuple):
+                return list(d), list, row[2], row[3]
+            return d, type(d), row[2], row[3]
+    return None
+
+
 def validate(key, value):
     # Return ``value`` converted to the type of ``key``; raise ConfigError
     # naming the key when it is unknown, of the wrong type or out of range.
-    if key not in SPEC:
+    s = spec(key) if isinstance(key, str) else None
+    if s is None:
         raise ConfigError("config: unknown key '%s'" % key)
-    default, typ, lo, hi = SPEC[key]
+    default, typ, lo, hi = s
     if typ is bool:
         if isinstance(value, bool):
             v = value
@@ -266,7 +281,7 @@ def cross_check(cfg):
     if cfg.settle_ms >= cfg.cycle_ms:
         cfg.errors.append("config: key 'settle_ms' (%d) must be below cycle_ms (%d); default used"
                           % (cfg.settle_ms, cfg.cycle_ms))
-        cfg.settle_ms = min(SPEC["settle_ms"][0], cfg.cycle_ms // 2)
+        cfg.settle_ms = min(spec("settle_ms")[0], cfg.cycle_ms // 2)
     if cfg.detumble_law not in ("bdot", "bcross"):
         cfg.errors.append("config: key 'detumble_law' must be 'bdot' or 'bcross', got %r; default used" % cfg.detumble_law)
         cfg.detumble_law = "bdot"
@@ -275,8 +290,8 @@ def cross_check(cfg):
         cfg.pointing_target = "sun"
     if cfg.sun_off > cfg.sun_on:
         cfg.errors.append("config: key 'sun_off' must not exceed sun_on; defaults used")
-        cfg.sun_on = SPEC["sun_on"][0]
-        cfg.sun_off = SPEC["sun_off"][0]
+        cfg.sun_on = spec("sun_on")[0]
+        cfg.sun_off = spec("sun_off")[0]
 
 
 def dumps(values):

@@ -1,54 +1,59 @@
-# ADCS configuration keys (adcs/config.py validates, loads and saves them; it re-exports SPEC as
-# adcs.config.SPEC).  Kept in its own file so that neither file's compile peak is large on the
-# device.  Plain data.
+# ADCS configuration keys (adcs/config.py validates, loads and saves them: ``config.spec(key)``,
+# ``config.KEYS``).  Plain data.
 #
-# name: (default, type, lo, hi).  lo/hi None = unbounded; for str the (lo, hi) pair is unused.
-# Units are in the names.  Each key's description is the comment next to it (comments cost no
-# device heap; strings in SPEC would stay resident).
-SPEC = {
+# One row per key: (name, default, lo, hi).  The key's type is the default's: bool, int, float,
+# str, or a tuple of 3 floats (a list key; lo/hi bound each element).  lo/hi None = unbounded; for
+# bool and str they are unused.  Units are in the names.  Each key's description is the comment
+# next to it (comments cost no device heap).
+#
+# Every item is a constant, so the whole table is one constant tuple: frozen into the firmware it
+# stays in flash and costs no heap (a dict of (default, type, lo, hi) tuples cost 3.4 KiB of RAM
+# at import).  Keep it so: no names (``int``), no lists, and no negative float literals (the
+# compiler does not fold ``-1.0``; write ``-1``).
+KEYS = (
     # --- loop timing -------------------------------------------------------
-    "cycle_ms": (1000, int, 50, 60000),  # control/estimation period (thesis used 200 ms = 5 Hz)
-    "settle_ms": (100, int, 0, 5000),  # coils-off settle time before the magnetometer is read
-    "status_every": (60, int, 0, 1000000),  # print a one-line status every N cycles (0 = never)
-    "beacon_every": (10, int, 0, 1000000),  # pack a telemetry beacon every N cycles (0 = never)
+    ("cycle_ms", 1000, 50, 60000),  # control/estimation period (thesis used 200 ms = 5 Hz)
+    ("settle_ms", 100, 0, 5000),  # coils-off settle time before the magnetometer is read
+    ("status_every", 60, 0, 1000000),  # print a one-line status every N cycles (0 = never)
+    ("beacon_every", 10, 0, 1000000),  # pack a telemetry beacon every N cycles (0 = never)
     # --- detumble (thesis tau_1) --------------------------------------------
-    "detumble_exit_deg_s": (15.0, float, 0.01, 360.0),  # tau_1: leave DETUMBLE when |raw gyro| is below this
-    "detumble_hold_s": (30, int, 0, 86400),  # the rate must stay below the threshold this long
-    "detumble_max_s": (21600, int, 10, 10000000),  # time cap of DETUMBLE (then MAG_CAL anyway, logged)
+    ("detumble_exit_deg_s", 15.0, 0.01, 360.0),  # tau_1: leave DETUMBLE when |raw gyro| is below this
+    ("detumble_hold_s", 30, 0, 86400),  # the rate must stay below the threshold this long
+    ("detumble_max_s", 21600, 10, 10000000),  # time cap of DETUMBLE (then MAG_CAL anyway, logged)
     # rough DETUMBLE law: 'bdot' (magnetometer only, immune to the gyro bias) or 'bcross' (raw gyro, thesis)
-    "detumble_law": ("bdot", str, None, None),
+    ("detumble_law", "bdot", None, None),
     # B-cross/B-dot gain k in N m s; 0 = Avanzini-Giulietti from inertia and orbit (too weak for the DRV8830 dead
     # band below VSET 6)
-    "bcross_gain": (4.0e-5, float, 0.0, 1.0),
+    ("bcross_gain", 4.0e-5, 0.0, 1.0),
     # principal inertias (kg m^2) for the controllers
-    "inertia_kg_m2": ([2.48e-3, 2.45e-3, 2.17e-3], list, 1e-6, 100.0),
-    "orbit_alt_km": (420.0, float, 150.0, 2000.0),  # nominal altitude for the detumble gain (mean motion)
-    "dipole_max_Am2": (0.07, float, 0.0, 10.0),  # per-axis dipole saturation used by the controllers
+    ("inertia_kg_m2", (2.48e-3, 2.45e-3, 2.17e-3), 1e-6, 100.0),
+    ("orbit_alt_km", 420.0, 150.0, 2000.0),  # nominal altitude for the detumble gain (mean motion)
+    ("dipole_max_Am2", 0.07, 0.0, 10.0),  # per-axis dipole saturation used by the controllers
     # --- magnetometer calibration -------------------------------------------
-    "magcal_sample_s": (60, int, 1, 3600),  # one magnetometer sample every this many seconds (coils off)
-    "magcal_samples": (186, int, 12, 2000),  # samples per attempt (186 at 60 s is 2 orbits)
-    "magcal_extend_samples": (60, int, 0, 2000),  # extra samples collected after a failed solve
-    "magcal_max_tries": (3, int, 1, 20),  # attempts before giving up (raw magnetometer kept, logged)
+    ("magcal_sample_s", 60, 1, 3600),  # one magnetometer sample every this many seconds (coils off)
+    ("magcal_samples", 186, 12, 2000),  # samples per attempt (186 at 60 s is 2 orbits)
+    ("magcal_extend_samples", 60, 0, 2000),  # extra samples collected after a failed solve
+    ("magcal_max_tries", 3, 1, 20),  # attempts before giving up (raw magnetometer kept, logged)
     # --- diode calibration (calibrating MEKF) -------------------------------
-    "diodecal_sigma_C": (0.01, float, 0.0, 10.0),  # exit when every diode scale-factor sigma is below this
-    "diodecal_sigma_ang_deg": (1.0, float, 0.0, 90.0),  # ... and every azimuth/elevation sigma is below this
-    "diodecal_sigma_att_deg": (3.0, float, 0.0, 180.0),  # ... and the attitude sigma is below this
-    "diodecal_min_s": (600, int, 0, 10000000),  # minimum time in DIODE_CAL
-    "diodecal_max_s": (5400, int, 10, 10000000),  # time cap of DIODE_CAL
+    ("diodecal_sigma_C", 0.01, 0.0, 10.0),  # exit when every diode scale-factor sigma is below this
+    ("diodecal_sigma_ang_deg", 1.0, 0.0, 90.0),  # ... and every azimuth/elevation sigma is below this
+    ("diodecal_sigma_att_deg", 3.0, 0.0, 180.0),  # ... and the attitude sigma is below this
+    ("diodecal_min_s", 600, 0, 10000000),  # minimum time in DIODE_CAL
+    ("diodecal_max_s", 5400, 10, 10000000),  # time cap of DIODE_CAL
     # gyro bias from the calibrated magnetometer before the first TRIAD (db^/dt = b^ x (g - beta)):
     # this many seconds of samples (0 = off), and the bias sigma the MEKF then starts with
-    "bias_init_s": (60, int, 0, 3600),
-    "bias_init_sigma_deg_s": (0.5, float, 0.001, 100.0),
-    "sun_on": (0.8, float, 0.0, 10.0),  # sun-flag hysteresis: lit when the diode-based |s| exceeds this
-    "sun_off": (0.7, float, 0.0, 10.0),  # ... and dark again when it falls below this
-    "use_eclipse_model": (True, bool, None, None),  # also require the geometric eclipse model to say lit
+    ("bias_init_s", 60, 0, 3600),
+    ("bias_init_sigma_deg_s", 0.5, 0.001, 100.0),
+    ("sun_on", 0.8, 0.0, 10.0),  # sun-flag hysteresis: lit when the diode-based |s| exceeds this
+    ("sun_off", 0.7, 0.0, 10.0),  # ... and dark again when it falls below this
+    ("use_eclipse_model", True, None, None),  # also require the geometric eclipse model to say lit
     # --- fine detumble (thesis tau_2) ---------------------------------------
-    "fine_exit_deg_s": (1.0, float, 0.001, 360.0),  # tau_2: leave FINE_DETUMBLE when |gyro - bias| is below this
-    "fine_hold_s": (60, int, 0, 86400),  # the rate must stay below tau_2 this long
-    "fine_max_s": (10800, int, 10, 10000000),  # time cap of FINE_DETUMBLE
+    ("fine_exit_deg_s", 1.0, 0.001, 360.0),  # tau_2: leave FINE_DETUMBLE when |gyro - bias| is below this
+    ("fine_hold_s", 60, 0, 86400),  # the rate must stay below tau_2 this long
+    ("fine_max_s", 10800, 10, 10000000),  # time cap of FINE_DETUMBLE
     # --- MEKF (attitude + bias) ---------------------------------------------
     # MEKF initial attitude sigma at a TRIAD (re)start (thesis 8 deg)
-    "mekf_sigma0_att_deg": (8.0, float, 0.1, 180.0),
+    ("mekf_sigma0_att_deg", 8.0, 0.1, 180.0),
     # sensor noise figures the filter's W and V are derived from (adcs.app ADCS.mekf_config): datasheet /
     # characterisation values.  Defaults: thesis Table 5.3 (gyro 2.73e-4 rad/s, bias walk 1.45e-5, 0.3 uT,
     # 20 km, diodes 0.01).  The thesis-as-run sensors ("thesis-effective") are mekf_gyro_noise_rad_s=5.46e-5,
@@ -58,69 +63,69 @@ SPEC = {
     # mekf_diode_cal_consider=false.
     # attitude process-noise density (rad/sqrt(s)) on top of the gyro noise: model-error floor (thesis Eq. 5.29 was
     # 5e-4 per 0.2 s step = 1.118e-3)
-    "mekf_att_noise_rad_rts": (2.0e-5, float, 0.0, 1.0),
+    ("mekf_att_noise_rad_rts", 2.0e-5, 0.0, 1.0),
     # gyro white noise per sample (rad/s, 1 sigma); one sample held per cycle gives sigma*dt of attitude noise per
     # step
-    "mekf_gyro_noise_rad_s": (2.73e-4, float, 0.0, 1.0),
+    ("mekf_gyro_noise_rad_s", 2.73e-4, 0.0, 1.0),
     # gyro-bias random-walk density (rad/s/sqrt(s); thesis Table 5.3; Eq. 5.29 W was 1.118e-4)
-    "mekf_gyro_walk_rad_s_rts": (1.45e-5, float, 0.0, 1.0),
+    ("mekf_gyro_walk_rad_s_rts", 1.45e-5, 0.0, 1.0),
     # magnetometer white noise per axis (uT, 1 sigma; thesis Table 5.3)
-    "mekf_mag_noise_uT": (0.3, float, 1e-6, 100.0),
+    ("mekf_mag_noise_uT", 0.3, 1e-6, 100.0),
     # position-fix error per axis (km, 1 sigma): IGRF reference error 2.3 sigma_r / r of |B| per axis
-    "mekf_pos_sigma_km": (20.0, float, 0.0, 1000.0),
+    ("mekf_pos_sigma_km", 20.0, 0.0, 1000.0),
     # further field-reference error per axis as a fraction of |B| (magnetometer calibration residual, IGRF
     # truncation; ~0.2-0.3 % measured on the twin)
-    "mekf_mag_ref_frac": (0.003, float, 0.0, 0.5),
+    ("mekf_mag_ref_frac", 0.003, 0.0, 0.5),
     # diode signal white noise (AM0 units, 1 sigma; thesis Table 5.3)
-    "mekf_diode_noise": (0.01, float, 1e-6, 10.0),
+    ("mekf_diode_noise", 0.01, 1e-6, 10.0),
     # after DIODE_CAL, add the diode calibration's remaining variance (sC^2 + salpha^2 + seps^2) to the MEKF diode
     # noise
-    "mekf_diode_cal_consider": (True, bool, None, None),
+    ("mekf_diode_cal_consider", True, None, None),
     # unmodelled diode signal (albedo-model and calibration error, AM0 units, 1 sigma; ~0.01-0.03 on the twin) added
     # to mekf_diode_noise in quadrature
-    "mekf_diode_resid": (0.02, float, 0.0, 10.0),
+    ("mekf_diode_resid", 0.02, 0.0, 10.0),
     # on-board albedo error as a fraction of the albedo (1 sigma; ~0.3 for the zonal model against the
     # simulator's TOMS map): a diode row whose signal is mostly albedo is trusted less
-    "mekf_albedo_rel_err": (0.3, float, 0.0, 10.0),
-    "mekf_sigma_att_deg": (2.0, float, 0.0, 180.0),  # leave MEKF for POINTING when the attitude sigma is below this
-    "mekf_sigma_bias_deg_s": (0.05, float, 0.0, 100.0),  # ... and the gyro-bias sigma is below this
-    "mekf_min_s": (300, int, 0, 10000000),  # minimum time in MEKF before POINTING
-    "pointing_enable": (True, bool, None, None),  # enter POINTING when pointing.py exists and MEKF converged
-    "pointing_target": ("sun", str, None, None),  # pointing target: 'sun' (point pointing_axis at the Sun)
-    "pointing_axis": ([0.0, 0.0, 1.0], list, -1.0, 1.0),  # body axis to point (unit vector, body frame)
+    ("mekf_albedo_rel_err", 0.3, 0.0, 10.0),
+    ("mekf_sigma_att_deg", 2.0, 0.0, 180.0),  # leave MEKF for POINTING when the attitude sigma is below this
+    ("mekf_sigma_bias_deg_s", 0.05, 0.0, 100.0),  # ... and the gyro-bias sigma is below this
+    ("mekf_min_s", 300, 0, 10000000),  # minimum time in MEKF before POINTING
+    ("pointing_enable", True, None, None),  # enter POINTING when pointing.py exists and MEKF converged
+    ("pointing_target", "sun", None, None),  # pointing target: 'sun' (point pointing_axis at the Sun)
+    ("pointing_axis", (0.0, 0.0, 1.0), -1, 1.0),  # body axis to point (unit vector, body frame)
     # above this attitude sigma POINTING only damps the rate (B-cross), e.g. in eclipse
-    "pointing_max_sigma_deg": (5.0, float, 0.01, 180.0),
+    ("pointing_max_sigma_deg", 5.0, 0.01, 180.0),
     # POINTING falls back to FINE_DETUMBLE above this |w - b^|
-    "pointing_max_rate_deg_s": (3.0, float, 0.01, 360.0),
-    "pointing_max_aborts": (3, int, 1, 1000),  # after this many rate fall-backs POINTING is disabled (MEKF hold)
+    ("pointing_max_rate_deg_s", 3.0, 0.01, 360.0),
+    ("pointing_max_aborts", 3, 1, 1000),  # after this many rate fall-backs POINTING is disabled (MEKF hold)
     # pointing PD natural frequency (rad/s); 0.004 gives dipoles below the DRV8830 dead band
-    "pointing_wn_rad_s": (0.05, float, 1e-5, 1.0),
+    ("pointing_wn_rad_s", 0.05, 1e-5, 1.0),
     # --- models -------------------------------------------------------------
-    "igrf_degree": (10, int, 1, 13),  # IGRF degree evaluated on board
+    ("igrf_degree", 10, 1, 13),  # IGRF degree evaluated on board
     # give the MEKF the on-board albedo model (albedo.py) for the diode rows
-    "use_albedo": (True, bool, None, None),
+    ("use_albedo", True, None, None),
     # its Earth reflectivity: zonal (10-deg latitude bands of the TOMS mean, albedo.py) or one
     # uniform value; zonal has a third of the uniform model's error against the simulator's TOMS map
-    "albedo_zonal": (True, bool, None, None),
+    ("albedo_zonal", True, None, None),
     # --- persistence ----------------------------------------------------------
     # calibration store (reloaded at boot, skips finished phases); '' = off
-    "cal_path": ("/adcs_cal.json", str, None, None),
+    ("cal_path", "/adcs_cal.json", None, None),
     # --- faults and SAFE ----------------------------------------------------
-    "fault_limit": (5, int, 1, 1000),  # consecutive faulted cycles before SAFE
-    "safe_hold_s": (600, int, 1, 10000000),  # time in SAFE before retrying DETUMBLE
-    "start_mode": ("DETUMBLE", str, None, None),  # mode at boot (DETUMBLE, MAG_CAL, DIODE_CAL, FINE_DETUMBLE, MEKF)
+    ("fault_limit", 5, 1, 1000),  # consecutive faulted cycles before SAFE
+    ("safe_hold_s", 600, 1, 10000000),  # time in SAFE before retrying DETUMBLE
+    ("start_mode", "DETUMBLE", None, None),  # mode at boot (DETUMBLE, MAG_CAL, DIODE_CAL, FINE_DETUMBLE, MEKF)
     # calibrating filter in DIODE_CAL: 'diode-cal' (24 states, after batch magcal) or 'simultaneous' (33 states,
     # thesis 5.2: also estimates the magnetometer s, zeta, beta_B)
-    "diodecal_filter": ("diode-cal", str, None, None),
+    ("diodecal_filter", "diode-cal", None, None),
     # --- simultaneous calibration (diodecal_filter = 'simultaneous') ---------
     # initial attitude sigma of the simultaneous filter: its TRIAD uses the UNcalibrated magnetometer (errors of
     # 20-40 deg seen in the Monte Carlo)
-    "simcal_sigma0_att_deg": (30.0, float, 0.1, 180.0),
-    "simcal_min_s": (5400, int, 0, 10000000),  # minimum time in DIODE_CAL with the simultaneous filter
-    "simcal_sigma_s": (0.01, float, 0.0, 10.0),  # ... exit also needs every magnetometer scale sigma below this
-    "simcal_sigma_zeta_deg": (0.5, float, 0.0, 90.0),  # ... and every non-orthogonality sigma below this
-    "simcal_sigma_bmag_uT": (0.3, float, 0.0, 100.0),  # ... and every magnetometer bias sigma below this
+    ("simcal_sigma0_att_deg", 30.0, 0.1, 180.0),
+    ("simcal_min_s", 5400, 0, 10000000),  # minimum time in DIODE_CAL with the simultaneous filter
+    ("simcal_sigma_s", 0.01, 0.0, 10.0),  # ... exit also needs every magnetometer scale sigma below this
+    ("simcal_sigma_zeta_deg", 0.5, 0.0, 90.0),  # ... and every non-orthogonality sigma below this
+    ("simcal_sigma_bmag_uT", 0.3, 0.0, 100.0),  # ... and every magnetometer bias sigma below this
     # accept the filter's magnetometer calibration only if its |B| residual on the DIODE_CAL samples is below this
     # (and near the batch fit's); else batch fallback
-    "simcal_check_rms_uT": (2.0, float, 0.0, 100.0),
-}
+    ("simcal_check_rms_uT", 2.0, 0.0, 100.0),
+)

@@ -22,29 +22,31 @@
 # CircuitPython only.
 import math
 
+from micropython import const
+
 from adcs.events import EV_MODE, EV_SAFE, EV_TIMEOUT, NS
 
-BOOT = 0
-DETUMBLE = 1
-MAG_CAL = 2
-DIODE_CAL = 3
-FINE_DETUMBLE = 4
-MEKF = 5
-POINTING = 6
-SAFE = 7
+BOOT = const(0)
+DETUMBLE = const(1)
+MAG_CAL = const(2)
+DIODE_CAL = const(3)
+FINE_DETUMBLE = const(4)
+MEKF = const(5)
+POINTING = const(6)
+SAFE = const(7)
 MODE_NAMES = ("BOOT", "DETUMBLE", "MAG_CAL", "DIODE_CAL", "FINE_DETUMBLE", "MEKF", "POINTING", "SAFE")
 
-GUARD = 0               # checked after the estimator, before calibration and control
-EXIT = 1                # checked at the end of the cycle's work
-NEXT_PHASE = -1         # the first phase after DETUMBLE not yet achieved (ModeManager.next_phase)
-FINISH_DIODECAL = -2    # the application ends the diode calibration (it may be rejected)
+GUARD = const(0)              # checked after the estimator, before calibration and control
+EXIT = const(1)               # checked at the end of the cycle's work
+NEXT_PHASE = const(-1)        # the first phase after DETUMBLE not yet achieved (ModeManager.next_phase)
+FINISH_DIODECAL = const(-2)   # the application ends the diode calibration (it may be rejected)
 
 R2D = 180.0 / math.pi
 
 # outcomes of Calibration.magcal_step (adcs/calibration.py MAGCAL_*)
-_SOLVED = 1
-_GAVE_UP = 2
-_MISSING = 3
+_SOLVED = const(1)
+_GAVE_UP = const(2)
+_MISSING = const(3)
 
 
 def _raw_rate_deg_s(meas):
@@ -191,24 +193,30 @@ def _safe_hold_over(mm):
     return "SAFE hold over" if mm.mode_s() >= int(mm.cfg.safe_hold_s) else None
 
 
-# The transition table: (mode, stage, condition, next mode), checked in this order.
+# The transition table: (mode, stage, condition, next mode), checked in this order.  The
+# condition is named (a function of this module, called with the manager): with the mode numbers
+# as const() the table is one constant and stays in flash when frozen (a tuple of function
+# references would be built in RAM at import).
 TABLE = (
-    (MAG_CAL, GUARD, _spun_up, DETUMBLE),
-    (POINTING, GUARD, _pointing_too_fast, FINE_DETUMBLE),
-    (DETUMBLE, EXIT, _detumbled, NEXT_PHASE),
-    (DETUMBLE, EXIT, _detumble_time_cap, NEXT_PHASE),
-    (MAG_CAL, EXIT, _magcal_missing, NEXT_PHASE),
-    (MAG_CAL, EXIT, _magcal_solved, NEXT_PHASE),
-    (MAG_CAL, EXIT, _magcal_gave_up, NEXT_PHASE),
-    (DIODE_CAL, EXIT, _no_calibrating_filter, FINE_DETUMBLE),
-    (DIODE_CAL, EXIT, _diodes_converged, FINISH_DIODECAL),
-    (DIODE_CAL, EXIT, _diodecal_time_cap, FINISH_DIODECAL),
-    (FINE_DETUMBLE, EXIT, _rate_settled, MEKF),
-    (FINE_DETUMBLE, EXIT, _fine_time_cap, MEKF),
-    (MEKF, EXIT, _ready_to_point, POINTING),
-    (POINTING, EXIT, _no_pointer, MEKF),
-    (SAFE, EXIT, _safe_hold_over, DETUMBLE),
+    (MAG_CAL, GUARD, "_spun_up", DETUMBLE),
+    (POINTING, GUARD, "_pointing_too_fast", FINE_DETUMBLE),
+    (DETUMBLE, EXIT, "_detumbled", NEXT_PHASE),
+    (DETUMBLE, EXIT, "_detumble_time_cap", NEXT_PHASE),
+    (MAG_CAL, EXIT, "_magcal_missing", NEXT_PHASE),
+    (MAG_CAL, EXIT, "_magcal_solved", NEXT_PHASE),
+    (MAG_CAL, EXIT, "_magcal_gave_up", NEXT_PHASE),
+    (DIODE_CAL, EXIT, "_no_calibrating_filter", FINE_DETUMBLE),
+    (DIODE_CAL, EXIT, "_diodes_converged", FINISH_DIODECAL),
+    (DIODE_CAL, EXIT, "_diodecal_time_cap", FINISH_DIODECAL),
+    (FINE_DETUMBLE, EXIT, "_rate_settled", MEKF),
+    (FINE_DETUMBLE, EXIT, "_fine_time_cap", MEKF),
+    (MEKF, EXIT, "_ready_to_point", POINTING),
+    (POINTING, EXIT, "_no_pointer", MEKF),
+    (SAFE, EXIT, "_safe_hold_over", DETUMBLE),
 )
+
+
+_CONDITIONS = globals()
 
 
 class ModeManager:
@@ -300,7 +308,7 @@ class ModeManager:
         for row in TABLE:
             if row[0] != mode or row[1] != stage:
                 continue
-            why = row[2](self)
+            why = _CONDITIONS[row[2]](self)
             if why is not None:
                 nxt = row[3]
                 if nxt == NEXT_PHASE:

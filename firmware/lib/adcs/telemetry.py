@@ -100,13 +100,6 @@ def channel(cid):
     raise ValueError("telemetry: no channel with id 0x%04x" % cid)
 
 
-def channel_by_name(name):
-    for row in CHANNELS:
-        if row[1] == name:
-            return row
-    raise ValueError("telemetry: no channel named %r" % name)
-
-
 def event_id(name):
     for row in EVENTS:
         if row[1] == name:
@@ -120,12 +113,6 @@ def mode_name(num):
             return s
     return "?%d" % num
 
-
-def mode_number(name):
-    for n, s in MODES:
-        if s == name:
-            return n
-    raise ValueError("telemetry: no mode named %r" % name)
 
 
 def _fnv1a(text, h=0x811C9DC5):
