@@ -24,6 +24,10 @@ def add_arguments(p):
     V.add_flight_set_option(p)
     V.add_sim_option(p)
     V.add_igrf_option(p)
+    p.add_argument("--board", choices=("twin", "drivers"), default="twin",
+                   help="the board the flight code talks to: the twin board (default), or the PyCubed's own board "
+                        "module and chip drivers on register-level fakes fed by the simulator "
+                        "(boards/twin/driver_board.py)")
     p.add_argument("--quick", action="store_true",
                    help="shortened phases (mag-cal every 10 s x 60, shorter caps) for a fast look")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -143,9 +147,13 @@ def check(args):
 def run(args):
     cfg, sim_over, duration_s = check(args)
     from boards.twin.mission import run_mission
+    wrapper = None
+    if getattr(args, "board", "twin") == "drivers":
+        from boards.twin.driver_board import drivers_wrapper as wrapper
     res = run_mission(args.scenario, seed=args.seed, duration_s=duration_s, out_dir=args.out,
                       config=cfg, config_path=args.config, progress=not args.no_progress,
-                      log=print if args.verbose else None, orbits=args.orbits, sim_overrides=sim_over or None)
+                      log=print if args.verbose else None, orbits=args.orbits, sim_overrides=sim_over or None,
+                      board_wrapper=wrapper)
     s = res["summary"]
     print_report(s)
     print("")

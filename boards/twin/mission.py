@@ -303,8 +303,10 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "settle_ms": int(cfg.settle_ms), "cycles": int(adcs.cycle) if adcs else 0, "ended": ended,
         "wall_s": wall, "heap_peak_bytes": int(hm.peak_bytes), "heap_live_bytes": int(hm.live_bytes),
         "heap_device_bytes": int(heap.HEAP_BYTES), "config_errors": list(cfg.errors),
-        "config": cfg.as_dict(),
+        "config": cfg.as_dict(), "board": getattr(board, "name", "?"),
     })
+    if hasattr(board, "chip_counts"):            # the drivers board: transfers its fake chips answered
+        summary["chip_transfers"] = board.chip_counts()
     result = {"summary": summary, "arrays": arrays, "adcs": adcs, "log": lines}
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
