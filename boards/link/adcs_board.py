@@ -43,6 +43,7 @@ def default_stream(timeout_s=2.0):
 
 class Board:
     name = "link"
+    tc_port = None          # the data port carries the link: no telecommands on it (adcs/telecommand.py)
 
     def __init__(self, stream=None, timeout_s=2.0, hello_tries=5):
         self.link = P.Link(stream if stream is not None else default_stream(timeout_s))

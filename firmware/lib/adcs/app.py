@@ -22,7 +22,9 @@
 #   3. calibrate (MAG_CAL sampling and solve; the simultaneous filter's check samples);
 #   4. control -> dipole, then the mode's EXIT rows (a transition cycle commands no dipole);
 #   5. actuate: board.set_dipole (held until the next cycle's settle);
-#   6. telemeter: beacon every ``beacon_every``, status line, the board's on_cycle hook;
+#   6. telemeter: beacon every ``beacon_every``, status line; then telecommands (adcs/telecommand.py:
+#      a non-blocking read, verified frames executed, so the next cycle flies a commanded mode);
+#      the board's on_cycle hook;
 #   7. gc.collect() (fixed point), mem_free recorded; 8. board.wait_until(next tick).
 # Exceptions and MemoryError are caught per stage, counted and logged; ``fault_limit``
 # consecutive faulted cycles, or a MemoryError, drop to SAFE.  The loop itself never stops.
@@ -44,6 +46,7 @@ from adcs.modes import (  # noqa: F401 - the mode numbers and MODE_NAMES are thi
     BOOT, DETUMBLE, DIODE_CAL, EXIT, FINE_DETUMBLE, FINISH_DIODECAL, GUARD, MAG_CAL, MEKF, MODE_NAMES,
     POINTING, SAFE, ModeManager)
 from adcs.sensing import Sensing
+from adcs import telecommand as _tc
 
 _MODULES = ("igrf", "sun", "orbit", "magcal", "sunsensor", "triad", "quat", "detumble", "mekf", "pointing",
             "albedo")
@@ -123,6 +126,10 @@ class ADCS:
                                  mods["mekf"] is not None, mods["pointing"] is not None, self._enter)
         start = cfg.start_mode
         self.modes.set_mode(MODE_NAMES.index(start) if start in MODE_NAMES else DETUMBLE, "boot")
+        # telecommands from the board's tc_port (None: none) or the USB data port
+        port = getattr(board, "tc_port", _tc.DATA_PORT)
+        self.tc = h.call(lambda: _tc.Telecommand(self.log, port, self.modes, self.cal, self.env, self.beacon,
+                                                 cfg), "telecommand init")
 
     # ------------------------------------------------------------------ the ground's view
     @property
@@ -188,6 +195,18 @@ class ADCS:
     @property
     def read_errors(self):
         return self.sense.read_errors
+
+    @property
+    def tc_accepted(self):
+        return self.tc.accepted if self.tc is not None else 0
+
+    @property
+    def tc_rejected(self):
+        return self.tc.rejected if self.tc is not None else 0
+
+    @property
+    def tc_seq(self):
+        return self.tc.last_seq if self.tc is not None else 0
 
     @property
     def last_beacon(self):
@@ -294,6 +313,8 @@ class ADCS:
         except Exception as e:  # noqa: BLE001
             faulted = h.fault("telemetry", e)
         self.modes.cycle_done(faulted)
+        if self.tc is not None:
+            self.tc.poll(self.clock.t_ns)        # never raises
         self.cycle += 1
         if self._hook is not None:
             self._hook(self)

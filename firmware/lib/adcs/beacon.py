@@ -9,7 +9,7 @@
 # The data port: when boot.py has enabled CircuitPython's second USB CDC channel
 # (usb_cdc.enable(console=True, data=True)) and a host has it open, every packed beacon is also
 # written there as one binary frame: exactly the BEACON_SIZE bytes of the dictionary's layout
-# (sync b"AB", version, hash, sequence, channels), no other framing; the ground finds frames
+# (sync b"AB", version, hash, sequence, channels, CRC-16), no other framing; the ground finds frames
 # by that 7-byte header (ground/monitor.py).  The write is the preallocated buffer with a zero
 # write timeout (never blocks, allocates nothing); with no data channel (stock boot.py, the
 # twin) nothing changes.  The REPL keeps its text lines only.
@@ -28,7 +28,8 @@ except (ImportError, AttributeError):
 _NAMES = ("t_s", "cycle", "mode", "mode_time_s", "flags", "dipole_Am2", "rate_deg_s", "q_est",
           "bias_est_rad_s", "sigma_att_deg", "sigma_bias_deg_s", "mag_body_uT", "sun_body",
           "magcal_tries", "magcal_samples", "magcal_bias_uT", "diode_C_mean", "faults",
-          "mem_errors", "read_errors", "mem_free", "cycle_ms", "slips", "last_event")
+          "mem_errors", "read_errors", "mem_free", "cycle_ms", "slips", "last_event", "tc_accepted",
+          "tc_rejected", "tc_seq")
 
 
 def flags(meas, env, cal, coils_on):
@@ -67,6 +68,7 @@ class Beacon:
         self.last = None
         self.port = _DATA
         self.port_errors = 0           # data-port writes that raised (the port is then dropped)
+        self._requested = False        # a telecommand asked for a beacon (REQUEST_TLM)
         if self.port is not None:
             try:
                 self.port.write_timeout = 0
@@ -77,12 +79,18 @@ class Beacon:
         for name in _NAMES:
             self._ti[name] = bi(name)
 
+    def request(self):
+        # Pack and send a beacon at the next update, whatever beacon_every says (REQUEST_TLM).
+        self._requested = True
+
     def update(self, n, clock, modes, meas, env, est, cal, health, counters, dipole, coils_on):
         # Cycle ``n``: fill and pack the beacon when due, print the status line when due.
-        # ``counters``: read_errors, mem_free, cycle_ms and slips as attributes (the application).
+        # ``counters``: read_errors, mem_free, cycle_ms, slips and the telecommand counters
+        # tc_accepted, tc_rejected, tc_seq as attributes (the application).
         cfg = self.cfg
         be = int(cfg.beacon_every)
-        if be > 0 and n % be == 0:
+        if (be > 0 and n % be == 0) or self._requested:
+            self._requested = False
             v = self.packer.values
             ti = self._ti
             mc = cal.magcal
@@ -122,6 +130,9 @@ class Beacon:
             v[ti["cycle_ms"]] = counters.cycle_ms
             v[ti["slips"]] = counters.slips
             v[ti["last_event"]] = self.log.last_event
+            v[ti["tc_accepted"]] = counters.tc_accepted
+            v[ti["tc_rejected"]] = counters.tc_rejected
+            v[ti["tc_seq"]] = counters.tc_seq
             self.last = self.packer.pack()
             port = self.port
             if port is not None and port.connected:

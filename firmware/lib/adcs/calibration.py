@@ -231,6 +231,40 @@ class Calibration:
         self.reset_diodes()
         return False
 
+    # -- uplinked calibrations (adcs/telecommand.py UPLOAD_CAL, CLEAR_CAL) ---------------
+    def upload(self, mag, diodes, t_ns):
+        # Make uplinked calibrations active and store them: mag = the 9 Eq. 3.11 parameters,
+        # diodes = C (6), alpha (6), eps (6) rad; either may be None.  -> None, or the reason.
+        if mag is not None:
+            if self.magcal is None:
+                return "no magnetometer calibration module"
+            self.apply_mag_params(mag)
+        if diodes is not None:
+            if self.C_est is None:
+                return "no sun-sensor module"
+            for j in range(6):
+                self.C_est[j] = diodes[j]
+                self.alpha_est[j] = diodes[6 + j]
+                self.eps_est[j] = diodes[12 + j]
+            self.ss.normals(self.alpha_est, self.eps_est, self.normals)
+            self.diodecal_done = True
+        self.save(t_ns)
+        return None
+
+    def clear(self, mag, diodes, t_ns):
+        # Forget calibrations (their phases run again after the next DETUMBLE) and store that.
+        if mag:
+            self.magcal_done = self.magcal_failed = False
+            self.mag_params = None
+            self.magcal_tries = 0
+            if self.magcal is not None:
+                self.magcal.calibrated = False
+                self.magcal.reset()
+        if diodes:
+            self.diodecal_done = False
+            self.reset_diodes()
+        self.save(t_ns)
+
     # -- the store ---------------------------------------------------------------------
     def save(self, t_ns):
         # Write the finished calibrations to cal_path (adcs.calstore).  A read-only drive

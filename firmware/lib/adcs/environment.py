@@ -36,6 +36,7 @@ class Environment:
             log.event(EV_CONFIG, self.igrf.load_error)
         self.igrf_extrapolated = False   # B_N comes from IGRF's secular variation beyond its table
         self.orbit = None
+        self._orbit_mod = orbit_mod
         if orbit_mod:
             self.orbit = health.call(lambda: self._orbit_from_file(orbit_mod), "orbit init")
         self.albedo = None
@@ -77,6 +78,25 @@ class Environment:
         o.set_state(d["r_km"], d["v_km_s"], int(d["t_ns"]))
         self.log.event(EV_INIT, "orbit state loaded from %s" % path)
         return o
+
+    def set_orbit(self, r_km, v_km_s, t_ns, path="/adcs_orbit.json"):
+        # An uplinked orbit state (adcs/telecommand.py UPLOAD_ORBIT) becomes the propagator's and
+        # is written to ``path`` (atomically) for the next boot.  -> None, or the reason.
+        if self._orbit_mod is None:
+            return "no orbit module"
+        if self.orbit is None:
+            self.orbit = self._orbit_mod.Orbit(dt_s=10)
+            self._pos_prop = np.zeros(3)
+        self.orbit.set_state(r_km, v_km_s, int(t_ns))
+        self._t_ns = None
+        try:
+            from adcs.calstore import save
+            save(path, {"r_km": [float(x) for x in r_km], "v_km_s": [float(x) for x in v_km_s],
+                        "t_ns": int(t_ns)})
+        except Exception as e:  # noqa: BLE001 - flown now, not kept over a reset
+            self.log.event(EV_CONFIG, "orbit state not saved to %s (%s)" % (path, e))
+        self.log.event(EV_INIT, "orbit state uplinked")
+        return None
 
     def _position(self, meas):
         if meas.ok_pos:

@@ -11,14 +11,16 @@
 # * ``MODES``: mode number -> name (the state machine in app.py uses these).
 # * ``BEACON``: the channel ids of one beacon, in order.  A beacon is
 #   ``<2sBIH`` header (sync b"AB", dictionary version, dictionary hash, sequence)
-#   followed by the channels, little-endian, no padding.
+#   followed by the channels, little-endian, no padding, then (version 2) a CRC-16/CCITT-FALSE
+#   of everything after the sync (``crc16``: the one CRC of the flight's frames, also used by the
+#   telecommand frames, adcs/telecommand.py).
 #
 # The dictionary hash (FNV-1a over version + every beacon channel's name, code
 # and count) is carried in every beacon; the ground decoder refuses a beacon whose
 # version or hash differs from its own dictionary.
 import struct
 
-DICT_VERSION = 1
+DICT_VERSION = 2                # 2: CRC trailer, telecommand channels and events
 
 SYNC = b"AB"
 HEADER_FMT = "<2sBIH"
@@ -63,6 +65,9 @@ CHANNELS = (
     (0x0404, "cycle_ms", "H", 1, "ms", "compute time of the last cycle"),
     (0x0405, "slips", "H", 1, "", "cycles that overran their period"),
     (0x0406, "last_event", "H", 1, "", "id of the most recent event"),
+    (0x0500, "tc_accepted", "H", 1, "", "telecommands accepted and executed"),
+    (0x0501, "tc_rejected", "H", 1, "", "telecommand frames rejected (forged, replayed, truncated, ...)"),
+    (0x0502, "tc_seq", "I", 1, "", "last accepted telecommand sequence number (anti-replay counter)"),
 )
 
 # (id, name, severity, format)
@@ -79,6 +84,8 @@ EVENTS = (
     (0x000A, "TIMEOUT", "WARNING_LO", "%s"),
     (0x000B, "MODULE_MISSING", "WARNING_LO", "%s"),
     (0x000C, "INIT", "ACTIVITY_LO", "%s"),
+    (0x000D, "TC_ACCEPTED", "ACTIVITY_HI", "telecommand %s #%d accepted"),
+    (0x000E, "TC_REJECTED", "WARNING_HI", "telecommand rejected (%s): %s"),
 )
 
 # channel ids in one beacon
@@ -87,7 +94,26 @@ BEACON = (
     0x0200, 0x0201, 0x0202, 0x0203, 0x0204, 0x0205,
     0x0300, 0x0301, 0x0302, 0x0303,
     0x0400, 0x0401, 0x0402, 0x0403, 0x0404, 0x0405, 0x0406,
+    0x0500, 0x0501, 0x0502,
 )
+
+# CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor; check value of
+# b"123456789" is 0x29B1), four bits per step: the CCSDS frame error control field
+_CRC_T = (0x0000, 0x1021, 0x2042, 0x3063, 0x4084, 0x50A5, 0x60C6, 0x70E7,
+          0x8108, 0x9129, 0xA14A, 0xB16B, 0xC18C, 0xD1AD, 0xE1CE, 0xF1EF)
+
+
+def crc16(buf, start=0, end=None, crc=0xFFFF):
+    # CRC-16/CCITT-FALSE of buf[start:end], no allocation
+    if end is None:
+        end = len(buf)
+    t = _CRC_T
+    for i in range(start, end):
+        b = buf[i]
+        crc = ((crc << 4) & 0xFFFF) ^ t[(crc >> 12) ^ (b >> 4)]
+        crc = ((crc << 4) & 0xFFFF) ^ t[(crc >> 12) ^ (b & 0x0F)]
+    return crc
+
 
 _INT_RANGE = {"B": (0, 255), "H": (0, 65535), "I": (0, 4294967295), "b": (-128, 127), "h": (-32768, 32767)}
 
@@ -165,8 +191,10 @@ def beacon_names():
     return out
 
 
-BEACON_FORMAT = beacon_format()
-BEACON_SIZE = struct.calcsize(BEACON_FORMAT)
+BODY_FORMAT = beacon_format()            # header + channels
+BODY_SIZE = struct.calcsize(BODY_FORMAT)
+BEACON_FORMAT = BODY_FORMAT + "H"         # + the CRC
+BEACON_SIZE = BODY_SIZE + 2
 BEACON_VALUES = len(beacon_names())
 DICT_HASH = dictionary_hash()
 
@@ -215,13 +243,14 @@ class BeaconPacker:
                 x = int(v[i])
                 v[i] = lo if x < lo else (hi if x > hi else x)
         self.seq = (self.seq + 1) & 0xFFFF
-        struct.pack_into(BEACON_FORMAT, self.buf, 0, SYNC, DICT_VERSION, DICT_HASH, self.seq, *v)
+        struct.pack_into(BODY_FORMAT, self.buf, 0, SYNC, DICT_VERSION, DICT_HASH, self.seq, *v)
+        struct.pack_into("<H", self.buf, BODY_SIZE, crc16(self.buf, 2, BODY_SIZE))
         return self.buf
 
 
 def decode_beacon(data):
     # Ground side: bytes -> dict {channel name: value or tuple, 'seq': n}.
-    # Raises ValueError naming the problem (length, sync, version, hash).
+    # Raises ValueError naming the problem (length, sync, version, hash, CRC).
     data = bytes(data)
     if len(data) != BEACON_SIZE:
         raise ValueError("telemetry: beacon is %d bytes, dictionary v%d expects %d"
@@ -234,6 +263,9 @@ def decode_beacon(data):
         raise ValueError("telemetry: beacon dictionary version %d, ground has %d" % (ver, DICT_VERSION))
     if h != DICT_HASH:
         raise ValueError("telemetry: beacon dictionary hash 0x%08x, ground has 0x%08x" % (h, DICT_HASH))
+    c = crc16(data, 2, BODY_SIZE)
+    if vals[-1] != c:
+        raise ValueError("telemetry: beacon CRC 0x%04x, computed 0x%04x" % (vals[-1], c))
     out = {"seq": seq}
     i = 4
     for cid in BEACON:
@@ -254,6 +286,7 @@ def dictionary_json():
         "channels": [{"id": r[0], "name": r[1], "type": r[2], "count": r[3], "unit": r[4],
                       "description": r[5]} for r in CHANNELS],
         "events": [{"id": r[0], "name": r[1], "severity": r[2], "format": r[3]} for r in EVENTS],
-        "packets": [{"name": "BEACON", "header": HEADER_FMT, "channels": list(BEACON)}],
+        "packets": [{"name": "BEACON", "header": HEADER_FMT, "channels": list(BEACON),
+                     "trailer": "<H CRC-16/CCITT-FALSE of bytes 2 .. end-2"}],
         "modes": [{"id": n, "name": s} for n, s in MODES],
     }
