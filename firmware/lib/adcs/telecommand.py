@@ -131,15 +131,12 @@ def load_keys(path, engine="auto"):
             raw = f.read(1024)
     except OSError:
         return keys, errors
-    try:
-        lines = raw.decode().split("\n")
-    except Exception:  # noqa: BLE001
-        return keys, ["telecommand key file %s is not text" % path]
-    for i, line in enumerate(lines):
-        line = line.strip()
-        if not line or line[0] == "#":
-            continue
+    lines = raw.split(b"\n")
+    for i in range(len(lines)):
         try:
+            line = lines[i].decode().strip()
+            if not line or line[0] == "#":
+                continue
             parts = line.split()
             spi = int(parts[0])
             hx = parts[1]
@@ -270,14 +267,18 @@ class Telecommand:
                 self._resync()
                 continue
             if self.n >= 6:
-                if b[2] != VERSION:
-                    self._reject("version", "version %d" % b[2])
-                    self._resync()
-                    continue
                 dlen = b[4] | (b[5] << 8)
-                if dlen > MAX_DATA:
-                    self._reject("oversize", "length %d > %d" % (dlen, MAX_DATA))
-                    self._resync()
+                if b[2] != VERSION or dlen > MAX_DATA:
+                    i = self._sync_inside(6)
+                    if i:                         # a header cut short by the next frame's
+                        self._reject("truncated", "frame cut short (%d bytes)" % i)
+                        self._drop(i)
+                    elif b[2] != VERSION:
+                        self._reject("version", "version %d" % b[2])
+                        self._resync()
+                    else:
+                        self._reject("oversize", "length %d > %d" % (dlen, MAX_DATA))
+                        self._resync()
                     continue
                 total = HEADER + dlen + MAC_LEN + CRC_LEN
                 if self.n >= total:
@@ -294,9 +295,11 @@ class Telecommand:
             break
 
     def _sync_inside(self, total):
-        # another frame header starts inside this one's span: this one was cut short
+        # another frame header (sync pair + version) starts at 2 .. total - 1: this one was cut
+        # short there; -> its position or 0
         b = self.buf
-        for i in range(2, total - 2):
+        end = total if total < self.n - 2 else self.n - 2
+        for i in range(2, end):
             if b[i] == SYNC0 and b[i + 1] == SYNC1 and b[i + 2] == VERSION:
                 return i
         return 0
