@@ -164,9 +164,9 @@ def provision(args):
         raise UsageError(err)
     if not os.path.isdir(drive):
         raise UsageError("--drive %s: no such folder" % drive)
-    if not args.force and not cmd_deploy.looks_like_circuitpy(drive):
-        raise UsageError("--drive %s does not look like a CIRCUITPY drive (no boot_out.txt); --force to copy anyway"
-                         % drive)
+    ok, why = cmd_deploy.looks_like_circuitpy(drive)
+    if not ok and not args.force:
+        raise UsageError(why)
     dst = os.path.join(drive, "adcs_tc.key")
     cmd_deploy.copy_atomic(args.key, dst)
     print("adcs command: key SPI %d provisioned to %s" % (spi, dst))

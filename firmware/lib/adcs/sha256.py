@@ -212,6 +212,16 @@ class Sha256:
         self.compress()
 
 
+_SHARED = []
+
+
+def _shared():
+    # one pure engine for every key (its schedule and constants are ~1.1 KB)
+    if not _SHARED:
+        _SHARED.append(Sha256())
+    return _SHARED[0]
+
+
 def _engine_new():
     # -> (kind, factory): "new" (CircuitPython hashlib.new), "sha256" (MicroPython/CPython), or None
     h = _hashlib
@@ -251,7 +261,7 @@ class HMAC:
             self._opad = bytes(k0[j] ^ 0x5C for j in range(64))
             return
         self.engine = "pure"
-        s = self._sha = Sha256()
+        s = self._sha = _shared()
         self._ih = [0] * 8
         self._il = [0] * 8
         self._oh = [0] * 8

@@ -123,7 +123,6 @@ def save_counter(path, n):
 
 def load_keys(path, engine="auto"):
     # The key file -> ({spi: HMAC}, errors).  Never raises; a bad line is skipped with a reason.
-    from adcs.sha256 import HMAC
     keys = {}
     errors = []
     try:
@@ -131,6 +130,7 @@ def load_keys(path, engine="auto"):
             raw = f.read(1024)
     except OSError:
         return keys, errors
+    from adcs.sha256 import HMAC          # only with a key file: its import costs board RAM
     lines = raw.split(b"\n")
     for i in range(len(lines)):
         try:
