@@ -144,6 +144,12 @@ def test_the_port_is_read_without_blocking_and_a_stale_partial_frame_times_out(d
     port.push(b"\x00" * 1000)                                  # more than the buffer: read in pieces
     a.run(max_cycles=4)
     assert a.tc.garbage >= 1000 - 2 * T.MAX_FRAME and port.in_waiting == 0
+    forged = [_f(T.SET_MODE, b"\x01", 100 + i, key=tccorpus.OTHER_KEY) for i in range(10)]
+    port.push(b"".join(forged) + _f(T.SET_MODE, b"\x01", 3))   # a flood: MACS_PER_POLL per cycle
+    a.run(max_cycles=1)
+    assert a.tc.errors["mac"] == T.MACS_PER_POLL and a.mode_name == "SAFE"
+    a.run(max_cycles=3)
+    assert a.tc.errors["mac"] == 10 and a.tc.accepted == 2 and a.tc.errors["truncated"] == 1
 
 
 def test_commands_act_through_the_components(drive):

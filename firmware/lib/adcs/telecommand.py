@@ -67,6 +67,8 @@ CRC_LEN = 2
 MAX_DATA = 200         # whole frame <= 230 bytes: fits one RFM9x packet (252)
 MAX_FRAME = HEADER + MAX_DATA + MAC_LEN + CRC_LEN
 TIMEOUT_POLLS = 3      # a partial frame older than this many polls is dropped ("truncated")
+MACS_PER_POLL = 4      # frames MAC-checked per poll (~1.8 M instructions each without hashlib): a flood
+                       # of forged frames costs a cycle at most ~60 ms; the rest waits in the buffer
 MAX_KEYS = 4
 KEY_PATH = "/adcs_tc.key"
 SEQ_PATH = "/adcs_tc_seq.json"
@@ -192,6 +194,7 @@ class Telecommand:
         self.port_errors = 0
         self.persist_errors = 0
         self._said = False          # one rejection event per poll
+        self._budget = MACS_PER_POLL
         self.keys, errs = load_keys(key_path, engine)
         for e in errs:
             log.event(EV_TC_BAD, e)
@@ -203,8 +206,10 @@ class Telecommand:
 
     # -- input ----------------------------------------------------------------------------------
     def poll(self, t_ns=0):
-        # Read what the port holds (never waits), then handle every complete frame.  Never raises.
+        # Read what the port holds (never waits), then handle the complete frames (at most
+        # MACS_PER_POLL of them reach the MAC check).  Never raises.
         self._said = False
+        self._budget = MACS_PER_POLL
         port = self.port
         if port is not None:
             try:
@@ -229,6 +234,7 @@ class Telecommand:
         # Handle bytes from elsewhere (in chunks that fit the buffer); ``final``: nothing more
         # follows, so a partial frame left at the end is truncated.  -> accepted count.
         self._said = False
+        self._budget = 1 << 30
         i = 0
         while i < len(data):
             k = min(len(self.buf) - self.n, len(data) - i)
@@ -282,7 +288,10 @@ class Telecommand:
                     continue
                 total = HEADER + dlen + MAC_LEN + CRC_LEN
                 if self.n >= total:
-                    self._drop(self._frame(total, dlen, t_ns))
+                    used = self._frame(total, dlen, t_ns)
+                    if used == 0:                 # the MAC budget of this poll is spent
+                        break
+                    self._drop(used)
                     continue
             # a partial frame: wait for the rest, unless it is stale, cannot fit or nothing follows
             if not aged:
@@ -319,6 +328,9 @@ class Telecommand:
         if key is None:
             self._reject("spi", "no key for SPI %d" % spi)
             return total
+        if self._budget <= 0:
+            return 0
+        self._budget -= 1
         end = HEADER + dlen
         mac = key.digest_into(b, 2, end, self._mac)
         diff = 0
