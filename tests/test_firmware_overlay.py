@@ -57,6 +57,17 @@ def test_overlay_turns_off_only_modules_the_flight_code_does_not_import():
     assert not (set(off) & used), sorted(set(off) & used)
 
 
+def test_overlay_turns_hashlib_on_and_the_flight_uses_circuitpythons_api():
+    """hashlib is on in pycubed_adcs (telecommand MAC in C); adcs/sha256.py calls it the way
+    CircuitPython's binding is spelt (hashlib.new(name), update, digest), and falls back to its
+    pure-Python engine without it."""
+    on = [ln.split("=")[1].strip() for ln in open(os.path.join(FW, "adcs_frozen.mk"))
+          if re.match(r"\s*CIRCUITPY_HASHLIB\s*=", ln)]
+    assert on == ["1"]
+    src = open(os.path.join(REPO, "firmware", "lib", "adcs", "sha256.py")).read()
+    assert 'getattr(h, "new", None)' in src and 'f("sha256")' in src and ".update(" in src and ".digest()" in src
+
+
 def test_build_script_refuses_a_folder_that_is_not_circuitpython(tmp_path):
     r = subprocess.run(["bash", os.path.join(FW, "build.sh"), str(tmp_path)], capture_output=True, text=True)
     assert r.returncode == 2

@@ -143,3 +143,37 @@ def test_vectors_on_the_device_interpreter():
     assert res["len"] == []
     assert res["alloc_per_mac"] == 0
     assert res["engine_auto"] == "hashlib"
+
+
+def test_circuitpythons_hashlib_spelling_is_used(monkeypatch):
+    """CircuitPython's hashlib has only new(name, data=None) -> Hash(update, digest, digest_size);
+    with such a module the HMAC runs on it and still meets RFC 4231."""
+    calls = []
+
+    class CPHash:
+        def __init__(self, name):
+            calls.append(name)
+            self._h = hashlib.new(name)
+
+        def update(self, b):
+            self._h.update(bytes(b))
+
+        def digest(self):
+            return self._h.digest()
+
+    class CPHashlib:
+        @staticmethod
+        def new(name, data=None):
+            if name not in ("sha1", "sha256"):
+                raise ValueError("Unsupported hash algorithm")
+            return CPHash(name)
+
+    monkeypatch.setattr(S, "_hashlib", CPHashlib)
+    for key, data, want in HMAC_VECTORS:
+        h = S.HMAC(key)
+        assert h.engine == "hashlib"
+        out = bytearray(32)
+        assert bytes(h.digest_into(data, 0, len(data), out)).hex()[:len(want)] == want
+    assert set(calls) == {"sha256"}
+    monkeypatch.setattr(S, "_hashlib", None)
+    assert S.HMAC(b"k" * 32).engine == "pure"

@@ -11,6 +11,14 @@ USB_PRODUCT = "PyCubed ADCS"
 # ADCS_FROZEN_DIR: the staged adcs package + PyCubed drivers + adcs_main (python -m ground.firmware_stage)
 FROZEN_MPY_DIRS += $(ADCS_FROZEN_DIR)
 
+# hashlib for the telecommand MAC (adcs/sha256.py uses hashlib.new("sha256") when present; without
+# it, its pure-Python SHA-256: 1.7 M instructions per HMAC instead of ~42 k, bench_telecommand).
+# Port-independent in CircuitPython 10.2.1: shared-module/hashlib over mbedtls' sha1/sha256/sha512
+# (py/circuitpy_defns.mk builds them alone, CIRCUITPY_HASHLIB_MBEDTLS_ONLY, as the SAMD51 has no
+# ssl); no atmel-samd board turns it on upstream and this image has not been built with it yet:
+# its flash cost is to be measured with build.sh (README.md).
+CIRCUITPY_HASHLIB = 1
+
 # audio/synth stack (alone enough to fit: 19 KB free)
 CIRCUITPY_AUDIOCORE = 0
 CIRCUITPY_AUDIOIO = 0
