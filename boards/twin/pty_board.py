@@ -16,7 +16,8 @@ the host interrupts it (SIGINT: the traceback ends in ``KeyboardInterrupt``), th
 "Code done running." and "Press any key to enter the REPL. Use CTRL-D to reload."; a key gives
 the banner and the ``>>>`` prompt (lines are echoed, not evaluated: there is no interpreter
 behind the prompt), Ctrl-D soft-reboots ("soft reboot") and runs code.py again.  Beacons the
-code writes to ``usb_cdc.data`` come out of the data pty.
+code writes to ``usb_cdc.data`` come out of the data pty, and what the host writes to the data
+pty (telecommands, ``adcs command --port DIR/ttyACM1``) can be read there (``$ADCS_PTY_DATA_IN_FD``).
 
 Signals, for tests: SIGUSR1 = a hard reset / replug: both ptys are closed (the host sees the
 ports vanish, like a USB unplug), recreated under the same link names after ``--reset-gap`` s,
@@ -109,6 +110,7 @@ class PtyBoard:
         with open(os.path.join(self.drive, "boot_out.txt"), "w") as f:
             f.write(boot_out(version, uid))
         self.repl = self.data = None
+        self.data_in = None       # the pipe to the running code's usb_cdc.data input
 
     # -- USB ------------------------------------------------------------------------
     def plug(self):
@@ -141,11 +143,16 @@ class PtyBoard:
                                  drive=shlex.quote(self.drive), code=shlex.quote(CODE))
         argv = shlex.split(cmd) + self.code_args
         rd, wr = os.pipe()
-        env = dict(os.environ, ADCS_PTY_DATA_FD=str(wr), PYTHONUNBUFFERED="1", PYTHONWARNINGS="ignore",
-                   PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        rd_in, wr_in = os.pipe()                 # host -> board on the data port
+        env = dict(os.environ, ADCS_PTY_DATA_FD=str(wr), ADCS_PTY_DATA_IN_FD=str(rd_in), PYTHONUNBUFFERED="1",
+                   PYTHONWARNINGS="ignore", PYTHONPATH=REPO + os.pathsep + os.environ.get("PYTHONPATH", ""))
         self.child = subprocess.Popen(argv, cwd=REPO, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, pass_fds=(wr,), env=env, start_new_session=True)
+                                      stderr=subprocess.STDOUT, pass_fds=(wr, rd_in), env=env, start_new_session=True)
         os.close(wr)
+        os.close(rd_in)
+        self._close_data_in()
+        os.set_blocking(wr_in, False)
+        self.data_in = wr_in
         self.state = "running"
         child = self.child
         threading.Thread(target=self._pump, args=(child.stdout.fileno(), "repl", child), daemon=True).start()
@@ -170,7 +177,32 @@ class PtyBoard:
         except OSError:
             pass
 
+    def _close_data_in(self):
+        fd = getattr(self, "data_in", None)
+        self.data_in = None
+        if fd is not None:
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def _forward_data(self):
+        # what the host wrote to the data pty goes to the running code (dropped when it is not
+        # running or its pipe is full, as a CDC endpoint nobody reads)
+        if self.data is None:
+            return
+        try:
+            b = os.read(self.data.master, 4096)
+        except (BlockingIOError, OSError):
+            return
+        if b and self.data_in is not None and self.state == "running":
+            try:
+                os.write(self.data_in, b)
+            except (BlockingIOError, OSError):
+                pass
+
     def kill_code(self):
+        self._close_data_in()
         c = self.child
         self.child = None
         if c is not None and c.poll() is None:
@@ -252,6 +284,7 @@ class PtyBoard:
                         keys = b""
                     for i in range(len(keys)):
                         self.on_key(keys[i:i + 1])
+                    self._forward_data()
                 self.stop.wait(0.02)
         finally:
             self.kill_code()

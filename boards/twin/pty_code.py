@@ -19,15 +19,38 @@ import types
 
 
 class DataPort:
-    """usb_cdc.Serial on a pipe: ``connected``, ``write`` (never blocks: a full pipe drops the
-    frame, as a CDC endpoint nobody reads does with write_timeout 0), ``write_timeout``."""
+    """usb_cdc.Serial on two pipes: ``connected``, ``write`` (never blocks: a full pipe drops the
+    frame, as a CDC endpoint nobody reads does with write_timeout 0), ``write_timeout``; and what
+    the host sent: ``in_waiting``, ``readinto`` (the telecommand receiver's calls)."""
 
-    def __init__(self, fd):
+    def __init__(self, fd, fd_in=None):
         self.fd = fd
+        self.fd_in = fd_in
         self.connected = True
         self.write_timeout = None
         self.dropped = 0
         os.set_blocking(fd, False)
+        if fd_in is not None:
+            os.set_blocking(fd_in, False)
+
+    @property
+    def in_waiting(self):
+        if self.fd_in is None:
+            return 0
+        import fcntl
+        import struct
+        import termios
+        return struct.unpack("i", fcntl.ioctl(self.fd_in, termios.FIONREAD, b"\0\0\0\0"))[0]
+
+    def readinto(self, buf):
+        if self.fd_in is None:
+            return 0
+        try:
+            b = os.read(self.fd_in, len(buf))
+        except BlockingIOError:
+            return 0
+        buf[0:len(b)] = b
+        return len(b)
 
     def write(self, buf):
         try:
@@ -42,9 +65,10 @@ class DataPort:
 
 def install_usb_cdc():
     fd = os.environ.get("ADCS_PTY_DATA_FD")
+    fd_in = os.environ.get("ADCS_PTY_DATA_IN_FD")
     mod = types.ModuleType("usb_cdc")
     mod.console = None
-    mod.data = DataPort(int(fd)) if fd else None
+    mod.data = DataPort(int(fd), int(fd_in) if fd_in else None) if fd else None
     mod.enable = lambda **kw: True
     sys.modules["usb_cdc"] = mod
     return mod

@@ -158,3 +158,39 @@ def test_adcs_repl_is_a_raw_passthrough(ptyboard):
         if p.poll() is None:
             p.kill()
         os.close(master)
+
+
+def test_adcs_command_over_the_data_pty_is_executed_by_the_flight(ptyboard, tmp_path):
+    """A key provisioned to the drive, a soft reboot (the ADCS loads it at start), then `adcs
+    command set-mode SAFE --port DATA-PTY`: the flight on the twin board verifies the frame read
+    from usb_cdc.data and goes to SAFE; the same frame again is refused as a replay."""
+    import serial
+    info, proc, root = ptyboard
+    key = tmp_path / "ops.key"
+    assert cli.main(["command", "keygen", "--key", str(key)]) == 0
+    assert cli.main(["command", "provision", "--key", str(key), "--drive", info["drive"]]) == 0
+    s = serial.Serial(info["repl"], 115200, timeout=0.1)
+    _read_until(s, b"EVT mode BOOT -> DETUMBLE")
+    s.write(b"\x03")
+    _read_until(s, b"Press any key")
+    s.write(b"\x04")                                          # soft reboot: the key is read at start
+    _read_until(s, b"telecommand: 1 key(s)")
+    frames = tmp_path / "f.bin"
+    assert cli.main(["command", "set-mode", "SAFE", "--key", str(key), "--port", info["data"]]) == 0
+    out = _read_until(s, b"telecommand SET_MODE #1 accepted")
+    assert b"EVT mode DETUMBLE -> SAFE (telecommand)" in out or b"-> SAFE (telecommand)" in out
+    # the replay: the counter says #1 is used
+    assert cli.main(["command", "set-mode", "SAFE", "--key", str(key), "--out", str(frames), "--seq", "1"]) == 2
+    import hashlib
+    import hmac
+    from boards.twin import shimpath
+    shimpath.activate()
+    from adcs import telecommand as T
+    k = bytes.fromhex(key.read_text().split()[-1])
+    replay = T.encode(T.SET_MODE, b"\x07", 1, 1, lambda b: hmac.new(k, b, hashlib.sha256).digest())
+    d = serial.Serial(info["data"], 115200, timeout=0.1)
+    d.write(replay)
+    d.flush()
+    _read_until(s, b"telecommand rejected (replay)")
+    d.close()
+    s.close()

@@ -298,3 +298,13 @@ def test_no_flight_file_can_evaluate_code():
                                 and node.func.id in ("eval", "exec", "compile")):
                             bad.append("%s:%d %s" % (os.path.relpath(p, REPO), node.lineno, node.func.id))
     assert bad == []
+
+
+def test_the_frame_crc_is_crc16_ccitt_false():
+    """telemetry.crc16 (telecommand FECF, beacon trailer) against binascii.crc_hqx, an independent
+    implementation of the polynomial, and the catalogue check value 0x29B1."""
+    import binascii
+
+    assert telemetry.crc16(b"123456789") == 0x29B1
+    for data in (b"", b"\x00", b"\xff" * 7, bytes(range(256)), b"PyCubed ADCS"):
+        assert telemetry.crc16(data) == binascii.crc_hqx(data, 0xFFFF)
