@@ -273,6 +273,8 @@ print("TOTAL", len(names), crashed)
     assert lines[-1] == "TOTAL %d 0" % len(names), "\n".join(x for x in lines if x.startswith("CRASH"))[:3000]
     dev = [x[5:] for x in lines if x.startswith("CASE ")]
     assert dev == cpy
+    # the outcome does not depend on how the bytes were cut into pieces
+    assert all(line.split(" ", 1)[1].split(" | ")[0] == line.split(" | ")[1] for line in cpy)
     total = {}
     for line in cpy:
         errs = line.split(" | ")[0].split()[3].split(",")

@@ -225,7 +225,7 @@ class Telecommand:
                 self.port_errors += 1
                 self.port = None
         try:
-            self._process(t_ns, False)
+            self._process(t_ns, False, True)
         except Exception as e:  # noqa: BLE001 - never stop the ADCS: drop the buffer
             self.n = 0
             self._reject("arg", "internal %s %s" % (type(e).__name__, e))
@@ -241,8 +241,8 @@ class Telecommand:
             self.buf[self.n:self.n + k] = data[i:i + k]
             self.n += k
             i += k
-            self._process(t_ns, False)
-        self._process(t_ns, final)
+            self._process(t_ns, False, False)
+        self._process(t_ns, final, False)
         return self.accepted
 
     # -- parsing --------------------------------------------------------------------------------
@@ -265,9 +265,11 @@ class Telecommand:
         self.garbage += i
         self._drop(i)
 
-    def _process(self, t_ns, final):
+    def _process(self, t_ns, final, poll):
+        # every complete frame at the front of the buffer; a partial one waits (``poll``: one
+        # more poll of waiting for it, TIMEOUT_POLLS at most; ``final``: nothing more comes)
         b = self.buf
-        aged = False
+        aged = not poll
         while self.n > 0:
             if b[0] != SYNC0 or (self.n > 1 and b[1] != SYNC1):
                 self._resync()
@@ -275,24 +277,29 @@ class Telecommand:
             if self.n >= 6:
                 dlen = b[4] | (b[5] << 8)
                 if b[2] != VERSION or dlen > MAX_DATA:
-                    i = self._sync_inside(6)
-                    if i:                         # a header cut short by the next frame's
+                    i = self._sync_inside(6, final)
+                    if i > 0:                     # a header cut short by the next frame's
                         self._reject("truncated", "frame cut short (%d bytes)" % i)
                         self._drop(i)
-                    elif b[2] != VERSION:
-                        self._reject("version", "version %d" % b[2])
+                        continue
+                    if i == 0:
+                        if b[2] != VERSION:
+                            self._reject("version", "version %d" % b[2])
+                        else:
+                            self._reject("oversize", "length %d > %d" % (dlen, MAX_DATA))
                         self._resync()
-                    else:
-                        self._reject("oversize", "length %d > %d" % (dlen, MAX_DATA))
-                        self._resync()
-                    continue
-                total = HEADER + dlen + MAC_LEN + CRC_LEN
-                if self.n >= total:
-                    used = self._frame(total, dlen, t_ns)
-                    if used == 0:                 # the MAC budget of this poll is spent
-                        break
-                    self._drop(used)
-                    continue
+                        continue
+                    # i < 0: the next frame's header may be arriving: wait as for a partial frame
+                else:
+                    total = HEADER + dlen + MAC_LEN + CRC_LEN
+                    if self.n >= total:
+                        used = self._frame(total, dlen, t_ns, final)
+                        if used == 0:             # the MAC budget of this poll is spent
+                            break
+                        if used > 0:
+                            self._drop(used)
+                            continue
+                        # used < 0: as above, wait for the bytes that decide
             # a partial frame: wait for the rest, unless it is stale, cannot fit or nothing follows
             if not aged:
                 self._age += 1
@@ -303,21 +310,30 @@ class Telecommand:
                 continue
             break
 
-    def _sync_inside(self, total):
+    def _sync_inside(self, total, final):
         # another frame header (sync pair + version) starts at 2 .. total - 1: this one was cut
-        # short there; -> its position or 0
+        # short there.  -> its position, 0 (none), or -1 when a candidate runs into the end of
+        # the buffer and more bytes may still come (not ``final``)
         b = self.buf
-        end = total if total < self.n - 2 else self.n - 2
+        n = self.n
+        end = total if total < n else n
         for i in range(2, end):
-            if b[i] == SYNC0 and b[i + 1] == SYNC1 and b[i + 2] == VERSION:
-                return i
+            if b[i] == SYNC0:
+                if i + 2 >= n:
+                    if not final and (i + 1 >= n or b[i + 1] == SYNC1):
+                        return -1
+                elif b[i + 1] == SYNC1 and b[i + 2] == VERSION:
+                    return i
         return 0
 
-    def _frame(self, total, dlen, t_ns):
-        # verify and execute the complete frame at 0; -> the bytes it used
+    def _frame(self, total, dlen, t_ns, final):
+        # verify and execute the complete frame at 0; -> the bytes it used (0: the MAC budget is
+        # spent, -1: cannot tell a cut frame from noise before more bytes come)
         b = self.buf
         if crc16(b, 2, total - CRC_LEN) != (b[total - 2] | (b[total - 1] << 8)):
-            i = self._sync_inside(total)
+            i = self._sync_inside(total, final)
+            if i < 0:
+                return -1
             if i:
                 self._reject("truncated", "frame cut short (%d bytes)" % i)
                 return i              # the next frame starts at i: keep it
