@@ -57,7 +57,7 @@ def test_overlay_turns_off_only_modules_the_flight_code_does_not_import():
     assert not (set(off) & used), sorted(set(off) & used)
 
 
-def test_overlay_turns_hashlib_on_and_the_flight_uses_circuitpythons_api():
+def test_overlay_turns_hashlib_on_and_the_flight_uses_circuitpythons_api(tmp_path):
     """hashlib is on in pycubed_adcs (telecommand MAC in C); adcs/sha256.py calls it the way
     CircuitPython's binding is spelt (hashlib.new(name), update, digest), and falls back to its
     pure-Python engine without it."""
@@ -65,7 +65,13 @@ def test_overlay_turns_hashlib_on_and_the_flight_uses_circuitpythons_api():
           if re.match(r"\s*CIRCUITPY_HASHLIB\s*=", ln)]
     assert on == ["1"]
     src = open(os.path.join(REPO, "firmware", "lib", "adcs", "sha256.py")).read()
+    # the lint allows it only guarded, so the stock image (no hashlib) still runs the code
+    assert flightlint.lint_file(os.path.join(REPO, "firmware", "lib", "adcs", "sha256.py")) == []
+    assert "try:\n    import hashlib as _hashlib\nexcept ImportError:" in src
     assert 'getattr(h, "new", None)' in src and 'f("sha256")' in src and ".update(" in src and ".digest()" in src
+    bare = tmp_path / "bare.py"
+    bare.write_text("import hashlib\n")
+    assert "guard it with try/except ImportError" in flightlint.lint_file(str(bare))[0]
 
 
 def test_build_script_refuses_a_folder_that_is_not_circuitpython(tmp_path):

@@ -38,6 +38,10 @@ finally:
     sys.path.pop(0)
 
 BANNED_IMPORTS = {"typing", "dataclasses", "enum", "abc", "numpy", "scipy"}
+# Modules the stock pycubed_v05 build lacks but the pycubed_adcs image turns on
+# (boards/pycubed/firmware/adcs_frozen.mk): allowed only inside ``try: ... except ImportError:``,
+# so that the stock image still runs the code (adcs/sha256.py falls back to pure Python).
+OPTIONAL_MODULES = {"hashlib"}
 
 # module path -> allowed attribute names
 MODULES = {
@@ -86,12 +90,29 @@ class _Linter(ast.NodeVisitor):
         self.std = {}           # local name -> "os" / "time" (bound by import)
         self.local = flight_modules() if local_modules is None else set(local_modules)
         self._comp = 0
+        self._guarded = 0       # inside the body of a try whose handlers catch ImportError
 
     def _check_module(self, node, name):
         top = name.split(".")[0]
         if top in BANNED_IMPORTS or top in CIRCUITPY_MODULES or top in self.local:
             return
-        self.err(node, "IMPORT", "module %s does not exist on CircuitPython 9.2/10 (pycubed_v05)" % name)
+        if top in OPTIONAL_MODULES and self._guarded:
+            return
+        self.err(node, "IMPORT", "module %s does not exist on CircuitPython 9.2/10 (pycubed_v05)%s" % (
+            name, "; guard it with try/except ImportError" if top in OPTIONAL_MODULES else ""))
+
+    def visit_Try(self, node):
+        def catches(h):
+            t = h.type
+            names = t.elts if isinstance(t, ast.Tuple) else [t]
+            return any(isinstance(x, ast.Name) and x.id == "ImportError" for x in names)
+        guarded = any(catches(h) for h in node.handlers if h.type is not None)
+        self._guarded += guarded
+        for n in node.body:
+            self.visit(n)
+        self._guarded -= guarded
+        for n in node.handlers + node.orelse + node.finalbody:
+            self.visit(n)
 
     def err(self, node, rule, msg):
         self.errors.append("%s:%d: %s %s" % (self.filename, getattr(node, "lineno", 0), rule, msg))

@@ -1,6 +1,7 @@
 # Telecommands: authenticated commands from the ground over the radio link or the USB data port,
 # following CCSDS SDLS (355.0-B-2) authentication-only practice: a security header (SPI, sequence
-# number) after the frame header, a truncated MAC trailer, a per-SA anti-replay counter.
+# number) after the frame header, a truncated MAC trailer, an anti-replay counter (one for all the
+# security associations: the ground sends with one key at a time, and a new key continues above it).
 #
 #     tc = Telecommand(log, port, modes, cal, env, beacon, cfg)   # keys from /adcs_tc.key
 #     tc.poll(t_ns)               # each cycle: non-blocking read, verify, execute (never raises)
