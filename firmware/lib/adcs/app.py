@@ -22,7 +22,9 @@
 #   3. calibrate (MAG_CAL sampling and solve; the simultaneous filter's check samples);
 #   4. control -> dipole, then the mode's EXIT rows (a transition cycle commands no dipole);
 #   5. actuate: board.set_dipole (held until the next cycle's settle);
-#   6. telemeter: beacon every ``beacon_every``, status line, the board's on_cycle hook;
+#   6. telemeter: beacon every ``beacon_every``, status line; then telecommands (adcs/telecommand.py:
+#      a non-blocking read, verified frames executed, so the next cycle flies a commanded mode);
+#      the board's on_cycle hook;
 #   7. gc.collect() (fixed point), mem_free recorded; 8. board.wait_until(next tick).
 # Exceptions and MemoryError are caught per stage, counted and logged; ``fault_limit``
 # consecutive faulted cycles, or a MemoryError, drop to SAFE.  The loop itself never stops.
@@ -44,6 +46,7 @@ from adcs.modes import (  # noqa: F401 - the mode numbers and MODE_NAMES are thi
     BOOT, DETUMBLE, DIODE_CAL, EXIT, FINE_DETUMBLE, FINISH_DIODECAL, GUARD, MAG_CAL, MEKF, MODE_NAMES,
     POINTING, SAFE, ModeManager)
 from adcs.sensing import Sensing
+from adcs import telecommand as _tc
 
 _MODULES = ("igrf", "sun", "orbit", "magcal", "sunsensor", "triad", "quat", "detumble", "mekf", "pointing",
             "albedo")
@@ -86,6 +89,9 @@ _VIEW = (
     ("mem_errors", "health", "mem_errors"),
     ("read_errors", "sense", "read_errors"),
     ("last_beacon", "beacon", "last"),
+    ("tc_accepted", "tc", "accepted"),
+    ("tc_rejected", "tc", "rejected"),
+    ("tc_seq", "tc", "last_seq"),
 )
 
 
@@ -145,16 +151,21 @@ class ADCS:
                                  mods["mekf"] is not None, mods["pointing"] is not None, self._enter)
         start = cfg.start_mode
         self.modes.set_mode(MODE_NAMES.index(start) if start in MODE_NAMES else DETUMBLE, "boot")
+        # telecommands from the board's tc_port (None: none) or the USB data port
+        port = getattr(board, "tc_port", _tc.DATA_PORT)
+        self.tc = h.call(lambda: _tc.Telecommand(self.log, port, self.modes, self.cal, self.env, self.beacon,
+                                                 cfg), "telecommand init")
 
     # ------------------------------------------------------------------ the ground's view
     def __getattr__(self, name):
         # Read-only names the ground reads off the ADCS (_VIEW: name -> component attribute).
-        # One lookup instead of a property per name: 17 properties cost ~0.8 KiB of device RAM
+        # One lookup instead of a property per name: 20 properties cost ~0.9 KiB of device RAM
         # even frozen; this table is a constant and stays in flash.  Only called for names the
-        # instance does not have itself.
+        # instance does not have itself.  An absent component (``tc`` without a key) reads 0.
         for row in _VIEW:
             if row[0] == name:
-                return getattr(getattr(self, row[1]), row[2])
+                c = getattr(self, row[1])
+                return 0 if c is None else getattr(c, row[2])
         raise AttributeError(name)
 
     def flags(self):
@@ -258,6 +269,8 @@ class ADCS:
         except Exception as e:  # noqa: BLE001
             faulted = h.fault("telemetry", e)
         self.modes.cycle_done(faulted)
+        if self.tc is not None:
+            self.tc.poll(self.clock.t_ns)        # never raises
         self.cycle += 1
         if self._hook is not None:
             self._hook(self)
