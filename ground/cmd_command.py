@@ -60,7 +60,7 @@ def add_arguments(p):
     s.add_argument("mode", help="mode name or number (DETUMBLE, MAG_CAL, DIODE_CAL, FINE_DETUMBLE, MEKF, "
                                 "POINTING, SAFE)")
     s = sub.add_parser("set-config", parents=[common], help="set one flight config key")
-    s.add_argument("assignment", help="KEY=VALUE (a key of the flight config SPEC)")
+    s.add_argument("assignment", help="KEY=VALUE (a key of the flight config, firmware/lib/adcs/config_spec.py)")
     s.add_argument("--save", action="store_true", help="the flight also writes its config file")
     s = sub.add_parser("upload-orbit", parents=[common], help="uplink an orbit state for the on-board propagator")
     s.add_argument("--r-km", required=True, help="position r_N, km: X,Y,Z")
@@ -206,14 +206,14 @@ def build(args, T, config, tlm):
             raise UsageError("set-config %r: want KEY=VALUE" % args.assignment)
         key, text = args.assignment.split("=", 1)
         key = key.strip()
-        if key not in config.SPEC:
+        if config.spec(key) is None:
             raise UsageError("set-config: unknown flight config key %r%s (firmware/lib/adcs/config_spec.py)"
-                             % (key, validate.near(key, config.SPEC)))
+                             % (key, validate.near(key, [r[0] for r in config.KEYS])))
         try:
             v = config.validate(key, validate.parse_value(text.strip()))
         except ValueError as e:
             raise UsageError("set-config %s: %s" % (args.assignment, e))
-        typ = config.SPEC[key][1]
+        typ = config.spec(key)[1]
         kb = key.encode()
         head = bytes([1 if args.save else 0, len(kb)]) + kb
         if typ is bool:

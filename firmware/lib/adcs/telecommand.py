@@ -25,7 +25,7 @@
 # (an authenticated command with an invalid argument; its number is used up).  A frame that passes
 # the MAC and counter checks moves the counter and saves it (save_counter) BEFORE it executes, so
 # a reset can never make an executed command acceptable again.  Nothing here evaluates code: each
-# opcode is a fixed handler on fixed-layout data, and a config key must be a key of the SPEC.
+# opcode is a fixed handler on fixed-layout data, and a config key must be a key of config KEYS.
 #
 # Commands (opcode: data):
 #     SET_MODE 0x01: mode u8 (1..7, adcs.modes numbers)       -> ModeManager.set_mode / enter_safe
@@ -461,7 +461,7 @@ class Telecommand:
         if save > 1 or j + 1 > end:
             return "malformed"
         key = bytes(b[i + 2:j]).decode()
-        if key not in config.SPEC:
+        if config.spec(key) is None:
             return "unknown key %r" % key
         typ = b[j]
         j += 1
