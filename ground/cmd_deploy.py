@@ -3,7 +3,7 @@ CIRCUITPY drive.
 
 Layout on the drive (what CircuitPython expects)::
 
-    code.py, boot.py              <- firmware/
+    code.py, boot.py, safemode.py <- firmware/
     adcs_config.json              <- firmware/ (only if the drive has none, unless --overwrite-config)
     lib/adcs/*                    <- firmware/lib/adcs/ (flight package, incl. igrf14.txt)
     lib/*.py                      <- boards/pycubed/*.py (adcs_board, drivers, board definition)
@@ -110,6 +110,7 @@ def plan(drive, overwrite_config=False, frozen=False):
     if os.path.isfile(cfg_src) and (overwrite_config or not os.path.exists(cfg_dst)):
         out.append((cfg_src, cfg_dst))
     out.append((os.path.join(fw, "boot.py"), os.path.join(drive, "boot.py")))
+    out.append((os.path.join(fw, "safemode.py"), os.path.join(drive, "safemode.py")))
     code = os.path.join(REPO, "boards", "pycubed", "firmware", "code_frozen.py") if frozen else os.path.join(fw, "code.py")
     out.append((code, os.path.join(drive, "code.py")))
     return out

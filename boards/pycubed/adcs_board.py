@@ -78,9 +78,6 @@ class Board:
         self._m_P = [0.0, 0.0, 0.0]
         self._mono0 = self._mono()
         self._epoch_ns = epoch_ns if epoch_ns is not None else self._load_epoch()
-        self._wdt = None
-        if getattr(D, "WATCHDOG_S", 0):
-            self._wdt = self._open("WATCHDOG", lambda: self._arm_watchdog(D.WATCHDOG_S))
 
     # -- set-up helpers ---------------------------------------------------------
     def _open(self, name, make):
@@ -111,20 +108,6 @@ class Board:
                     bus.deinit()
                 except Exception:  # noqa: BLE001
                     pass
-
-    @staticmethod
-    def _arm_watchdog(timeout_s):
-        import microcontroller
-        from watchdog import WatchDogMode
-        w = microcontroller.watchdog
-        w.timeout = min(float(timeout_s), 16.0)
-        w.mode = WatchDogMode.RESET
-        w.feed()
-        return w
-
-    def feed_watchdog(self):
-        if self._wdt is not None:
-            self._wdt.feed()
 
     def set_time_ns(self, t_ns):
         # Set the board clock (uplink / GPS).

@@ -92,7 +92,6 @@ TIME_FILE = "/adcs_time.json"          # {"t_ns": ..} written by the ground on u
 
 # --- Python-level watchdog ------------------------------------------------------
 # The MAX706 is fed by a hardware PWM, so it never sees a hung Python program
-# (pycubed-hardware.md Sec. 6).  WATCHDOG_S > 0 arms microcontroller.watchdog
-# (SAMD51: <= 16 s, RESET mode); the ADCS feeds it once per cycle.  0 = off
-# (development: a REPL session would otherwise be reset).
-WATCHDOG_S = 0
+# (pycubed-hardware.md Sec. 6).  The SAMD51 watchdog (microcontroller.watchdog, RESET mode) is
+# armed and fed by the flight application itself (adcs/checkpoint.py Watchdog, config key
+# watchdog_s), the same code on the board and on the twin.

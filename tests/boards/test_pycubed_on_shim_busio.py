@@ -73,23 +73,10 @@ def test_dead_imu_on_shim_bus_degrades(devices):
     b.deinit()
 
 
-def test_watchdog_armed_and_fed_when_configured(devices, monkeypatch):
+def test_board_leaves_the_watchdog_to_the_flight_application(devices):
+    # one owner: adcs/checkpoint.py Watchdog (config watchdog_s) arms and feeds it
     import adcs_board
     import microcontroller
-    import pycubed_def
-    import watchdog
-    monkeypatch.setattr(pycubed_def, "WATCHDOG_S", 8)
     b = adcs_board.Board(sleep=lambda s: None)
-    try:
-        assert b.hardware["WATCHDOG"] is True
-        w = microcontroller.watchdog
-        assert w.timeout == 8.0 and w.mode == watchdog.WatchDogMode.RESET
-        b.feed_watchdog()
-    finally:
-        microcontroller.watchdog.deinit()
-        b.deinit()
-    monkeypatch.setattr(pycubed_def, "WATCHDOG_S", 0)
-    b2 = adcs_board.Board(sleep=lambda s: None)
-    assert "WATCHDOG" not in b2.hardware
-    b2.feed_watchdog()            # a no-op when not armed
-    b2.deinit()
+    assert "WATCHDOG" not in b.hardware and microcontroller.watchdog.mode is None
+    b.deinit()

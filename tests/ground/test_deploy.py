@@ -71,7 +71,7 @@ def test_frozen_firmware_gets_the_stub_and_data_only(tmp_path):
     assert _run("--drive", str(d), "--frozen") == 0
     files = sorted(os.path.relpath(os.path.join(r, f), d) for r, _, fs in os.walk(d) for f in fs)
     assert files == ["adcs_config.json", "adcs_manifest.json", "boot.py", "code.py",
-                     os.path.join("lib", "adcs", "igrf14.txt")]
+                     os.path.join("lib", "adcs", "igrf14.txt"), "safemode.py"]
     assert b"import adcs_main" in (d / "code.py").read_bytes()
 
 
@@ -85,7 +85,7 @@ def test_frozen_image_is_detected_from_boot_out(tmp_path, capsys):
     out = _said(capsys)
     assert "pycubed_adcs image, deploying its code.py stub" in out
     assert _files(d) == ["adcs_config.json", "adcs_manifest.json", "boot.py", "boot_out.txt", "code.py",
-                         "lib/adcs/igrf14.txt"]
+                         "lib/adcs/igrf14.txt", "safemode.py"]
     man = json.load(open(os.path.join(d, "adcs_manifest.json")))
     assert man["form"] == "frozen" and man["board_firmware"] == "frozen"
     assert man["files"]["code.py"] == cmd_deploy.sha256(os.path.join(d, "code.py"))

@@ -46,14 +46,14 @@ for _n in ("PA02 PA04 PA05 PA06 PA07 PA12 PA13 PA14 PA15 PA16 PA17 PA18 PA19 PA2
 
 
 class ResetReason:
-    POWER_ON = "POWER_ON"
-    BROWNOUT = "BROWNOUT"
-    SOFTWARE = "SOFTWARE"
-    DEEP_SLEEP_ALARM = "DEEP_SLEEP_ALARM"
-    RESET_PIN = "RESET_PIN"
-    WATCHDOG = "WATCHDOG"
-    UNKNOWN = "UNKNOWN"
-    RESCUE_DEBUG = "RESCUE_DEBUG"
+    POWER_ON = "microcontroller.ResetReason.POWER_ON"
+    BROWNOUT = "microcontroller.ResetReason.BROWNOUT"
+    SOFTWARE = "microcontroller.ResetReason.SOFTWARE"
+    DEEP_SLEEP_ALARM = "microcontroller.ResetReason.DEEP_SLEEP_ALARM"
+    RESET_PIN = "microcontroller.ResetReason.RESET_PIN"
+    WATCHDOG = "microcontroller.ResetReason.WATCHDOG"
+    UNKNOWN = "microcontroller.ResetReason.UNKNOWN"
+    RESCUE_DEBUG = "microcontroller.ResetReason.RESCUE_DEBUG"
 
 
 class RunMode:
@@ -106,10 +106,26 @@ nvm.twin_writes = 0   # how many writes (flash erase/rewrite cycles on the devic
 
 
 class WatchDogTimer:
-    """``microcontroller.watchdog``; expiry is checked against the twin clock."""
+    """``microcontroller.watchdog`` as the atmel-samd port implements it (CircuitPython 9/10,
+    ports/atmel-samd/common-hal/watchdog/WatchDogTimer.c), checked against the twin clock:
+
+    * ``timeout`` is a float of seconds, at most 16 (ValueError above: the device's check is
+      ``int(timeout) <= 16``; the twin refuses 16 < t < 17 too, which would program a reserved
+      period); setting it feeds and, in RESET mode, reprograms the period;
+    * the hardware period is 2**ceil(log2(timeout * 1024)) cycles of the 1.024 kHz clock (at
+      least 8): 8 s is exact, 10 s gives 16 s, 0.5 s gives 0.5 s; ``twin_period_s`` reports it,
+      and expiry is checked against it;
+    * ``mode``: ``WatchDogMode.RESET`` or None; ``RAISE`` raises NotImplementedError (not on
+      this chip); RESET without a timeout set is refused (the device would run at 8 cycles,
+      7.8 ms, and reset at once);
+    * ``feed()`` silently does nothing when the watchdog is off; there is no ``deinit`` (set
+      ``mode = None``).
+    An expiry in RESET mode sets ``cpu.reset_reason = WATCHDOG`` and raises :class:`TwinReset`.
+    """
 
     def __init__(self):
-        self._timeout = None
+        self._timeout = 0.0
+        self._set = False
         self._mode = None
         self._last = 0
 
@@ -119,12 +135,19 @@ class WatchDogTimer:
 
     @timeout.setter
     def timeout(self, value):
-        if value <= 0:
-            raise ValueError("timeout must be positive")
-        if value > 16.384:
-            raise ValueError("timeout exceeds maximum (16.384 s on SAMD51)")
-        self._timeout = float(value)
-        self.feed()
+        value = float(value)
+        if int(value) < 0:
+            raise ValueError("timeout must be >= 0")
+        if value > 16:
+            raise ValueError("timeout must be <= 16")
+        self._timeout = value
+        self._set = True
+        self._last = _clock().now_ns()
+
+    @property
+    def twin_period_s(self):
+        cyc = max(8, int(self._timeout * 1024))
+        return (1 << (cyc - 1).bit_length()) / 1024.0
 
     @property
     def mode(self):
@@ -133,30 +156,38 @@ class WatchDogTimer:
     @mode.setter
     def mode(self, value):
         import watchdog
-        if value is not None and value not in (watchdog.WatchDogMode.RAISE, watchdog.WatchDogMode.RESET):
-            raise TypeError("mode must be a WatchDogMode or None")
-        if value is not None and self._timeout is None:
-            raise ValueError("set watchdog.timeout before watchdog.mode")
+        if value is None:
+            self._mode = None
+            return
+        if value == watchdog.WatchDogMode.RAISE:
+            raise NotImplementedError("watchdog RAISE mode is not implemented on atmel-samd (SAMD51)")
+        if value != watchdog.WatchDogMode.RESET:
+            raise TypeError("mode must be WatchDogMode.RESET or None")
+        if not self._set:
+            raise ValueError("set watchdog.timeout before watchdog.mode (the SAMD51 would reset within 8 ms)")
+        if self._mode is None:
+            self._last = _clock().now_ns()
         self._mode = value
-        self.feed()
 
     def feed(self):
+        if self._mode is None:
+            return
         self._check()
         self._last = _clock().now_ns()
 
-    def deinit(self):
-        self._mode = None
-
     def _check(self):
-        if self._mode is None or self._timeout is None:
+        if self._mode is None:
             return
-        import watchdog
-        if _clock().now_ns() - self._last > self._timeout * 1e9:
-            mode, self._mode = self._mode, None
-            if mode == watchdog.WatchDogMode.RESET:
-                cpu.reset_reason = ResetReason.WATCHDOG
-                raise TwinReset("watchdog expired (RESET)")
-            raise watchdog.WatchDogTimeout("watchdog expired")
+        if _clock().now_ns() - self._last > self.twin_period_s * 1e9:
+            self._mode = None
+            cpu.reset_reason = ResetReason.WATCHDOG
+            raise TwinReset("watchdog expired (RESET)")
+
+    def _twin_off(self):
+        # a reset of the chip: the watchdog is off until the code arms it again
+        self._mode = None
+        self._set = False
+        self._timeout = 0.0
 
 
 watchdog = WatchDogTimer()
@@ -183,3 +214,16 @@ def on_next_reset(run_mode):
 def reset():
     cpu.reset_reason = ResetReason.SOFTWARE
     raise TwinReset("microcontroller.reset()")
+
+
+def twin_boot(reason, safe_mode=None):
+    """Twin only: the chip comes out of a reset (``reason`` a ResetReason name).  The watchdog is
+    off, the firmware's boot counter ``nvm[0]`` goes up by one (CIRCUITPY_BOOT_COUNTER, pycubed_v05;
+    one page erase on the device) and ``supervisor.runtime.safe_mode_reason`` is set
+    (``safe_mode``: a SafeModeReason name, e.g. "BROWNOUT", or None for a normal boot).  RAM is
+    the runner's to clear (boards/twin/mission.py)."""
+    import supervisor
+    watchdog._twin_off()
+    cpu.reset_reason = getattr(ResetReason, reason)
+    nvm[0] = (nvm[0] + 1) & 0xFF
+    supervisor.runtime.safe_mode_reason = getattr(supervisor.SafeModeReason, safe_mode or "NONE")

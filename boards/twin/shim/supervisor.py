@@ -15,11 +15,25 @@ class RunReason:
 
 
 class SafeModeReason:
-    NONE = "NONE"
-    BROWNOUT = "BROWNOUT"
-    HARD_FAULT = "HARD_FAULT"
-    WATCHDOG = "WATCHDOG"
-    USER = "USER"
+    """CircuitPython 9/10 shared-bindings/supervisor/SafeModeReason.c (all of them)."""
+    NONE = "supervisor.SafeModeReason.NONE"
+    BROWNOUT = "supervisor.SafeModeReason.BROWNOUT"
+    FLASH_WRITE_FAIL = "supervisor.SafeModeReason.FLASH_WRITE_FAIL"
+    GC_ALLOC_OUTSIDE_VM = "supervisor.SafeModeReason.GC_ALLOC_OUTSIDE_VM"
+    HARD_FAULT = "supervisor.SafeModeReason.HARD_FAULT"
+    INTERRUPT_ERROR = "supervisor.SafeModeReason.INTERRUPT_ERROR"
+    LVGL_OUT_OF_MEMORY = "supervisor.SafeModeReason.LVGL_OUT_OF_MEMORY"
+    NLR_JUMP_FAIL = "supervisor.SafeModeReason.NLR_JUMP_FAIL"
+    NO_CIRCUITPY = "supervisor.SafeModeReason.NO_CIRCUITPY"
+    NO_HEAP = "supervisor.SafeModeReason.NO_HEAP"
+    PROGRAMMATIC = "supervisor.SafeModeReason.PROGRAMMATIC"
+    SDK_FATAL_ERROR = "supervisor.SafeModeReason.SDK_FATAL_ERROR"
+    STACK_OVERFLOW = "supervisor.SafeModeReason.STACK_OVERFLOW"
+    USB_BOOT_DEVICE_NOT_INTERFACE_ZERO = "supervisor.SafeModeReason.USB_BOOT_DEVICE_NOT_INTERFACE_ZERO"
+    USB_TOO_MANY_ENDPOINTS = "supervisor.SafeModeReason.USB_TOO_MANY_ENDPOINTS"
+    USB_TOO_MANY_INTERFACE_NAMES = "supervisor.SafeModeReason.USB_TOO_MANY_INTERFACE_NAMES"
+    USER = "supervisor.SafeModeReason.USER"
+    WATCHDOG = "supervisor.SafeModeReason.WATCHDOG"
 
 
 class Runtime:

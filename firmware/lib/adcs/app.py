@@ -36,6 +36,7 @@ from ulab import numpy as np
 from adcs import config as _config
 from adcs.beacon import Beacon, flags, status_line
 from adcs.calibration import Calibration
+from adcs.checkpoint import F_BIAS, F_POINTING_FAILED, Checkpoint, Watchdog
 from adcs.control import Control
 from adcs.environment import Environment
 from adcs.estimation import Estimation
@@ -119,10 +120,31 @@ class ADCS:
         self._hook = getattr(board, "on_cycle", None)
         self._feed = getattr(board, "feed_watchdog", None)   # optional: a board-level watchdog
         self.cal.load()
+        self.ckpt = Checkpoint(cfg, self.log)    # mode, counters, gyro bias across resets
         self.modes = ModeManager(cfg, clock, self.log, self.meas, self.est, self.cal, self.ctl,
                                  mods["mekf"] is not None, mods["pointing"] is not None, self._enter)
-        start = cfg.start_mode
-        self.modes.set_mode(MODE_NAMES.index(start) if start in MODE_NAMES else DETUMBLE, "boot")
+        self._boot(self.ckpt.restore())
+        self.wdt = Watchdog(cfg.watchdog_s, self.log)    # fed once per cycle by run()
+
+    def _boot(self, st):
+        # Resume from the last state record (adcs/checkpoint.py): the counters carry on, the mode
+        # manager says where to fly (ModeManager.resume), the MEKF starts from the stored gyro
+        # bias.  Without a record: the configured start mode.
+        saved = None
+        if st is not None:
+            self.health.faults = st.faults
+            self.health.mem_errors = st.mem_errors
+            self.sense.read_errors = st.read_errors
+            self.slips = st.slips
+            saved = st.mode
+        r = self.modes.resume(saved, st.pointing_aborts if st else 0, st.flags & F_POINTING_FAILED if st else 0,
+                              self.ckpt.reason == "WATCHDOG")
+        if r is None:
+            start = self.cfg.start_mode
+            r = (MODE_NAMES.index(start) if start in MODE_NAMES else DETUMBLE, "boot")
+        self.modes.set_mode(r[0], r[1])
+        if st is not None and st.flags & F_BIAS and _finite3(st.bias):
+            self.est.seed_bias(st.bias)
 
     # ------------------------------------------------------------------ the ground's view
     @property
@@ -244,6 +266,7 @@ class ADCS:
             except Exception as e:  # noqa: BLE001 - keep pacing with a plain sleep
                 self.health.fault("wait_until", e)
                 time.sleep(self.period_ns / 1e9)
+            self.wdt.feed()
             feed = self._feed
             if feed is not None:
                 feed()
@@ -251,6 +274,7 @@ class ADCS:
     def step(self, tick_ns):
         # One control cycle starting at tick_ns (the numbered steps at the top of this file).
         c0 = time.monotonic_ns()
+        mode0 = self.modes.mode
         faulted = False
         h = self.health
         dip = self.dipole
@@ -294,6 +318,10 @@ class ADCS:
         except Exception as e:  # noqa: BLE001
             faulted = h.fault("telemetry", e)
         self.modes.cycle_done(faulted)
+        try:
+            self.ckpt.step(self, mode0)          # the state record (adcs/checkpoint.py)
+        except Exception as e:  # noqa: BLE001
+            h.fault("checkpoint", e)
         self.cycle += 1
         if self._hook is not None:
             self._hook(self)

@@ -108,6 +108,7 @@ class Calibration:
                            % (res.reason, self.magcal_tries, res.n_samples))
             if self.magcal_tries >= int(cfg.magcal_max_tries):
                 self.magcal_failed = True
+                self.save(meas.t_ns)             # a reset must not start the calibration again
                 return MAGCAL_GAVE_UP
             ext = int(cfg.magcal_extend_samples)
             if ext > 0 and not mc.full():
@@ -231,39 +232,41 @@ class Calibration:
         self.reset_diodes()
         return False
 
-    # -- the store ---------------------------------------------------------------------
+    # -- the store (adcs/calstore.py on adcs/persist.py) ----------------------------------
     def save(self, t_ns):
-        # Write the finished calibrations to cal_path (adcs.calstore).  A read-only drive
-        # (development boot) is logged, not fatal.
+        # Write the finished calibrations (and a magnetometer calibration given up) as the
+        # newest copy of record cal_path.  No writable medium is logged, not fatal.
         path = self.cfg.cal_path
         if not path:
             return
         C = self.C_est if (self.diodecal_done and self.C_est is not None) else None
         mp = self.mag_params if self.magcal_done else None
         try:
-            calstore.save(path, calstore.record(t_ns, mp, C, self.alpha_est, self.eps_est))
-            self.log.event(EV_INIT, "calibration saved to %s" % path)
+            where = calstore.save(path, calstore.record(t_ns, mp, C, self.alpha_est, self.eps_est,
+                                                        self.magcal_failed and not self.magcal_done))
+            self.log.event(EV_INIT, "calibration saved to %s (%s)" % (path, where))
         except Exception as e:  # noqa: BLE001 - read-only drive etc.
             self.log.event(EV_FAULT, "calibration not saved (%s): %s" % (path, e))
 
     def load(self):
-        # Restore calibrations from cal_path (flags set, so their phases are skipped).
+        # Restore calibrations from record cal_path (flags set, so their phases are skipped).
+        # A refused copy (torn, bad CRC) is logged; the older good copy is used.
         path = self.cfg.cal_path
         if not path:
             return
-        try:
-            d = calstore.load(path)
-        except OSError:
-            return
-        except Exception as e:  # noqa: BLE001 - malformed store: ignore it, recalibrate
-            self.log.event(EV_CONFIG, "calibration store %s unreadable (%s); recalibrating" % (path, e))
+        d, note = calstore.load(path)
+        if note is not None:
+            self.log.event(EV_CONFIG, "calibration store: %s" % note)
+        if d is None:
             return
         try:
-            p = d.get("mag_params")
-            if p is not None and len(p) == 9 and self.magcal is not None:
+            p = d["mag_params"]
+            if p is not None and self.magcal is not None:
                 self.apply_mag_params(p)
-            C = d.get("diode_C")
-            if C is not None and self.C_est is not None and len(C) == 6:
+            elif d["magcal_failed"]:
+                self.magcal_failed = True
+            C = d["diode_C"]
+            if C is not None and self.C_est is not None:
                 for j in range(6):
                     self.C_est[j] = C[j]
                     self.alpha_est[j] = d["diode_alpha"][j]

@@ -277,6 +277,11 @@ def cross_check(cfg):
         cfg.errors.append("config: key 'sun_off' must not exceed sun_on; defaults used")
         cfg.sun_on = SPEC["sun_on"][0]
         cfg.sun_off = SPEC["sun_off"][0]
+    if cfg.watchdog_s and cfg.watchdog_s * 1000 < 2 * cfg.cycle_ms:
+        # fed once per cycle: the period must cover a cycle and an overrun
+        cfg.errors.append("config: key 'watchdog_s' (%d) must be 0 or at least 2 cycle_ms (%d ms); watchdog off"
+                          % (cfg.watchdog_s, cfg.cycle_ms))
+        cfg.watchdog_s = 0
 
 
 def dumps(values):

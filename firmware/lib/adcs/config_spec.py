@@ -103,8 +103,17 @@ SPEC = {
     # uniform value; zonal has a third of the uniform model's error against the simulator's TOMS map
     "albedo_zonal": (True, bool, None, None),
     # --- persistence ----------------------------------------------------------
-    # calibration store (reloaded at boot, skips finished phases); '' = off
-    "cal_path": ("/adcs_cal.json", str, None, None),
+    # records of the persistent store (adcs/persist.py: drive files NAME.a/NAME.b, NVM fallback):
+    # the calibrations (reloaded at boot, finished phases skipped); '' = no persistence at all
+    "cal_path": ("/adcs_cal", str, None, None),
+    # mode, counters and the gyro bias (adcs/checkpoint.py: a reset resumes there); '' = off
+    "state_path": ("/adcs_state", str, None, None),
+    # the state record is written on every mode change and at least this often (flash wear:
+    # one FAT sector rewrite per save, ~1e5 cycles)
+    "checkpoint_s": (600, int, 10, 86400),
+    # SAMD51 watchdog (microcontroller.watchdog, RESET mode) fed once per cycle; the chip rounds
+    # the period up to 2^k cycles of its 1.024 kHz clock (8 s is exact); 0 = off
+    "watchdog_s": (8, int, 0, 16),
     # --- faults and SAFE ----------------------------------------------------
     "fault_limit": (5, int, 1, 1000),  # consecutive faulted cycles before SAFE
     "safe_hold_s": (600, int, 1, 10000000),  # time in SAFE before retrying DETUMBLE

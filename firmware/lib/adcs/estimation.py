@@ -119,6 +119,12 @@ class Estimation:
         self._bi_done = False
         self.bias_init = None               # the estimate (rad/s), once made
 
+    def seed_bias(self, b):
+        # After a reset: the stored gyro bias (rad/s) starts the next filter (as the estimate
+        # made before TRIAD would), so the 60 s of bias samples are not needed again.
+        self._bi_done = True
+        self.bias_init = (float(b[0]), float(b[1]), float(b[2]))
+
     def _bias_init_step(self, meas, magcal_done):
         # Gyro bias before the first TRIAD from the calibrated field direction (adcs.gyrobias),
         # over bias_init_s seconds (up to 3x that while the field has not turned enough).

@@ -293,6 +293,28 @@ class ModeManager:
         else:
             self.bad_cycles = 0
 
+    def resume(self, saved, aborts, failed, watchdog_reset):
+        # At boot after a reset: (mode, reason) to fly from the last state record's mode
+        # ``saved`` (None: no record), or None for the configured start mode.  POINTING
+        # re-acquires through MEKF (a new filter, TRIAD); a phase whose result is in the store is
+        # not repeated, a later phase whose magnetometer calibration is missing goes back to
+        # MAG_CAL; a watchdog reset (a hung bus or computation) goes to SAFE, coils off.
+        self.pointing_aborts = aborts
+        self.pointing_failed = bool(failed)
+        if watchdog_reset:
+            return SAFE, "watchdog reset"
+        if saved is None or saved <= BOOT or saved > SAFE:
+            return None
+        if saved == POINTING:
+            saved = MEKF
+        cal = self.cal
+        if (DIODE_CAL <= saved <= MEKF and not cal.magcal_done and not cal.magcal_failed
+                and cal.magcal is not None):
+            return MAG_CAL, "resumed, no magnetometer calibration in the store"
+        if saved == DIODE_CAL and not self.have_mekf:
+            saved = FINE_DETUMBLE
+        return saved, "resumed after reset"
+
     def check(self, stage):
         # Evaluate the current mode's rows of ``stage``; -> (next, reason) of the first that
         # fires (next may be NEXT_PHASE resolved, or FINISH_DIODECAL), else None.

@@ -58,7 +58,7 @@ class Sensing:
         self.settle_ns = int(cfg.settle_ms) * 1000000
         self.m = Measurement()
         self.read_errors = 0        # reads that returned False (telemetry read_errors)
-        self.coils_on = False
+        self.coils_on = True        # unknown after a reset (the DRV8830s hold): off at the first settle
         self._bhat_prev = None
         self._t_prev_mag = None
 
