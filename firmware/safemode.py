@@ -23,7 +23,7 @@ except Exception:  # noqa: BLE001
 try:
     from adcs import persist
 
-    data, _ = persist.load("/adcs_safe", 1)
+    data, _ = persist.load("/adcs_safe", 1)   # checkpoint.SAFE_RECORD beside /adcs_cal
     n = 0
     if data is not None:
         try:

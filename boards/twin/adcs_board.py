@@ -155,9 +155,26 @@ class Board:
             self.steps += 1
             now = self._sim_t_ns()
             self._meas = None
+            self._sync_clock()
         if end is not None and t_ns >= end:
             raise MissionComplete("mission duration reached at t = %d ns" % now)
         return True
+
+    def _sync_clock(self):
+        # the shim's board clock (time since power-on: the watchdog, time.monotonic under
+        # patched_time) follows the simulator; an expired watchdog raises TwinReset here, in the
+        # sleep, as it would fire on the device
+        from boards.twin import shimpath
+        c = shimpath.clock
+        if c.simulated:
+            dt = self._sim_t_ns() - self.t0_ns - c.now_ns()
+            if dt > 0:
+                c.advance(dt)
+
+    def twin_idle(self, seconds):
+        # the board is not running the flight code (booting after a reset): the simulator
+        # goes on for ``seconds`` with the coils as they are.  MissionComplete at the end.
+        self.wait_until(self._sim_t_ns() + int(seconds * 1e9))
 
     # -- twin extras (not on the PyCubed) ---------------------------------------------------
     def mem_free(self):

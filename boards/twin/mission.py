@@ -125,12 +125,18 @@ class Recorder:
         self.pbar = pbar
         self.adcs = None
         self.t0_ns = None
+        self.boots = []          # one record per reset: what the ADCS had before, what it restored
+        self.pre_reset = None    # snapshot of the ADCS when the board reset (set by the runner)
 
     def _grow(self):
         for k, v in self.data.items():
             self.data[k] = np.concatenate([v, np.zeros_like(v)], axis=0)
 
     def __call__(self, adcs):
+        if self.pre_reset is not None and adcs is not self.pre_reset.get("_adcs"):
+            pre, self.pre_reset = self.pre_reset, None
+            pre.pop("_adcs", None)
+            self.boots.append({"before": pre, "after": snapshot(adcs, self.sim, self.t0_ns)})
         self.adcs = adcs
         self.k += 1
         if self.pbar is not None:
@@ -204,6 +210,20 @@ class Recorder:
         return {k: v[: self.n].copy() for k, v in self.data.items()}
 
 
+def snapshot(adcs, sim, t0_ns=None):
+    """What a reset must not lose, read off an ADCS (desktop side): the mode, the calibrations,
+    the counters, and the time (s since the start of the simulation)."""
+    cal = adcs.cal
+    t = int(sim.truth().t_ns)
+    return {"t_s": (t - (t if t0_ns is None else t0_ns)) / 1e9, "mode": int(adcs.mode),
+            "mode_name": adcs.mode_name, "magcal_done": bool(cal.magcal_done),
+            "magcal_failed": bool(cal.magcal_failed), "diodecal_done": bool(cal.diodecal_done),
+            "mag_params": None if cal.mag_params is None else [float(x) for x in cal.mag_params],
+            "C": None if cal.C_est is None else [float(cal.C_est[j]) for j in range(6)],
+            "faults": int(adcs.faults), "mem_errors": int(adcs.mem_errors), "read_errors": int(adcs.read_errors),
+            "boots": int(adcs.ckpt.boots), "reset_cause": adcs.ckpt.reason, "_adcs": adcs}
+
+
 def _arr(a):
     """ulab-shim array (or list) -> float64 numpy."""
     try:
@@ -224,7 +244,7 @@ def load_code_module():
 
 def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, config=None, config_path=None,
                 sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0, keep_cal=False,
-                board_wrapper=None):
+                board_wrapper=None, max_resets=100):
     """Fly the flight software on the twin.
 
     scenario: sim scenario name or path; seed: int; duration_s: mission length
@@ -233,8 +253,12 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     config_path: a config file to load instead; sim_overrides: dotted scenario
     overrides; progress: tqdm bar; log: callable for the flight REPL output
     (default: collected, not printed); board_wrapper: ``f(board, cfg) -> board`` puts a wrapper
-    between the flight and the twin board (boards/twin/recorder.py records the traffic).  Returns a dict with 'summary' (JSON-able)
-    and 'arrays' (numpy).
+    between the flight and the twin board (boards/twin/recorder.py records the traffic, boards/twin/faults.py
+    injects faults).  A ``microcontroller.TwinReset`` reaching the runner (``microcontroller.reset()``, the
+    watchdog, an injected reset or brownout) reboots the board: the flight application and its modules
+    are rebuilt from scratch, only the drive (``out_dir/drive``) and the NVM survive, a brownout boots
+    into safe mode and runs ``firmware/safemode.py`` first, and the run goes on (at most ``max_resets``).
+    Returns a dict with 'summary' (JSON-able; ``resets``, ``boots``: what each reset kept) and 'arrays' (numpy).
     """
     shimpath.activate()
     from sim import Simulator, load_scenario
@@ -248,20 +272,29 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         duration_s = orbits * sim.orbit_period_s
     duration_s = float(duration_s)
     config = dict(config or {})
-    # the flight default /adcs_cal.json would land in the desktop's root: keep
-    # the twin's calibration store in out_dir, or off
-    if "cal_path" not in config:
-        config["cal_path"] = os.path.join(out_dir, "adcs_cal.json") if out_dir else ""
     if config_path:
         cfg = fconfig.load(config_path)
         cfg.update(config)
     else:
         cfg = fconfig.Config(config)
+    # the CIRCUITPY drive of this board: out_dir/drive, or a temporary folder; the flight's store
+    # (/adcs_cal, /adcs_state, /adcs_safe: adcs/persist.py) lands there.  A fresh mission is a
+    # fresh board: its store is emptied (keep_cal keeps the calibration record) and its NVM erased.
+    tmp_drive = None
     if out_dir:
         os.makedirs(out_dir, exist_ok=True)
-        stale = cfg.cal_path and os.path.abspath(cfg.cal_path).startswith(os.path.abspath(out_dir))
-        if stale and os.path.exists(cfg.cal_path) and not keep_cal:
-            os.remove(cfg.cal_path)        # a fresh mission starts uncalibrated
+        drive = os.path.join(out_dir, "drive")
+    else:
+        import tempfile
+        drive = tmp_drive = tempfile.mkdtemp(prefix="adcs_twin_drive_")
+    os.makedirs(drive, exist_ok=True)
+    for f in os.listdir(drive):
+        if f.startswith(("adcs_state.", "adcs_safe.")) or (f.startswith("adcs_cal.") and not keep_cal):
+            os.remove(os.path.join(drive, f))
+    import microcontroller
+    microcontroller.nvm[0:len(microcontroller.nvm)] = b"\xff" * len(microcontroller.nvm)
+    shimpath.set_clock(shimpath.Clock(simulated=True))
+    microcontroller.twin_boot("POWER_ON")
     board = Board(sim, duration_s=duration_s)
     if board_wrapper is not None:
         board = board_wrapper(board, cfg)
@@ -284,13 +317,39 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     wall0 = time.perf_counter()
     heap.reset_peak()
     ended = "duration"
-    with heap.measure() as hm:
-        try:
-            code.main(board=board, cfg=cfg, log=printer)
-            ended = "returned"
-        except MissionComplete:
-            ended = "duration"
+    resets = 0
+    with heap.measure() as hm, shimpath.circuitpy_drive(drive):
+        while True:
+            try:
+                code.main(board=board, cfg=cfg, log=printer)
+                ended = "returned"
+                break
+            except MissionComplete:
+                ended = "duration"
+                break
+            except microcontroller.TwinReset as e:
+                # microcontroller.reset() semantics: RAM is gone (the application object and every
+                # flight module), the drive and the NVM stay; the run goes on after the boot time
+                resets += 1
+                if resets > max_resets:
+                    ended = "reset loop (%d resets)" % resets
+                    break
+                rec.pre_reset = snapshot(rec.adcs, sim, rec.t0_ns) if rec.adcs is not None else None
+                printer("[twin] reset: %s" % e)
+                try:
+                    code = _reboot(board, e, cfg, printer)
+                except MissionComplete:
+                    ended = "duration"
+                    break
+                if config_path:
+                    cfg = fconfig.load(config_path)
+                    cfg.update(config)
+                else:
+                    cfg = fconfig.Config(config)
     wall = time.perf_counter() - wall0
+    if tmp_drive:
+        import shutil
+        shutil.rmtree(tmp_drive, ignore_errors=True)
     gc.unfreeze()
     if pbar is not None:
         pbar.close()
@@ -303,7 +362,7 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "settle_ms": int(cfg.settle_ms), "cycles": int(adcs.cycle) if adcs else 0, "ended": ended,
         "wall_s": wall, "heap_peak_bytes": int(hm.peak_bytes), "heap_live_bytes": int(hm.live_bytes),
         "heap_device_bytes": int(heap.HEAP_BYTES), "config_errors": list(cfg.errors),
-        "config": cfg.as_dict(),
+        "config": cfg.as_dict(), "resets": resets, "boots": rec.boots,
     })
     result = {"summary": summary, "arrays": arrays, "adcs": adcs, "log": lines}
     if out_dir:
@@ -314,6 +373,52 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         with open(os.path.join(out_dir, "flight_log.txt"), "w") as f:
             f.write("\n".join(str(x) for x in lines) + "\n")
     return result
+
+
+SAFEMODE_PY = os.path.join(REPO, "firmware", "safemode.py")
+BOOT_S = 2.0                      # reset to code.py on the PyCubed (bootloader, CircuitPython start, imports)
+
+
+def _purge_flight_modules():
+    import sys
+    for name in list(sys.modules):
+        if name == "adcs" or name.startswith("adcs.") or name == "adcs_code_py":
+            del sys.modules[name]
+
+
+def _reboot(board, exc, cfg, printer):
+    """The board after a TwinReset ``exc``: the chip's reset cause, the boot time passed in the
+    simulator (coils as the reset left them: a software or watchdog reset leaves the DRV8830s
+    driving, a brownout switches them off), safe mode for a brownout (``firmware/safemode.py`` runs
+    and must reset again), then a fresh ``code.py``.  -> the new code module."""
+    import runpy
+
+    import microcontroller
+    import supervisor
+    brownout = getattr(exc, "twin_brownout", False)
+    reason = str(microcontroller.cpu.reset_reason).rsplit(".", 1)[-1]
+    if brownout:
+        reason = "BROWNOUT"
+    microcontroller.twin_boot(reason, safe_mode="BROWNOUT" if brownout else None)
+    if brownout and hasattr(board, "coils_off"):
+        board.coils_off()
+    _purge_flight_modules()
+    hold = getattr(board, "twin_idle", None)
+    if hold is not None:
+        hold(BOOT_S)
+    if str(supervisor.runtime.safe_mode_reason).rsplit(".", 1)[-1] != "NONE":
+        try:
+            runpy.run_path(SAFEMODE_PY, run_name="__main__")
+        except microcontroller.TwinReset:
+            microcontroller.twin_boot(str(microcontroller.cpu.reset_reason).rsplit(".", 1)[-1])
+            _purge_flight_modules()
+            if hold is not None:
+                hold(BOOT_S)
+        else:
+            printer("[twin] safemode.py returned without a reset: the board stays in safe mode")
+            while True:
+                hold(60.0)         # until MissionComplete
+    return load_code_module()
 
 
 def _json_default(o):

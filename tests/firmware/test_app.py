@@ -246,7 +246,7 @@ def test_config_errors_become_events_and_beacon_decodes():
 
 
 def test_calibration_store_round_trip_skips_finished_phases(tmp_path):
-    path = str(tmp_path / "adcs_cal.json")
+    path = str(tmp_path / "adcs_cal")
     b = ScriptedBoard(rate_deg_s=5.0)
     adcs = make(b, cal_path=path)
     cal = adcs.cal
@@ -270,10 +270,13 @@ def test_calibration_store_round_trip_skips_finished_phases(tmp_path):
 
 
 def test_calibration_store_malformed_is_ignored(tmp_path):
-    path = tmp_path / "adcs_cal.json"
-    path.write_text("{not json")
+    path = tmp_path / "adcs_cal"
+    (tmp_path / "adcs_cal.a").write_text("{not json")
+    (tmp_path / "adcs_cal.b").write_bytes(b"AR\x01\x01" + b"\x00" * 40)
     adcs = make(ScriptedBoard(), cal_path=str(path))
-    assert not adcs.cal.magcal_done and any("recalibrating" in e[2] for e in adcs.events)
+    assert not adcs.cal.magcal_done
+    assert any("calibration store:" in e[2] and "adcs_cal.a truncated" in e[2] and "adcs_cal.b bad CRC" in e[2]
+               for e in adcs.events)
 
 
 def test_status_line_printed_every_n_cycles():

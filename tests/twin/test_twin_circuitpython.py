@@ -202,17 +202,43 @@ def test_nvm_watchdog_and_reset():
     clk = Clock(simulated=True)
     with shimpath.patched_time(clk):
         wd = microcontroller.watchdog
+        wd.feed()                                   # off: silently nothing, as on the device
+        with pytest.raises(ValueError, match="set watchdog.timeout"):
+            wd.mode = watchdog.WatchDogMode.RESET   # the SAMD51 would run at 8 cycles (7.8 ms)
         wd.timeout = 2.0
-        wd.mode = watchdog.WatchDogMode.RAISE
-        time.sleep(1.5)
-        wd.feed()
-        with pytest.raises(watchdog.WatchDogTimeout):
-            time.sleep(2.5)
-        wd.timeout = 2.0
+        with pytest.raises(NotImplementedError, match="atmel-samd"):
+            wd.mode = watchdog.WatchDogMode.RAISE   # not on this chip (WatchDogTimer.c)
+        for bad in (16.5, 17, 16.384):
+            with pytest.raises(ValueError, match="<= 16"):
+                wd.timeout = bad
+        with pytest.raises(ValueError, match=">= 0"):
+            wd.timeout = -1
+        assert not hasattr(wd, "deinit")            # CircuitPython 9/10: feed, timeout, mode only
+        # the period: 2**ceil(log2(t * 1024)) cycles of 1.024 kHz
+        for t, period in ((8, 8.0), (10, 16.0), (0.5, 0.5), (3, 4.0), (16, 16.0), (0, 8 / 1024)):
+            wd.timeout = t
+            assert wd.twin_period_s == period, t
+        wd.timeout = 10
         wd.mode = watchdog.WatchDogMode.RESET
+        time.sleep(15.0)                            # past the 10 s asked, inside the 16 s it runs
+        wd.feed()
         with pytest.raises(microcontroller.TwinReset, match="watchdog"):
-            time.sleep(3.0)
+            time.sleep(16.5)
+        assert microcontroller.cpu.reset_reason == microcontroller.ResetReason.WATCHDOG
     assert wd.mode is None
+
+
+def test_twin_boot_counts_boots_and_sets_the_safe_mode_reason():
+    import microcontroller
+    import supervisor
+    n0 = microcontroller.nvm[0]
+    microcontroller.twin_boot("BROWNOUT", safe_mode="BROWNOUT")
+    assert microcontroller.nvm[0] == (n0 + 1) & 0xFF           # CIRCUITPY_BOOT_COUNTER
+    assert supervisor.runtime.safe_mode_reason == supervisor.SafeModeReason.BROWNOUT
+    assert str(microcontroller.cpu.reset_reason) == "microcontroller.ResetReason.BROWNOUT"
+    assert microcontroller.watchdog.mode is None
+    microcontroller.twin_boot("POWER_ON")
+    assert supervisor.runtime.safe_mode_reason == supervisor.SafeModeReason.NONE
 
 
 def test_micropython_const_and_storage():

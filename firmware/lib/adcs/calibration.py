@@ -255,7 +255,7 @@ class Calibration:
         if not path:
             return
         d, note = calstore.load(path)
-        if note is not None:
+        if note is not None and not (d is None and note.endswith(": no record")):
             self.log.event(EV_CONFIG, "calibration store: %s" % note)
         if d is None:
             return

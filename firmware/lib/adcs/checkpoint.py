@@ -26,7 +26,7 @@ from adcs.events import EV_CONFIG, EV_FAULT, EV_INIT, NS
 
 VERSION = 1
 _FMT = "<qBBBBIIIIIII3f"
-SAFE_RECORD = "/adcs_safe"        # written by safemode.py (plain text payload)
+SAFE_RECORD = "adcs_safe"         # written by safemode.py (plain text payload), beside cal_path
 COUNTER_S = 60                    # a counter change alone saves at most this often
 F_BIAS = 1
 F_POINTING_FAILED = 2
@@ -52,9 +52,21 @@ def reset_reason():
     return s[i + 1:] if i >= 0 else s
 
 
-def _safe_count():
+def beside(cal_path, name):
+    # Record ``name``: as given when it is a path, else in the folder of the calibration record
+    # ("/adcs_cal" -> "/adcs_state"; no record when cal_path is '').
+    if not cal_path or not name:
+        return ""
+    if "/" in name:
+        return name
+    return cal_path[:cal_path.rfind("/") + 1] + name
+
+
+def _safe_count(path):
     # (count, reason) of the safe-mode boots safemode.py recorded, or (0, None).
-    data, _ = persist.load(SAFE_RECORD, 1)
+    if not path:
+        return 0, None
+    data, _ = persist.load(path, 1)
     if data is None:
         return 0, None
     try:
@@ -67,7 +79,8 @@ def _safe_count():
 class Checkpoint:
     def __init__(self, cfg, log):
         self.log = log
-        self.path = cfg.state_path if cfg.cal_path else ""
+        self.path = beside(cfg.cal_path, cfg.state_path)
+        self.safe_path = beside(cfg.cal_path, SAFE_RECORD)
         self.every_ns = int(cfg.checkpoint_s) * NS
         self.last_ns = None            # last save (cycle time)
         self._sig = None               # the counters at the last save
@@ -86,7 +99,7 @@ class Checkpoint:
         st = None
         if self.path:
             data, note = persist.load(self.path, VERSION)
-            if note is not None and data is None and note.endswith("no record"):
+            if note is not None and data is None and note.endswith(": no record"):
                 note = None                # first boot
             if note is not None:
                 self.log.event(EV_CONFIG, "state store: %s" % note)
@@ -101,7 +114,7 @@ class Checkpoint:
             self.safe_boots = st.safe_boots
         if self.reason == "WATCHDOG":
             self.wdt_resets += 1
-        n, why = _safe_count()
+        n, why = _safe_count(self.safe_path)
         if n > self.safe_boots:
             self.log.event(EV_FAULT, "recovered from safe mode (%s), safe-mode boots %d" % (why, n))
             self.safe_boots = n

@@ -106,8 +106,9 @@ SPEC = {
     # records of the persistent store (adcs/persist.py: drive files NAME.a/NAME.b, NVM fallback):
     # the calibrations (reloaded at boot, finished phases skipped); '' = no persistence at all
     "cal_path": ("/adcs_cal", str, None, None),
-    # mode, counters and the gyro bias (adcs/checkpoint.py: a reset resumes there); '' = off
-    "state_path": ("/adcs_state", str, None, None),
+    # mode, counters and the gyro bias (adcs/checkpoint.py: a reset resumes there); a bare name
+    # sits in cal_path's folder; '' = off
+    "state_path": ("adcs_state", str, None, None),
     # the state record is written on every mode change and at least this often (flash wear:
     # one FAT sector rewrite per save, ~1e5 cycles)
     "checkpoint_s": (600, int, 10, 86400),
