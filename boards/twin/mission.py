@@ -110,6 +110,9 @@ FIELDS = {
     # C 6, alpha 6, eps 6, s 3, zeta 3, beta_B 3), and the simultaneous filter's magnetometer
     # estimates (NaN when not estimated); read desktop-side from est.F/est.D (no device heap)
     "sigma": (33,), "mag_s_est": (3,), "mag_zeta_est": (3,), "mag_bias_est": (3,),
+    # the fault counters as the flight keeps them (they carry on across resets: adcs/checkpoint.py)
+    # and the MEKF's gated measurements (sum of MEKF.rejected) of the filter running
+    "faults": (), "mem_errors": (), "read_errors": (), "slips": (), "mekf_rejected": (),
 }
 
 
@@ -136,7 +139,9 @@ class Recorder:
         if self.pre_reset is not None and adcs is not self.pre_reset.get("_adcs"):
             pre, self.pre_reset = self.pre_reset, None
             pre.pop("_adcs", None)
-            self.boots.append({"before": pre, "after": snapshot(adcs, self.sim, self.t0_ns)})
+            post = snapshot(adcs, self.sim, self.t0_ns)
+            post.pop("_adcs", None)
+            self.boots.append({"before": pre, "after": post})
         self.adcs = adcs
         self.k += 1
         if self.pbar is not None:
@@ -180,6 +185,12 @@ class Recorder:
         d["albedo_est"][i] = _arr(m.sun_albedo) if m.sun_albedo_removed else np.nan
         d["sun_eci_model"][i] = _arr(adcs.env.s_eci)
         d["pointing_err_deg"][i] = adcs.ctl.pointing_err_deg if adcs.mode == 6 else np.nan
+        d["faults"][i] = adcs.faults
+        d["mem_errors"][i] = adcs.mem_errors
+        d["read_errors"][i] = adcs.read_errors
+        d["slips"][i] = adcs.slips
+        flt = adcs.est.filter
+        d["mekf_rejected"][i] = sum(getattr(flt, "rejected", {}).values()) if flt is not None else 0
         if adcs.C_est is not None:
             d["C_est"][i] = _arr(adcs.C_est)
             d["alpha_est"][i] = _arr(adcs.alpha_est)
@@ -244,7 +255,7 @@ def load_code_module():
 
 def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, config=None, config_path=None,
                 sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0, keep_cal=False,
-                board_wrapper=None, max_resets=100):
+                board_wrapper=None, max_resets=100, drive_init=None):
     """Fly the flight software on the twin.
 
     scenario: sim scenario name or path; seed: int; duration_s: mission length
@@ -258,6 +269,7 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     watchdog, an injected reset or brownout) reboots the board: the flight application and its modules
     are rebuilt from scratch, only the drive (``out_dir/drive``) and the NVM survive, a brownout boots
     into safe mode and runs ``firmware/safemode.py`` first, and the run goes on (at most ``max_resets``).
+    ``drive_init(drive, sim)`` prepares the drive folder before the first boot.
     Returns a dict with 'summary' (JSON-able; ``resets``, ``boots``: what each reset kept) and 'arrays' (numpy).
     """
     shimpath.activate()
@@ -295,7 +307,11 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     microcontroller.nvm[0:len(microcontroller.nvm)] = b"\xff" * len(microcontroller.nvm)
     shimpath.set_clock(shimpath.Clock(simulated=True))
     microcontroller.twin_boot("POWER_ON")
+    _purge_flight_modules()
+    if drive_init is not None:
+        drive_init(drive, sim)          # e.g. a calibration store written before the first boot
     board = Board(sim, duration_s=duration_s)
+    board.twin_drive = drive
     if board_wrapper is not None:
         board = board_wrapper(board, cfg)
     n_cycles = int(duration_s * 1000 / cfg.cycle_ms) + 2
@@ -347,6 +363,9 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
                 else:
                     cfg = fconfig.Config(config)
     wall = time.perf_counter() - wall0
+    fin = getattr(board, "finish", None)
+    if fin is not None:
+        fin()
     if tmp_drive:
         import shutil
         shutil.rmtree(tmp_drive, ignore_errors=True)

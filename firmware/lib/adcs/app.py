@@ -261,6 +261,11 @@ class ADCS:
                 # overran: count the slip and skip whole periods (no catch-up burst)
                 self.slips += 1
                 tick += ((now - tick) // self.period_ns + 1) * self.period_ns
+            elif tick - now > 2 * self.period_ns:
+                # the board clock stepped back (time set by uplink/GPS): resynchronise rather
+                # than sleep through the step (the watchdog would reset the board)
+                self.slips += 1
+                tick = now + self.period_ns
             try:
                 self.board.wait_until(tick)
             except Exception as e:  # noqa: BLE001 - keep pacing with a plain sleep
