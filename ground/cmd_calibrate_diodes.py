@@ -25,8 +25,9 @@ def add_arguments(parser):
     parser.add_argument("--lag", type=int, default=None,
                         help="reading lag in whole samples (default: estimated on the calibration data)")
     parser.add_argument("--max-lag", type=int, default=6, help="largest lag tried when estimating (default 6)")
-    parser.add_argument("--out", default="out/diodecal/adcs_cal.json",
-                        help="flight calibration store to write (default out/diodecal/adcs_cal.json); "
+    parser.add_argument("--out", default="out/diodecal/adcs_cal",
+                        help="flight calibration record to write (adcs/persist.py: OUT.a / OUT.b; default "
+                             "out/diodecal/adcs_cal; the board reads /adcs_cal); "
                              "an existing store's mag_params are kept")
     parser.add_argument("--no-merge", action="store_true", help="do not keep an existing store's mag_params")
     parser.add_argument("--unit-lux", type=float, default=None,

@@ -57,7 +57,7 @@ reading on the calibration data), i.e. ``I_j / unit_lux`` with ``C = 1`` before 
 the face normals (the un-rotated +-x, +-y, +-z of P are exactly the nominal alpha, eps in B).
 
 Calibration store: :func:`write_cal_store` is the one function that writes the flight's
-``/adcs_cal.json``, through the flight's own ``firmware/lib/adcs/calstore.py`` (record and
+``/adcs_cal``, through the flight's own ``firmware/lib/adcs/calstore.py`` (record and
 atomic save), so ground and flight cannot disagree on the format.  The
 stored ``C`` is relative (mean 1 over the six diodes), because an LED box has no AM0 reference;
 ``unit_lux`` can be given to store ``C_j / unit_lux`` instead.
@@ -627,14 +627,14 @@ def plot_errors(path, R, title=""):
 
 # ----------------------------------------------------------------------------- the flight store
 def _calstore():
-    """The flight's calibration-store module (plain Python), loaded by path."""
-    import importlib.util
-    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                        "firmware", "lib", "adcs", "calstore.py")
-    spec = importlib.util.spec_from_file_location("adcs_calstore_ground", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The flight's calibration-store module (``adcs.calstore`` on ``adcs.persist``: plain
+    Python, no ulab), imported from firmware/lib."""
+    import sys
+    lib = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "firmware", "lib")
+    if lib not in sys.path:
+        sys.path.append(lib)
+    from adcs import calstore
+    return calstore
 
 
 def cal_store_dict(params, t_ns, unit_lux=None, base=None):
@@ -652,21 +652,20 @@ def cal_store_dict(params, t_ns, unit_lux=None, base=None):
 
 
 def write_cal_store(path, params, t_ns, unit_lux=None, merge=True):
-    """Write the flight calibration store at ``path`` (temp file + rename, as the flight does).
-    The ONE place the store format is written from the ground; a store with a CRC changes here.
-    With ``merge``, an existing valid store's ``mag_params`` are kept.  Returns the dict."""
+    """Write the flight calibration store, record ``path`` of the flight's persistent store
+    (``adcs/persist.py``: the files ``path.a``/``path.b``, CRC-32, sequence number; the board's
+    record is ``/adcs_cal``), through the flight's own ``calstore.save``: the ONE place the store
+    is written from the ground.  With ``merge``, an existing valid record's ``mag_params`` are
+    kept.  Returns the dict."""
+    cs = _calstore()
     base = None
-    if merge and os.path.exists(path):
-        try:
-            with open(path) as f:
-                base = json.load(f)
-            if not isinstance(base, dict):
-                base = None
-        except (OSError, ValueError):
-            base = None
+    if merge:
+        got, _ = cs.load(path)
+        if got is not None and got.get("mag_params") is not None:
+            base = {"mag_params": got["mag_params"]}
     d = cal_store_dict(params, t_ns, unit_lux, base)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    _calstore().save(path, d)
+    cs.save(path, d)
     return d
 
 

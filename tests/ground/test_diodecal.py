@@ -253,13 +253,13 @@ def _flight_load(path):
 
 
 def test_store_round_trip_through_the_flight_loader(tmp_path):
-    path = str(tmp_path / "adcs_cal.json")
+    path = str(tmp_path / "adcs_cal")
     p = D.Params(TRUE_C, D.ALPHA_NOMINAL + TRUE_DA, D.EPS_NOMINAL + TRUE_DE)
     d = D.write_cal_store(path, p, t_ns=123456789)
     assert set(d) == {"version", "t_ns", "diode_C", "diode_alpha", "diode_eps"}
     assert d["version"] == 1 and d["t_ns"] == 123456789
     assert abs(np.mean(d["diode_C"]) - 1.0) < 1e-12
-    assert not os.path.exists(path + ".tmp")
+    assert sorted(os.listdir(tmp_path)) == ["adcs_cal.a"]           # one copy of the A/B record
     a = _flight_load(path)
     assert a.cal.diodecal_done and not a.cal.magcal_done
     for j in range(6):
@@ -275,13 +275,14 @@ def test_store_round_trip_through_the_flight_loader(tmp_path):
 
 
 def test_store_keeps_an_existing_magnetometer_calibration(tmp_path):
-    path = tmp_path / "adcs_cal.json"
+    path = tmp_path / "adcs_cal"
     mag = [1.1, 0.9, 1.05, 0.02, -0.01, 0.03, 1.5, -2.0, 0.5]
-    path.write_text(json.dumps({"version": 1, "t_ns": 5, "mag_params": mag}))
+    cs = D._calstore()
+    cs.save(str(path), {"version": 1, "t_ns": 5, "mag_params": mag})     # what the flight saved
     p = D.Params(TRUE_C, D.ALPHA_NOMINAL, D.EPS_NOMINAL)
     D.write_cal_store(str(path), p, t_ns=7, unit_lux=20000.0)
-    d = json.loads(path.read_text())
-    assert d["mag_params"] == mag and d["t_ns"] == 7
+    d, note = cs.load(str(path))
+    assert note is None and d["mag_params"] == mag and d["t_ns"] == 7
     assert d["diode_C"][0] == pytest.approx(15500.0 / 20000.0)
     a = _flight_load(path)
     assert a.cal.magcal_done and a.cal.diodecal_done
@@ -294,7 +295,7 @@ def test_real_recording_meets_the_held_out_target(tmp_path, capsys):
     if not os.path.exists(src):
         pytest.skip("HITL recording %s not found (../shared/data/hitl beside the repo, or set ADCS_SHARED_DIR)" % src)
     js = tmp_path / "f.json"
-    out = tmp_path / "adcs_cal.json"
+    out = tmp_path / "adcs_cal"
     assert cli.main(["calibrate-diodes", src, "--json", str(js), "--out", str(out)]) == 0
     d = json.loads(js.read_text())
     assert d["lag_samples"] == 3                          # 0.6 s: 0.3 s loop + 402 ms integration
