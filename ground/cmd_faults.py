@@ -40,7 +40,7 @@ NAME = "faults"
 HELP = "fault campaign on the twin: each fault class injected, detected, survived, state lost, recovery"
 
 STARTS = ("pointing", "diodecal")
-DETECT_WORDS = ("reset cause", "store:", "recovered from safe mode", "not saved", "entering SAFE", "MemoryError")
+DETECT_WORDS = ("reset cause", "store:", "(nvm)", "recovered from safe mode", "not saved", "entering SAFE", "MemoryError")
 
 
 def add_arguments(p):

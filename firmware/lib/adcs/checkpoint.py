@@ -90,6 +90,7 @@ class Checkpoint:
         self.reason = reset_reason()
         self.saves = 0
         self.failed = 0
+        self.nvm_used = False
 
     def restore(self):
         # -> State of the last record (and the boot count etc. carried on), or None.  Logs the
@@ -146,8 +147,11 @@ class Checkpoint:
             data = struct.pack(_FMT, t, adcs.mode, flags, min(mm.pointing_aborts, 255), 0, self.boots,
                                adcs.faults, adcs.mem_errors, adcs.read_errors, adcs.slips, self.wdt_resets,
                                self.safe_boots, b[0], b[1], b[2])
-            persist.save(self.path, data, VERSION)
+            where = persist.save(self.path, data, VERSION)
             self.saves += 1
+            if where != "drive" and not self.nvm_used:
+                self.nvm_used = True            # logged once per boot
+                self.log.event(EV_FAULT, "state store: the drive refused the write, saved in NVM")
         except Exception as e:  # noqa: BLE001 - no writable medium: logged, the ADCS goes on
             self.failed += 1
             if self.failed == 1:
