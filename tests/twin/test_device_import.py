@@ -27,7 +27,8 @@ Device budgets (KiB of the SAMD51 heap), and why:
 Measured (frozen, 32-bit, the same build): 21.9 KiB resident and a 25.8 KiB sequence heap at 4088dfa,
 25.9 and 29.5 KiB with the flight application as components (each class and function object is
 created in RAM at import even when its bytecode is frozen: the components cost ~4 KiB, of which
-modes.py 1.6 KiB and the application 1.6 KiB).  FROZEN_RATCHET holds it (2 KiB of slack).
+modes.py 1.6 KiB and the application 1.6 KiB); 27.4 and 32.5 KiB with the persistent store,
+the state checkpoint and the watchdog (issue 15).  FROZEN_RATCHET holds it (2 KiB of slack).
 """
 import pytest
 
@@ -48,8 +49,10 @@ OVER_RESIDENT = ("resident 138.5 KiB (device, bd4129e) of bytecode, qstrs and mo
                  "resident)")
 OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 179 KiB (device, bd4129e) > 138"
 # The frozen form must not grow: resident and sequence heap (KiB, 32-bit build), measured + 2 KiB.
-FROZEN_RATCHET = 28                       # KiB: 25.9 measured at the component refactor (21.9 before it, 4088dfa)
-FROZEN_SEQUENCE_RATCHET = 32              # KiB: 29.5 measured (25.8 before)
+FROZEN_RATCHET = 30                       # KiB: 27.4 measured with the persistent store (issue 15: persist,
+                                          # checkpoint, resume, watchdog +1.5 KiB); 25.9 at the component
+                                          # refactor (21.9 before it, 4088dfa)
+FROZEN_SEQUENCE_RATCHET = 35              # KiB: 32.5 measured (29.5 before the store, 25.8 before the refactor)
 
 
 def _exe():
