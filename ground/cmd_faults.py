@@ -3,15 +3,17 @@
     adcs faults --runs 46 --orbits 1 --seed 1 --workers 2 --out out/faults
 
 Run i (seed SeedSequence([S, i])) flies one fault class (``--classes``, default all of
-boards/twin/faults.py CLASSES, taken in turn: run i has class i mod K) injected once at a random
-time in the middle of the run (25-55 % of its length), for 300 s (windowed classes; scaled down
-for short runs), starting from one of two states, alternately (run i: start i mod 2, so 2K runs fly every class from both):
+boards/twin/faults.py CLASSES, taken in turn: run i has class i mod K) injected once, for 300 s
+(windowed classes; at most 20 % of a short run), starting from one of two states, alternately
+(run i: start i mod 2, so 2K runs fly every class from both):
 
 * ``pointing``: the calibration store holds the simulator's true magnetometer and diode
-  calibrations (written twice, so both A/B copies exist), the satellite starts detumbled, the
-  flight goes DETUMBLE -> FINE_DETUMBLE -> MEKF -> POINTING and the fault lands in POINTING;
-* ``diodecal``: the store holds the true magnetometer calibration only, the flight starts in
-  DIODE_CAL (the fault lands in the diode calibration: a reset there must not repeat MAG_CAL).
+  calibrations (written twice, so both A/B copies exist), the satellite is at rest (0.2 deg/s per
+  axis, random attitude), the flight goes DETUMBLE -> FINE_DETUMBLE -> MEKF -> POINTING (~7 min)
+  and the fault comes at 50-60 % of the run (in POINTING from ~15 min runs on);
+* ``diodecal``: the store holds the true magnetometer calibration only, the satellite starts
+  "detumbled" (the scenario's start), the flight starts in DIODE_CAL and the fault comes at 25-55 %
+  of the run (in the diode calibration: a reset there must not repeat MAG_CAL).
 
 Per run (ground/cmd_faults.py evaluate):
 * injected: the fault board logged the fault (boards/twin/faults.py);
@@ -55,6 +57,8 @@ def add_arguments(p):
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default os.cpu_count())")
     p.add_argument("--out", required=True, help="output directory (runs.jsonl, table.txt, table.json)")
     p.add_argument("--scenario", default="pycubed_1u", help="sim scenario (default pycubed_1u)")
+    p.add_argument("--summarize", action="store_true",
+                   help="fly nothing: rebuild OUT/table.txt and table.json from OUT/runs.jsonl (an interrupted campaign)")
 
 
 def _check(args):
@@ -234,11 +238,19 @@ def one_run(job):
         from boards.twin.mission import run_mission
         from sim import Simulator, load_scenario
 
-        sc = load_scenario(job["scenario"])
+        rng = random.Random(job["seed"])
+        sim_over = {}
+        if job["start"] == "pointing":
+            # a satellite already at rest (0.2 deg/s per axis, 1 sigma) in a random attitude: the
+            # flight reaches POINTING in ~7 minutes, and the fault lands there
+            q = [rng.gauss(0.0, 1.0) for _ in range(4)]
+            n = math.sqrt(sum(x * x for x in q))
+            sim_over = {"attitude.initial": "fixed", "attitude.q0": [x / n for x in q],
+                        "attitude.omega0_rad_s": [rng.gauss(0.0, 0.0035) for _ in range(3)]}
+        sc = load_scenario(job["scenario"], sim_over) if sim_over else load_scenario(job["scenario"])
         period = Simulator(sc, seed=job["seed"]).orbit_period_s
         dur = job["duration_s"] or job["orbits"] * period
-        rng = random.Random(job["seed"])
-        t_f = dur * rng.uniform(0.25, 0.55)
+        t_f = dur * (rng.uniform(0.5, 0.6) if job["start"] == "pointing" else rng.uniform(0.25, 0.55))
         f_dur = min(300.0, 0.2 * dur)
         fault = Fault(job["fault"], t_s=t_f, dur_s=f_dur, seed=job["seed"])
         holder = {}
@@ -251,7 +263,7 @@ def one_run(job):
         if job["start"] == "diodecal":
             config["start_mode"] = "DIODE_CAL"
         res = run_mission(job["scenario"], seed=job["seed"], duration_s=dur, config=config,
-                          board_wrapper=wrap,
+                          sim_overrides=sim_over or None, board_wrapper=wrap,
                           drive_init=_seed_store(job["start"]), max_resets=60)
         out.update(evaluate(job, res, holder["fb"]))
         out["duration_s"] = dur
@@ -287,8 +299,20 @@ def table(records, classes):
             "recover_s_median": _med(rec), "recover_s_max": max(rec) if rec else None, "not_recovered": nrec,
             "att_deg_median": _med(att), "att_deg_max": max(att) if att else None,
             "crashed": sum(1 for r in rs if not r.get("ok")),
+            "phase_at_fault": _phases(rs),
         })
     return rows
+
+
+def _phases(rs):
+    from boards.twin.mission import MODE_NAMES
+    n = {}
+    for r in rs:
+        m = r.get("mode_at_fault")
+        if m is not None:
+            k = MODE_NAMES[int(m)]
+            n[k] = n.get(k, 0) + 1
+    return ", ".join("%s %d" % (k, n[k]) for k in sorted(n, key=MODE_NAMES.index))
 
 
 def _med(x):
@@ -304,24 +328,33 @@ def _g(v, fmt="%.0f"):
 
 
 def format_table(rows, header):
-    lines = [header, "| class | runs | injected | detected | survived | state lost | counts lost | recover s (median / max; not recovered) | final attitude error deg (median / max) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [header, "| class | runs | injected | detected | survived | state lost | counts lost | recover s (median / max; not recovered) | final attitude error deg (median / max) | phase at the fault |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append("| %s | %d | %d | %d | %d | %d | %d | %s / %s; %d | %s / %s |" % (
+        lines.append("| %s | %d | %d | %d | %d | %d | %d | %s / %s; %d | %s / %s | %s |" % (
             r["class"], r["runs"], r["injected"], r["detected"], r["survived"], r["state_lost"], r["counts_lost"],
             _g(r["recover_s_median"]), _g(r["recover_s_max"]), r["not_recovered"],
-            _g(r["att_deg_median"], "%.2f"), _g(r["att_deg_max"], "%.2f")))
+            _g(r["att_deg_median"], "%.2f"), _g(r["att_deg_max"], "%.2f"), r.get("phase_at_fault", "")))
     return "\n".join(lines)
 
 
 def run(args):
     classes, runs = _check(args)
-    os.makedirs(args.out, exist_ok=True)
-    js = jobs(args, classes, runs)
+    path = os.path.join(args.out, "runs.jsonl")
     workers = args.workers or os.cpu_count() or 1
     t0 = time.perf_counter()
     recs = []
-    path = os.path.join(args.out, "runs.jsonl")
+    if args.summarize:
+        from ground import validate as V
+        if not os.path.exists(path):
+            raise V.UsageError("--summarize: %s not found (no campaign in --out %r)" % (path, args.out))
+        recs = [json.loads(x) for x in open(path) if x.strip()]
+        classes = [c for c in classes if any(r["fault"] == c for r in recs)]
+        runs = len(recs)
+        return _report(args, recs, classes, runs, sum(r.get("wall_s", 0.0) for r in recs) / max(1, workers),
+                       workers)
+    os.makedirs(args.out, exist_ok=True)
+    js = jobs(args, classes, runs)
     with open(path, "w") as fout:
         if workers == 1:
             it = map(one_run, js)
@@ -340,9 +373,15 @@ def run(args):
                     fout.write(json.dumps(r, default=str) + "\n")
                     fout.flush()
                     _progress(r, len(recs), runs)
-    wall = time.perf_counter() - t0
+    return _report(args, recs, classes, runs, time.perf_counter() - t0, workers)
+
+
+def _report(args, recs, classes, runs, wall, workers):
     rows = table(recs, classes)
+    durs = sorted({round(float(r["duration_s"])) for r in recs if r.get("duration_s")})
     length = ("%g orbit(s)" % args.orbits) if args.duration_s is None else ("%g s" % args.duration_s)
+    if durs:
+        length = "/".join("%d" % d for d in durs) + " s"
     crashed = sum(1 for r in recs if not r.get("ok"))
     nan = sum(1 for r in recs if r.get("ok") and not r.get("finite"))
     hung = sum(1 for r in recs if r.get("ok") and r.get("ended") != "duration")
