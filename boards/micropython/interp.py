@@ -80,7 +80,8 @@ def make_drive(form, root):
     shutil.copyfile(os.path.join(REPLAY, "replay_main.py"), os.path.join(root, "replay_main.py"))
     _mpy(os.path.join(REPLAY, "adcs_board.py"), os.path.join(root, "replay_board.mpy"))
     _mpy(os.path.join(REPLAY, "flight_out.py"), os.path.join(root, "flight_out.mpy"))
-    _mpy(os.path.join(CP_COMPAT, "time.py"), os.path.join(root, "time.mpy"))
+    for name in ("time", "microcontroller", "watchdog"):
+        _mpy(os.path.join(CP_COMPAT, name + ".py"), os.path.join(root, name + ".mpy"))
     return root
 
 
