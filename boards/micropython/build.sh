@@ -106,6 +106,9 @@ if [ -d "$STAGE" ] && diff -rq "$STAGE" "$OUT/frozen-stage.new" >/dev/null 2>&1;
 else
     rm -rf "$STAGE"
     mv "$OUT/frozen-stage.new" "$STAGE"
+    # the stage keeps the sources' times (copy2): a source edited before the last build would
+    # look older than the frozen output and not be frozen again; a new stage is new
+    find "$STAGE" -type f -exec touch {} +
 fi
 MPYLIB=$OUT/no-micropython-lib   # the manifest needs no micropython-lib; make wants a README there
 mkdir -p "$MPYLIB"
