@@ -51,8 +51,10 @@ OVER_RESIDENT = ("resident 138.5 KiB (device, bd4129e) of bytecode, qstrs and mo
                  "resident)")
 OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 179 KiB (device, bd4129e) > 138"
 # The frozen form must not grow: resident and sequence heap (KiB, 32-bit build), measured + 2 KiB.
-FROZEN_RATCHET = 24                       # KiB: 22.1 measured (21.9 before the component refactor, 4088dfa)
-FROZEN_SEQUENCE_RATCHET = 28              # KiB: 26.0 measured (25.8 before)
+FROZEN_RATCHET = 30                       # KiB: 27.4 measured with the persistent store (issue 15: persist,
+                                          # checkpoint, resume, watchdog +1.5 KiB); 25.9 at the component
+                                          # refactor (21.9 before it, 4088dfa)
+FROZEN_SEQUENCE_RATCHET = 35              # KiB: 32.5 measured (29.5 before the store, 25.8 before the refactor)
 
 
 def _exe():
