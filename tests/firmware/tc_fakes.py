@@ -50,7 +50,8 @@ def _rm(p):
 def run_case(data, key_path, seq_path, cfg_path, chunk=0, engine="pure"):
     # Feed ``data`` (in ``chunk``-byte pieces, 0: at once) to a fresh receiver -> a summary line:
     # accepted, rejected, the error counts in ERRORS order, last sequence number, calls, config
-    _rm(seq_path)
+    for suffix in ("", ".a", ".b"):      # the counter record's two slots (adcs/persist.py)
+        _rm(seq_path + suffix)
     log = Log()
     tgt = Target()
     cfg = config.Config()

@@ -64,7 +64,7 @@ def test_set_mode_executes_and_the_counter_persists_across_a_reset(drive):
     a.tc.feed(_f(T.SET_MODE, b"\x07", 1))
     assert a.mode_name == "SAFE" and a.tc.accepted == 1 and a.tc.last_seq == 1
     assert "telecommand SET_MODE #1 accepted" in _events(a, "TC_ACCEPTED")
-    assert T.load_counter(str(drive / "adcs_tc_seq.json")) == (1, None)
+    assert T.load_counter(str(drive / "adcs_tc_seq")) == (1, None)
     # a reset: the new application loads the counter and refuses the same frame
     a2 = _app(drive)
     assert a2.tc.last_seq == 1
@@ -153,7 +153,8 @@ def test_the_port_is_read_without_blocking_and_a_stale_partial_frame_times_out(d
 
 
 def test_commands_act_through_the_components(drive):
-    a = _app(drive, beacon_every=10, cal_path="/adcs_cal.json")
+    from adcs import calstore, persist
+    a = _app(drive, beacon_every=10, cal_path="/adcs_cal")
     seq = iter(range(1, 100))
     key = b"beacon_every"
     a.tc.feed(_f(T.SET_CONFIG, bytes([1, len(key)]) + key + b"\x00" + (0).to_bytes(4, "little"), next(seq)))
@@ -162,13 +163,13 @@ def test_commands_act_through_the_components(drive):
     a.tc.feed(_f(T.SET_CONFIG, bytes([0, len(key)]) + key + b"\x00" + (5000).to_bytes(4, "little"), next(seq)))
     assert a.cfg.settle_ms == 100 and a.tc.errors["arg"] == 1
     a.tc.feed(_f(T.UPLOAD_ORBIT, T.struct.pack("<3f3fq", 6778.0, 0, 0, 0, 7.67, 0, a.clock.t_ns), next(seq)))
-    assert a.env.orbit is not None and (drive / "adcs_orbit.json").exists()
+    assert a.env.orbit is not None and persist.load(str(drive / "adcs_orbit"), 1)[0] is not None
     mp = [1.01, 0.99, 1.0, 0.01, -0.02, 0.0, 3.0, -2.0, 1.5]
     a.tc.feed(_f(T.UPLOAD_CAL, b"\x01" + T.struct.pack("<9f", *mp), next(seq)))
     assert a.cal.magcal_done and abs(a.cal.mag_params[6] - 3.0) < 1e-6
-    assert "mag_params" in (drive / "adcs_cal.json").read_text()
+    assert calstore.load(str(drive / "adcs_cal"))[0]["mag_params"] is not None
     a.tc.feed(_f(T.CLEAR_CAL, b"\x01", next(seq)))
-    assert not a.cal.magcal_done and "mag_params" not in (drive / "adcs_cal.json").read_text()
+    assert not a.cal.magcal_done and calstore.load(str(drive / "adcs_cal"))[0]["mag_params"] is None
     a.run(max_cycles=1)
     assert a.last_beacon is None
     a.tc.feed(_f(T.REQUEST_TLM, b"", next(seq)))
@@ -191,14 +192,29 @@ def test_without_a_key_every_frame_is_refused_and_a_bad_key_file_is_reported(dri
 
 
 def test_a_corrupt_counter_record_is_reported_and_never_crashes(drive):
-    p = str(drive / "adcs_tc_seq.json")
-    for body in (b"", b"\xff\x00", b'{"seq": 5, "crc": 1}', b'{"seq": -1, "crc": 0}', b"[" * 3000, b'{"seq": true}'):
-        with open(p, "wb") as f:
-            f.write(body)
+    from adcs import persist
+    p = str(drive / "adcs_tc_seq")
+    for body in (b"", b"\xff\x00", b'{"seq": 5, "crc": 1}', b"[" * 3000):
+        for tag in "ab":
+            with open(p + "." + tag, "wb") as f:
+                f.write(body)
         n, why = T.load_counter(p)
         assert n == 0 and why, body
+    # a good record of the wrong size is refused too
+    import os
+    for tag in "ab":
+        os.remove(p + "." + tag)
+    persist.save(p, b"\x01\x02", T.COUNTER_VERSION)
+    assert T.load_counter(p)[0] == 0 and T.load_counter(p)[1]
     T.save_counter(p, 4000000000)
     assert T.load_counter(p) == (4000000000, None)
+    # a save torn in the slot it was replacing: the older copy stands (its command never ran)
+    T.save_counter(p, 4000000001)
+    newest = max("ab", key=lambda t: persist.decode(open(p + "." + t, "rb").read())[0])
+    with open(p + "." + newest, "r+b") as f:
+        f.truncate(7)
+    n, why = T.load_counter(p)
+    assert n == 4000000000 and why
 
 
 _SETTINGS = settings(max_examples=HYPOTHESIS_CASES, deadline=None, derandomize=True,

@@ -6,6 +6,7 @@ writes nothing."""
 import fcntl
 import json
 import os
+import shutil
 import struct
 import subprocess
 import termios
@@ -130,9 +131,12 @@ def test_end_to_end_set_mode_over_a_pty_flown_on_the_twin(tmp_path):
         board.__dict__["_tc_hook"] = on_cycle
         return board
 
-    with shimpath.circuitpy_drive(str(drive)):
-        res = mission.run_mission(duration_s=12, config={"status_every": 0, "beacon_every": 1},
-                                  board_wrapper=wrap_with_hook(wrap))
+    def provisioned(mission_drive, sim):       # the mission's own drive gets the provisioned key
+        shutil.copyfile(str(drive / "adcs_tc.key"), os.path.join(mission_drive, "adcs_tc.key"))
+
+    res = mission.run_mission(duration_s=12, config={"status_every": 0, "beacon_every": 1},
+                              out_dir=str(tmp_path / "m"), drive_init=provisioned,
+                              board_wrapper=wrap_with_hook(wrap))
     a = res["adcs"]
     os.close(master)
     os.close(slave)
@@ -142,7 +146,8 @@ def test_end_to_end_set_mode_over_a_pty_flown_on_the_twin(tmp_path):
     assert [m for _, m in a.timeline][:2] == [1, 7]           # DETUMBLE, then SAFE by command
     d = telemetry.decode_beacon(a.last_beacon)
     assert (d["tc_accepted"], d["tc_rejected"], d["tc_seq"]) == (2, 1, 2)
-    assert json.loads((drive / "adcs_tc_seq.json").read_text())["seq"] == 2
+    from adcs import telecommand
+    assert telecommand.load_counter(str(tmp_path / "m" / "drive" / "adcs_tc_seq")) == (2, None)
 
 
 def wrap_with_hook(wrap):

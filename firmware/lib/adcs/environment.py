@@ -19,6 +19,9 @@ from adcs.events import EV_CONFIG, EV_INIT, EV_TIMEOUT
 from adcs.linalg import norm3
 
 
+ORBIT_RECORD = "/adcs_orbit"    # the last uplinked orbit state (persistent store: .a/.b files)
+
+
 class Environment:
     # Record: ``pos`` (3, km, r_N used by the models: the board's fix or the propagator's),
     # ``pos_valid``, ``B_eci`` (3, uT),
@@ -66,12 +69,19 @@ class Environment:
             self.albedo = health.call(lambda: am.Albedo(zonal=zonal), "albedo init")
 
     def _orbit_from_file(self, orbit_mod, path="/adcs_orbit.json"):
-        # On-board propagator from an uplinked state {r_km, v_km_s, t_ns}; None when no such
-        # file exists (then only board fixes are used).
+        # On-board propagator from an uplinked state {r_km, v_km_s, t_ns}: the last one uplinked
+        # by telecommand (record ORBIT_RECORD of the persistent store), else the ground's file
+        # ``path``; None when there is neither (then only board fixes are used).
+        import json
+        from adcs import persist
+        raw, _note = persist.load(ORBIT_RECORD, 1)
         try:
-            import json
-            with open(path, "r") as f:
-                d = json.load(f)
+            if raw is not None:
+                d = json.loads(raw)
+                path = ORBIT_RECORD
+            else:
+                with open(path, "r") as f:
+                    d = json.load(f)
         except (OSError, ValueError):
             return None
         o = orbit_mod.Orbit(dt_s=10)
@@ -79,9 +89,11 @@ class Environment:
         self.log.event(EV_INIT, "orbit state loaded from %s" % path)
         return o
 
-    def set_orbit(self, r_km, v_km_s, t_ns, path="/adcs_orbit.json"):
+    def set_orbit(self, r_km, v_km_s, t_ns, path=None):
         # An uplinked orbit state (adcs/telecommand.py UPLOAD_ORBIT) becomes the propagator's and
-        # is written to ``path`` (atomically) for the next boot.  -> None, or the reason.
+        # is stored (record ``path``, default ORBIT_RECORD, of the persistent store) for the next
+        # boot.  -> None, or the reason.
+        path = path or ORBIT_RECORD
         if self._orbit_mod is None:
             return "no orbit module"
         if self.orbit is None:
@@ -90,9 +102,10 @@ class Environment:
         self.orbit.set_state(r_km, v_km_s, int(t_ns))
         self._t_ns = None
         try:
-            from adcs.calstore import save
-            save(path, {"r_km": [float(x) for x in r_km], "v_km_s": [float(x) for x in v_km_s],
-                        "t_ns": int(t_ns)})
+            import json
+            from adcs import persist
+            persist.save(path, json.dumps({"r_km": [float(x) for x in r_km], "v_km_s": [float(x) for x in v_km_s],
+                                           "t_ns": int(t_ns)}).encode(), 1)
         except Exception as e:  # noqa: BLE001 - flown now, not kept over a reset
             self.log.event(EV_CONFIG, "orbit state not saved to %s (%s)" % (path, e))
         self.log.event(EV_INIT, "orbit state uplinked")

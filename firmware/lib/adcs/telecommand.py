@@ -40,9 +40,9 @@
 # Keys are provisioned on the drive, never in the repository: /adcs_tc.key holds one line per
 # security association, "SPI HEX" (SPI 1..65535, a 16..64-byte key as hex), written by
 # ``adcs command keygen`` and copied with ``adcs command provision``.  Without a key file every
-# frame is rejected ("spi").  The counter lives in /adcs_tc_seq.json (load_counter/save_counter:
-# {"seq": n, "crc": CRC-16 of its digits}, an atomic temp-write + rename; kept behind these two
-# functions so that they can move to the shared double-buffered record store).
+# frame is rejected ("spi").  The counter is record /adcs_tc_seq of the persistent store
+# (adcs/persist.py: the drive files /adcs_tc_seq.a and .b, NVM as the fallback; load_counter,
+# save_counter).
 #
 # CircuitPython + struct only (no ulab): the ground imports this file for the layout and encoder.
 import struct
@@ -72,7 +72,8 @@ MACS_PER_POLL = 4      # frames MAC-checked per poll (~1.8 M instructions each w
                        # of forged frames costs a cycle at most ~60 ms; the rest waits in the buffer
 MAX_KEYS = 4
 KEY_PATH = "/adcs_tc.key"
-SEQ_PATH = "/adcs_tc_seq.json"
+SEQ_PATH = "/adcs_tc_seq"
+COUNTER_VERSION = 1
 SEQ_MAX = 0xFFFFFFFF   # the counter never wraps: a new key (SPI) is needed before it runs out
 
 SET_MODE = 0x01
@@ -97,31 +98,27 @@ ERRORS = ("version", "oversize", "truncated", "crc", "spi", "mac", "replay", "op
 
 # -- the counter store (to be re-pointed to the shared record store) -------------------------------
 def load_counter(path):
-    # -> (last accepted sequence number, reason or None).  A missing file is 0 (no command yet);
-    # an unreadable or corrupt one is 0 with the reason (logged by the caller).  Never raises.
-    from adcs import calstore
-    try:
-        d = calstore.load(path)
-    except OSError:
-        return 0, None
-    except Exception as e:  # noqa: BLE001 - any bytes
-        return 0, "telecommand counter %s unreadable (%s); counting from 0" % (path, type(e).__name__)
-    try:
-        n = d["seq"]
-        if (isinstance(n, bool) or not isinstance(n, int) or not (0 <= n <= SEQ_MAX)
-                or d["crc"] != crc16(("%d" % n).encode())):
-            raise ValueError("bad record")
-        return n, None
-    except Exception as e:  # noqa: BLE001
-        return 0, "telecommand counter %s corrupt (%s %s); counting from 0" % (path, type(e).__name__, e)
+    # -> (last accepted sequence number, reason or None) from record ``path`` of the persistent
+    # store (adcs/persist.py: A/B slots, CRC-32, so a reset during a save leaves the older copy,
+    # whose command was not executed: the counter is saved before the command runs).  No record
+    # is 0 (no command yet); no good copy is 0 with the reason (logged by the caller).  Never
+    # raises.
+    from adcs import persist
+    data, note = persist.load(path, COUNTER_VERSION)
+    if data is None:
+        if note is None or note.endswith(": no record"):
+            return 0, None
+        return 0, "telecommand counter %s: %s; counting from 0" % (path, note)
+    if len(data) != 4:
+        return 0, "telecommand counter %s: %d-byte record; counting from 0" % (path, len(data))
+    return struct.unpack("<I", data)[0], note
 
 
 def save_counter(path, n):
-    # The counter record {"seq": n, "crc": CRC-16 of its digits}, written atomically by the
-    # store's writer (adcs.calstore.save: temp file, then rename).  Raises OSError (read-only
-    # drive) for the caller to log.
-    from adcs import calstore
-    calstore.save(path, {"seq": n, "crc": crc16(("%d" % n).encode())})
+    # The counter as a 4-byte record of the persistent store.  Raises OSError when no medium
+    # takes it (a drive read-only to the code and no NVM) for the caller to log.
+    from adcs import persist
+    persist.save(path, struct.pack("<I", n), COUNTER_VERSION)
 
 
 def load_keys(path, engine="auto"):
