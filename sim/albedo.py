@@ -58,6 +58,8 @@ __all__ = [
     "fallback_grid",
     "load_grid",
     "find_grid",
+    "packaged_grid_path",
+    "grid_sha256",
     "bench",
 ]
 
@@ -65,6 +67,13 @@ AM0_W_M2 = 1366.9          # the toolbox's CONST.AM0, W/m²
 EARTH_RADIUS_M = 6371.01e3  # the toolbox's CONST.EMR, m (spherical Earth)
 GRID_FILENAME = "toms_reflectivity_2005_mean.npy"
 GRID_ENV_VAR = "ADCS_ALBEDO_GRID"
+# The copy shipped with the package (sim/data/, package data in pyproject.toml): the same
+# 180 x 288 float64 values as GRID_FILENAME, zlib-compressed as one array "refl" in an .npz
+# (265 KB instead of 415 KB).  PACKAGED_SHA256 is the SHA-256 of the array's C-order
+# little-endian float64 bytes, equal to those of ../shared/data/albedo/GRID_FILENAME
+# (provenance and licence: sim/data/README.md).
+PACKAGED_FILENAME = "toms_reflectivity_2005_mean.npz"
+PACKAGED_SHA256 = "05f5f770604be05fca5ab223e00553c6ba38dc04f736603224526b7193adc121"
 SHARED_ENV_VAR = "ADCS_SHARED_DIR"
 TOMS_SHAPE = (180, 288)
 
@@ -369,41 +378,68 @@ def cache_path():
 
 
 def _shared_candidates():
-    out = []
+    """The reference bundle: $ADCS_SHARED_DIR/{,data/}albedo/ when that variable is set (it
+    replaces the default), else <repo>/../shared/data/albedo/."""
     env = os.environ.get(SHARED_ENV_VAR)
     if env:
-        out.append(Path(env) / "albedo" / GRID_FILENAME)
-        out.append(Path(env) / "data" / "albedo" / GRID_FILENAME)
+        return [Path(env) / "albedo" / GRID_FILENAME, Path(env) / "data" / "albedo" / GRID_FILENAME]
     repo = Path(__file__).resolve().parent.parent
-    out.append(repo.parent / "shared" / "data" / "albedo" / GRID_FILENAME)
-    return out
+    return [repo.parent / "shared" / "data" / "albedo" / GRID_FILENAME]
+
+
+def packaged_grid_path():
+    """The TOMS grid shipped inside the package (sim/data/), whether or not it is present."""
+    return Path(__file__).resolve().parent / "data" / PACKAGED_FILENAME
+
+
+def _packaged_candidates():
+    return [packaged_grid_path()]
+
+
+def grid_sha256(refl):
+    """SHA-256 (hex) of a grid's values as C-order little-endian float64 bytes."""
+    import hashlib
+
+    return hashlib.sha256(np.ascontiguousarray(refl, dtype="<f8").tobytes()).hexdigest()
 
 
 def load_grid(path):
-    """Load and validate a reflectivity grid file (.npy, no pickle). Raises AlbedoGridError."""
+    """Load and validate a reflectivity grid file: a .npy array, or an .npz holding one array
+    named "refl" (the packaged form); no pickle.  The packaged copy is also checked against
+    PACKAGED_SHA256.  Raises AlbedoGridError."""
     p = Path(path)
     if not p.is_file():
         raise AlbedoGridError("albedo grid file not found: %s" % p)
     try:
         a = np.load(p, allow_pickle=False)
+        if hasattr(a, "files"):                  # an .npz archive (NpzFile)
+            with a:
+                names = list(a.files)
+                a = a["refl"] if names == ["refl"] else ("NpzFile with %s" % ", ".join(names) or "nothing")
     except Exception as exc:  # numpy raises several types for corrupt files
         raise AlbedoGridError("cannot read albedo grid %s as a .npy array: %s" % (p, exc)) from None
     if not isinstance(a, np.ndarray):
-        raise AlbedoGridError("albedo grid %s is not a single .npy array (got %s)"
-                              % (p, type(a).__name__))
-    return _check_refl(a, "albedo grid %s" % p)
+        raise AlbedoGridError("albedo grid %s is not a single .npy array or an .npz of one array "
+                              "'refl' (got %s)" % (p, a if isinstance(a, str) else type(a).__name__))
+    a = _check_refl(a, "albedo grid %s" % p)
+    if p.name == PACKAGED_FILENAME and p.parent == packaged_grid_path().parent \
+            and grid_sha256(a) != PACKAGED_SHA256:
+        raise AlbedoGridError("the packaged albedo grid %s is damaged (SHA-256 of its values %s, "
+                              "expected %s); reinstall the package" % (p, grid_sha256(a), PACKAGED_SHA256))
+    return a
 
 
 def find_grid():
-    """The first grid file that exists among: $ADCS_ALBEDO_GRID, the user cache, ../shared/data.
-    Returns a Path or None.  A set but missing $ADCS_ALBEDO_GRID is an error."""
+    """The first grid file that exists among: $ADCS_ALBEDO_GRID, the user cache, ../shared/data,
+    the copy shipped in the package (sim/data/).  Returns a Path or None (only when the package
+    copy was removed).  A set but missing $ADCS_ALBEDO_GRID is an error."""
     env = os.environ.get(GRID_ENV_VAR)
     if env:
         p = Path(env).expanduser()
         if not p.is_file():
             raise AlbedoGridError("%s=%s does not name an existing file" % (GRID_ENV_VAR, env))
         return p
-    for p in [cache_path()] + _shared_candidates():
+    for p in [cache_path()] + _shared_candidates() + _packaged_candidates():
         if p.is_file():
             return p
     return None
@@ -497,14 +533,15 @@ class AlbedoModel:
     # -- construction ------------------------------------------------------------------------
     @classmethod
     def load(cls, path=None, margin_rad=0.02, quiet=False):
-        """Model on the TOMS grid from ``path``, $ADCS_ALBEDO_GRID, the user cache or
-        ../shared/data (first found); otherwise the coarse built-in fallback with a warning."""
+        """Model on the TOMS grid from ``path``, $ADCS_ALBEDO_GRID, the user cache, ../shared/data
+        or the package's own copy (first found); otherwise (package copy removed) the coarse
+        built-in fallback with a warning."""
         p = Path(path).expanduser() if path is not None else find_grid()
         if p is not None:
             return cls(load_grid(p), source=str(p), margin_rad=margin_rad)
-        msg = ("TOMS albedo grid not found; using the coarse built-in fallback (zonal reflectivity "
-               "profile, mean 0.356, no longitude structure). " + _HOWTO
-               % (GRID_FILENAME, cache_path(), GRID_ENV_VAR))
+        msg = ("TOMS albedo grid not found (not even the package's own copy %s); using the coarse "
+               "built-in fallback (zonal reflectivity profile, mean 0.356, no longitude structure). "
+               % packaged_grid_path() + _HOWTO % (GRID_FILENAME, cache_path(), GRID_ENV_VAR))
         if not quiet:
             warnings.warn(msg, AlbedoFallbackWarning, stacklevel=2)
         return cls(fallback_grid(), source="fallback", margin_rad=margin_rad)
@@ -683,7 +720,8 @@ def _main(argv):
             print("installed %s" % install_grid(args.path))
         else:
             print("search order: argument, $%s, %s, %s" % (
-                GRID_ENV_VAR, cache_path(), ", ".join(str(p) for p in _shared_candidates())))
+                GRID_ENV_VAR, cache_path(),
+                ", ".join(str(p) for p in _shared_candidates() + _packaged_candidates())))
             print("used: %s" % (find_grid() or "none -> built-in fallback"))
     except AlbedoGridError as exc:
         print("error: %s" % exc, file=sys.stderr)

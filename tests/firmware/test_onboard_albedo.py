@@ -105,10 +105,9 @@ def test_switches_and_linearity():
 
 
 def test_zonal_table_matches_the_toms_grid():
-    f = REPO.parent / "shared" / "data" / "albedo" / "toms_reflectivity_2005_mean.npy"
-    if not f.is_file():
-        pytest.skip("TOMS grid not found at ../shared/data/albedo/")
-    g = numpy.load(f)                                  # (180, 288), rows from the south pole
+    from sim import albedo as sa
+
+    g = sa.load_grid(sa.packaged_grid_path())          # (180, 288), rows from the south pole
     lat = numpy.radians(numpy.arange(180) + 0.5 - 90.0)
     w = numpy.cos(lat).reshape(18, 10, 1)
     band = (g.reshape(18, 10, 288) * w).sum(axis=(1, 2)) / (w.sum(axis=(1, 2)) * 288)

@@ -253,7 +253,88 @@ def no_grid(monkeypatch, tmp_path):
     monkeypatch.delenv("ADCS_SHARED_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.setattr(alb, "_shared_candidates", lambda: [])
+    monkeypatch.setattr(alb, "_packaged_candidates", lambda: [])
     return tmp_path
+
+
+# ------------------------------------------------------------------------------------------
+# The copy shipped with the package (sim/data/)
+# ------------------------------------------------------------------------------------------
+
+@pytest.fixture
+def fresh_machine(monkeypatch, tmp_path):
+    """No ../shared (ADCS_SHARED_DIR names an empty folder), no user cache, no $ADCS_ALBEDO_GRID:
+    what a fresh clone sees."""
+    empty = tmp_path / "empty_shared"
+    empty.mkdir()
+    monkeypatch.delenv("ADCS_ALBEDO_GRID", raising=False)
+    monkeypatch.setenv("ADCS_SHARED_DIR", str(empty))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    return empty
+
+
+def test_packaged_grid_is_used_without_shared(fresh_machine):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")            # no fallback warning
+        m = AlbedoModel.load()
+    assert m.source == str(alb.packaged_grid_path()) and not m.is_fallback
+    assert m.shape == alb.TOMS_SHAPE and m.refl.dtype == np.float64
+    assert alb.grid_sha256(m.refl) == alb.PACKAGED_SHA256
+    # the README's statistics of the TOMS grid (../shared/data/albedo/README.md)
+    assert (round(float(m.refl.min()), 4), round(float(m.refl.max()), 4)) == (0.0675, 1.074)
+    lat = np.radians(-89.5 + np.arange(180))
+    w = np.sin(lat + np.radians(0.5)) - np.sin(lat - np.radians(0.5))
+    assert float((m.refl * w[:, None]).sum() / (w.sum() * 288)) == pytest.approx(0.356, abs=5e-4)
+    assert alb.find_grid() == alb.packaged_grid_path()
+
+
+@pytest.mark.shared
+@needs_shared
+def test_packaged_grid_equals_the_reference_bundle(fresh_machine, toms):
+    got = alb.load_grid(alb.packaged_grid_path())
+    assert got.dtype == toms.dtype and got.shape == toms.shape
+    assert got.tobytes() == np.ascontiguousarray(toms).tobytes()      # bit for bit
+    assert alb.grid_sha256(toms) == alb.PACKAGED_SHA256
+
+
+@pytest.mark.shared
+@needs_shared
+def test_simulator_albedo_identical_with_and_without_shared(fresh_machine, monkeypatch):
+    """The truth simulator on a fresh machine (package copy) and beside ../shared (reference
+    bundle) produce the same diode albedo, bit for bit."""
+    import sim.simulator as simmod
+    from sim import Simulator, load_scenario
+
+    out = {}
+    for tag, shared in (("package", str(fresh_machine)), ("shared", str(SHARED))):
+        monkeypatch.setenv("ADCS_SHARED_DIR", shared)
+        monkeypatch.setattr(simmod, "_ALBEDO_CACHE", {})        # load afresh from the search
+        sim = Simulator(load_scenario("pycubed_1u"), seed=5)
+        assert not sim.albedo_model.is_fallback
+        rows = []
+        for _ in range(60):                 # one orbit, sampled every 100 s
+            sim.step(100.0)
+            sim.read_sensors()
+            rows.append(np.asarray(sim.truth().albedo, float))
+        out[tag] = (sim.albedo_model.source, np.array(rows))
+    assert out["package"][0] == str(alb.packaged_grid_path())
+    assert out["shared"][0] == str(SHARED / "albedo" / alb.GRID_FILENAME)
+    assert np.any(out["package"][1] > 0)
+    np.testing.assert_array_equal(out["package"][1], out["shared"][1])
+
+
+def test_damaged_packaged_grid_is_refused(fresh_machine, tmp_path, monkeypatch):
+    good = alb.load_grid(alb.packaged_grid_path())
+    bad = good.copy()
+    bad[10, 20] += 1e-6
+    d = tmp_path / "pkg"
+    d.mkdir()
+    np.savez_compressed(d / alb.PACKAGED_FILENAME, refl=bad)
+    monkeypatch.setattr(alb, "packaged_grid_path", lambda: d / alb.PACKAGED_FILENAME)
+    with pytest.raises(AlbedoGridError, match="damaged.*reinstall"):
+        AlbedoModel.load()
+    np.savez_compressed(d / "other.npz", refl=bad)      # a user's own .npz of that form loads
+    assert AlbedoModel.load(d / "other.npz").refl[10, 20] == bad[10, 20]
 
 
 def test_fallback_loads_with_warning(no_grid):
