@@ -10,7 +10,7 @@ STAMP  := $(VENV)/.installed
 SEED   ?= 1
 FILE   ?=
 
-.PHONY: all venv device test test-full run twin-run bench bench-sim deploy firmware clean device-qemu
+.PHONY: all venv device test test-full run twin-run bench bench-sim deploy firmware clean device-qemu browser-deps
 
 all: test
 
@@ -46,16 +46,17 @@ $(QEMU_ELF): $(QEMU_DEPS)
 
 ## The test suite (what CI runs). Slow Monte Carlo checks run in a reduced form
 ## unless ADCS_FULL=1.
-test: $(STAMP) device device-qemu testbed-fw
+test: $(STAMP) device device-qemu testbed-fw browser-deps
 	$(PY) -m pytest -q -n 2 tests
 
-test-full: $(STAMP) device device-qemu testbed-fw
+test-full: $(STAMP) device device-qemu testbed-fw browser-deps
 	ADCS_FULL=1 $(PY) -m pytest -q -n 2 tests
 
 ## The main job: a software-in-the-loop mission flown by the unchanged flight
 ## code on the desktop twin against the truth simulator.
 run: $(STAMP)
-	$(ADCS) mission --seed $(SEED) --out out/mission
+	@$(ADCS) mission --seed $(SEED) --out out/mission; rc=$$?; \
+	  if test $$rc -ne 2 && test -f out/mission/summary.json; then $(ADCS) report out/mission; fi; exit $$rc
 
 ## Run a flight-style script on the twin, as `micropython file.py` would on a board.
 twin-run: $(STAMP)
@@ -127,3 +128,15 @@ flash-testbed: $(TB_BUILD)/testbed.hex
 	@test -n "$(PORT)" || (echo "usage: make flash-testbed PORT=/dev/ttyACM0" >&2; exit 2)
 	@command -v avrdude >/dev/null || $(SUDO) apt-get install -y -qq avrdude
 	avrdude -p m328p -c arduino -P "$(PORT)" -b 115200 -D -U flash:w:$<:i
+
+## The headless browser the report test (tests/ground/test_report.py) loads `adcs report` pages
+## in: Debian's chromium and chromium-driver (driven by selenium from the test extras).
+## Installs them when missing (root, or sudo).
+BROWSER_APT := chromium chromium-driver
+
+browser-deps:
+	@if ! command -v chromium >/dev/null || ! command -v chromedriver >/dev/null; then \
+	  echo "report test: installing $(BROWSER_APT) from Debian"; \
+	  $(SUDO) apt-get install -y -qq $(BROWSER_APT) >/dev/null 2>&1 \
+	  || { $(SUDO) apt-get update -qq && $(SUDO) apt-get install -y -qq $(BROWSER_APT); }; \
+	fi

@@ -46,7 +46,8 @@ PER_RUN_KEYS = (
     "final_orbit_s")
 RUN_INFO_KEYS = ("run", "seed", "ok", "error", "wall_s", "sim_s", "cycles", "ms_per_cycle", "final_mode",
                  "magcal_converged", "t_diodecal_start_s", "t_diodecal_end_s", "faults", "orbit_period_s",
-                 "field_phase", "simcal_rejected", "simcal_rms_uT", "simcal_batch_rms_uT")
+                 "field_phase", "simcal_rejected", "simcal_rms_uT", "simcal_batch_rms_uT", "t_detumble_s",
+                 "pointing_err_deg")
 
 
 def add_arguments(p):
@@ -239,6 +240,14 @@ def one_run(job):
                    magcal_converged=(s.get("magcal") or {}).get("converged"), t_diodecal_start_s=t_dc0,
                    t_diodecal_end_s=t_dc1, faults=s.get("faults"), orbit_period_s=float(s["orbit_period_s"]),
                    ms_per_cycle=1e3 * float(s["wall_s"]) / max(1, int(s["cycles"])))
+        # detumble time: when the flight first left DETUMBLE (None: the run did not start in it);
+        # pointing error: the configured axis against the true Sun over POINTING (None: never reached)
+        tl = s.get("timeline") or []
+        for k, e in enumerate(tl[:-1]):
+            if e["mode"] == "DETUMBLE":
+                out["t_detumble_s"] = float(tl[k + 1]["t_s"])
+                break
+        out["pointing_err_deg"] = s.get("pointing_err_deg_true")
         sc = s.get("simcal")
         if sc:
             out.update(simcal_rejected=sc["rejected"], simcal_rms_uT=sc["rms_uT"],
@@ -572,6 +581,8 @@ def _write_outputs(args, results, extra_meta, plot_dir):
             "runs": len(results), "orbits": args.orbits, "profile": args.profile, "filter": args.filter,
             "seed": args.seed, "scenario": args.scenario, "epoch": args.epoch, "duration_s": args.duration_s,
             "cycle_ms": args.cycle_ms, "set": list(args.set), "sim_set": list(getattr(args, "sim_set", []) or []),
+            "magcal_samples": args.magcal_samples, "allow_short": bool(getattr(args, "allow_short", False)),
+            "igrf_extrapolate": bool(getattr(args, "igrf_extrapolate", False)),
             "n_ok": sum(1 for r in results if r["ok"]),
             "n_failed": sum(1 for r in results if not r["ok"])}
     meta.update(extra_meta)

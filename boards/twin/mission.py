@@ -304,6 +304,11 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "wall_s": wall, "heap_peak_bytes": int(hm.peak_bytes), "heap_live_bytes": int(hm.live_bytes),
         "heap_device_bytes": int(heap.HEAP_BYTES), "config_errors": list(cfg.errors),
         "config": cfg.as_dict(),
+        # what re-flies this mission (adcs report prints the command) and the truth the
+        # report's calibration plots compare against
+        "config_overrides": {k: v for k, v in (config or {}).items() if k != "cal_path"},
+        "config_file": config_path, "sim_overrides": dict(sim_overrides or {}),
+        "truth_cal": _truth_cal(sim),
     })
     result = {"summary": summary, "arrays": arrays, "adcs": adcs, "log": lines}
     if out_dir:
@@ -314,6 +319,15 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         with open(os.path.join(out_dir, "flight_log.txt"), "w") as f:
             f.write("\n".join(str(x) for x in lines) + "\n")
     return result
+
+
+def _truth_cal(sim):
+    """The run's true calibration parameters (JSON-able): diodes C, alpha, eps (rad), magnetometer
+    (a, b, c, rho, lam, phi) and bias (uT)."""
+    tr = sim.truth()
+    return {k: np.asarray(getattr(tr, a), float).tolist() for k, a in (
+        ("diode_C", "diode_C"), ("diode_alpha", "diode_alpha"), ("diode_eps", "diode_eps"),
+        ("mag_params", "mag_params"), ("mag_bias_uT", "mag_bias_uT"))}
 
 
 def _json_default(o):
