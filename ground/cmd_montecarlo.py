@@ -224,8 +224,10 @@ def one_run(job):
 
         cfg = flight_config(job["filter"], job["cycle_ms"], job.get("magcal_samples"), job.get("extra"),
                             profile=job["profile"])
+        q = job.get("progress_queue")
+        report = (lambda p: q.put((job["run"], p.fraction_done()))) if q is not None else False  # noqa: E731
         res = run_mission(job["scenario"], seed=job["seed"], duration_s=job.get("duration_s"),
-                          orbits=job["orbits"], config=cfg,
+                          orbits=job["orbits"], config=cfg, progress=report,
                           sim_overrides=dict(job.get("sim_extra") or {}, **{"sensors.profile": job["profile"],
                                                                             "epoch.utc": job["epoch"]}))
         s = res["summary"]
@@ -487,26 +489,58 @@ def run(args):
         json.dump(ident, f, indent=2)
     t0 = time.perf_counter()
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, max_tasks_per_child=1) as ex:
-        futs = [ex.submit(one_run, j) for j in jobs]
+    # the bar moves as the runs in flight fly, not only when one finishes: each worker reports the
+    # expected fraction of its run's time done (boards/twin/progress.py) through a manager queue
+    manager = ctx.Manager()
+    queue = manager.Queue()
+    for j in jobs:
+        j["progress_queue"] = queue
+    with manager, cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, max_tasks_per_child=1) as ex:
+        futs = {ex.submit(one_run, j): j for j in jobs}
         with tqdm(total=len(futs) + len(results), initial=len(results), unit="run", desc="montecarlo",
-                  file=sys.stderr) as bar:
-            for fu in cf.as_completed(futs):
-                try:
-                    r = fu.result()
-                except BaseException as e:  # noqa: BLE001 - a worker that died
-                    r = {"run": -1, "seed": -1, "ok": False, "error": "worker died: %s %s" % (type(e).__name__, e),
-                         "wall_s": 0.0}
-                results.append(r)
-                with open(partial, "a") as f:       # survives an interrupted Monte Carlo
-                    f.write(json.dumps(_jsonable({k: v for k, v in r.items() if k != "traceback"})) + "\n")
-                bar.set_postfix(failed=sum(1 for x in results if not x["ok"]))
-                bar.update(1)
+                  file=sys.stderr, bar_format="{l_bar}{bar}| {n:.2f}/{total_fmt} runs [{elapsed}<{remaining}{postfix}]"
+                  ) as bar:
+            done_n = float(len(results))
+            flying, landed = {}, set()
+            pending = set(futs)
+            while pending:
+                finished, pending = cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
+                _drain(queue, flying, landed)
+                for fu in finished:
+                    try:
+                        r = fu.result()
+                    except BaseException as e:  # noqa: BLE001 - a worker that died
+                        r = {"run": futs[fu]["run"], "seed": futs[fu]["seed"], "ok": False,
+                             "error": "worker died: %s %s" % (type(e).__name__, e), "wall_s": 0.0}
+                    flying.pop(futs[fu]["run"], None)
+                    landed.add(futs[fu]["run"])
+                    results.append(r)
+                    with open(partial, "a") as f:       # survives an interrupted Monte Carlo
+                        f.write(json.dumps(_jsonable({k: v for k, v in r.items() if k != "traceback"})) + "\n")
+                    done_n += 1.0
+                    bar.set_postfix(failed=sum(1 for x in results if not x["ok"]), refresh=False)
+                bar.n = done_n + sum(flying.values())
+                bar.refresh()
+    for j in jobs:
+        j.pop("progress_queue", None)
     results.sort(key=lambda r: r["run"])
     meta = {"workers": workers, "extra_config": extra, "wall_total_s": time.perf_counter() - t0, "git": git_state}
     if only is not None:
         meta["only_run"] = only
     return _write_outputs(args, results, meta, plot_dir)
+
+
+def _drain(queue, flying, landed):
+    """Latest fraction done of each run in flight, from the workers' progress messages."""
+    import queue as queue_mod
+
+    while True:
+        try:
+            run, frac = queue.get_nowait()
+        except (queue_mod.Empty, EOFError, OSError):
+            return
+        if run not in landed:
+            flying[run] = min(0.999, max(flying.get(run, 0.0), float(frac)))
 
 
 # what must match for runs of two invocations to belong to one Monte Carlo

@@ -134,7 +134,7 @@ class Recorder:
         self.adcs = adcs
         self.k += 1
         if self.pbar is not None:
-            self.pbar.update(1)
+            self.pbar.step(adcs)
         if (self.k - 1) % self.every:
             return
         if self.n >= len(self.data["t_s"]):
@@ -231,7 +231,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     (default ``orbits`` orbital periods); config: dict of flight-config
     overrides (validated by adcs.config; bad keys reported in the summary),
     config_path: a config file to load instead; sim_overrides: dotted scenario
-    overrides; progress: tqdm bar; log: callable for the flight REPL output
+    overrides; progress: True for a tqdm bar (boards/twin/progress.py), or a callable given the
+    MissionProgress every 0.5 s; log: callable for the flight REPL output
     (default: collected, not printed); board_wrapper: ``f(board, cfg) -> board`` puts a wrapper
     between the flight and the twin board (boards/twin/recorder.py records the traffic).  Returns a dict with 'summary' (JSON-able)
     and 'arrays' (numpy).
@@ -268,8 +269,11 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     n_cycles = int(duration_s * 1000 / cfg.cycle_ms) + 2
     pbar = None
     if progress:
-        from tqdm import tqdm
-        pbar = tqdm(total=n_cycles, unit="cyc", desc="mission", mininterval=0.5)
+        # a bar whose ETA knows the filter's cost (boards/twin/progress.py); a callable
+        # progress gets the MissionProgress every 0.5 s instead of a bar (campaign workers)
+        from boards.twin.progress import MissionProgress
+        pbar = MissionProgress(n_cycles, cfg, bar=not callable(progress),
+                               on_update=progress if callable(progress) else None)
     rec = Recorder(sim, n_cycles // max(1, record_every) + 2, pbar=pbar, every=record_every)
     board.on_cycle = rec
     lines = []
