@@ -23,6 +23,7 @@ import csv
 import json
 import math
 import os
+import re
 import sys
 import time
 import traceback
@@ -32,6 +33,7 @@ HELP = "Monte Carlo of the flight code on the twin: thesis Table 5.4 (as compute
 
 THESIS_EPOCH = "2021-01-01T00:00:00"
 FILTERS = ("diode-cal", "simultaneous")
+ENGINES = ("dask", "pool")
 PROFILES = ("thesis-effective", "thesis-stated")
 # flight-config keys that may select the calibrating filter (the app's name for it)
 FILTER_KEYS = ("diodecal_filter", "cal_filter", "filter_mode", "mekf_mode")
@@ -58,7 +60,16 @@ def add_arguments(p):
                    help="diode-cal: batch magcal then calibrating MEKF; simultaneous: 33-state filter, no batch magcal")
     p.add_argument("--seed", type=int, default=1, help="master seed S (run i: SeedSequence([S, i]))")
     p.add_argument("--out", required=True, help="output directory (table, per-run JSON/CSV, plots)")
-    p.add_argument("--workers", type=int, default=None, help="parallel processes (default os.cpu_count())")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the LocalCluster or the pool (default os.cpu_count())")
+    p.add_argument("--engine", choices=ENGINES, default="dask",
+                   help="dask: a dask.distributed cluster (default; a LocalCluster on loopback unless --scheduler); "
+                        "pool: a local process pool, a fresh process per run")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="fly on this running dask scheduler's workers (start one with `dask scheduler` and "
+                        "`dask worker tcp://HOST:8786 --nthreads 1`; README)")
+    p.add_argument("--batch", type=int, default=1, metavar="N",
+                   help="runs per dask task (default 1; larger for many very short runs)")
     p.add_argument("--scenario", default="pycubed_1u", help="sim scenario (default pycubed_1u)")
     p.add_argument("--epoch", default=THESIS_EPOCH, help="epoch UTC (default the reference code's %s)" % THESIS_EPOCH)
     p.add_argument("--duration-s", type=float, default=None, help="run length in s (overrides --orbits; for tests)")
@@ -72,7 +83,10 @@ def add_arguments(p):
     # stored as args.sim_set (its name in table.json and run_identity.json); --sim-set is the old spelling
     V.add_sim_option(p, dest="sim_set", old="--sim-set")
     V.add_igrf_option(p)
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots and records of the kept runs")
+    p.add_argument("--keep-runs", default="0", metavar="K,K,...",
+                   help="runs whose full per-cycle record and plots are kept in OUT/plots (default 0); every "
+                        "run's metrics go to runs.json either way")
     p.add_argument("--only-run", type=int, default=None, metavar="K",
                    help="fly only run K of the N-run set (same seed, same result as in the set), with its plots "
                         "and record; to look into one run of a finished Monte Carlo")
@@ -398,6 +412,14 @@ def check(args, extra, sim_extra):
 
     V.number("--runs", args.runs, lo=1, integer=True)
     V.number("--workers", args.workers, lo=1, integer=True)
+    V.number("--batch", getattr(args, "batch", 1), lo=1, integer=True)
+    sch = getattr(args, "scheduler", None)
+    if sch is not None:
+        if getattr(args, "engine", "dask") != "dask":
+            raise V.UsageError("--scheduler %s: needs --engine dask (command line)" % sch)
+        if not re.match(r"^(tcp|tls|inproc|ucx)://[^/\s:]+(:\d+)?$", sch):
+            raise V.UsageError("--scheduler %s: expected a dask scheduler address tcp://HOST:PORT (command line)"
+                               % sch)
     V.seed("--seed", args.seed)
     V.length(args)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
@@ -451,6 +473,8 @@ def run(args):
         raise UsageError("--only-run and --resume do not go together")
     workers = args.workers or os.cpu_count() or 1
     workers = max(1, min(workers, args.runs if only is None else 1))
+    engine = getattr(args, "engine", "dask")
+    keep = _keep_runs(getattr(args, "keep_runs", "0"), args.runs)
     os.makedirs(args.out, exist_ok=True)
     plot_dir = None if args.no_plots else os.path.join(args.out, "plots")
     if plot_dir:
@@ -458,12 +482,10 @@ def run(args):
     jobs = [{"run": i, "seed": run_seed(args.seed, i), "filter": args.filter, "profile": args.profile,
              "scenario": args.scenario, "epoch": args.epoch, "orbits": args.orbits, "duration_s": args.duration_s,
              "cycle_ms": args.cycle_ms, "magcal_samples": args.magcal_samples, "extra": extra, "sim_extra": sim_extra,
-             "plot_dir": plot_dir if i == (only or 0) else None} for i in range(args.runs)]
+             "plot_dir": plot_dir if (i == only if only is not None else i in keep) else None}
+            for i in range(args.runs)]
     if only is not None:
         jobs = [jobs[only]]
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
     from tqdm import tqdm
 
     git_state = _git_state()
@@ -488,64 +510,66 @@ def run(args):
     with open(os.path.join(args.out, "run_identity.json"), "w") as f:
         json.dump(ident, f, indent=2)
     t0 = time.perf_counter()
-    ctx = mp.get_context("spawn")
-    # the bar moves as the runs in flight fly, not only when one finishes: each worker reports the
-    # expected fraction of its run's time done (boards/twin/progress.py) through a manager queue
-    manager = ctx.Manager()
-    queue = manager.Queue()
-    for j in jobs:
-        j["progress_queue"] = queue
-    with manager, cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, max_tasks_per_child=1) as ex:
-        futs = {ex.submit(one_run, j): j for j in jobs}
-        with tqdm(total=len(futs) + len(results), initial=len(results), unit="run", desc="montecarlo",
-                  file=sys.stderr, bar_format="{l_bar}{bar}| {n:.2f}/{total_fmt} runs [{elapsed}<{remaining}{postfix}]"
-                  ) as bar:
-            done_n = float(len(results))
-            flying, landed = {}, set()
-            pending = set(futs)
-            while pending:
-                finished, pending = cf.wait(pending, timeout=0.5, return_when=cf.FIRST_COMPLETED)
-                _drain(queue, flying, landed)
-                for fu in finished:
-                    try:
-                        r = fu.result()
-                    except BaseException as e:  # noqa: BLE001 - a worker that died
-                        r = {"run": futs[fu]["run"], "seed": futs[fu]["seed"], "ok": False,
-                             "error": "worker died: %s %s" % (type(e).__name__, e), "wall_s": 0.0}
-                    flying.pop(futs[fu]["run"], None)
-                    landed.add(futs[fu]["run"])
-                    results.append(r)
-                    with open(partial, "a") as f:       # survives an interrupted Monte Carlo
-                        f.write(json.dumps(_jsonable({k: v for k, v in r.items() if k != "traceback"})) + "\n")
-                    done_n += 1.0
-                    bar.set_postfix(failed=sum(1 for x in results if not x["ok"]), refresh=False)
-                bar.n = done_n + sum(flying.values())
-                bar.refresh()
-    for j in jobs:
-        j.pop("progress_queue", None)
+    from ground import mc_engines
+
+    if not jobs:
+        events = iter(())
+    elif engine == "pool":
+        events = mc_engines.pool_events(jobs, workers)
+    else:
+        events = mc_engines.dask_events(jobs, workers, scheduler=args.scheduler, batch=args.batch,
+                                        log=lambda m: print("montecarlo: " + m, file=sys.stderr))
+    # the bar moves as the runs in flight fly, not only when one finishes: each run reports the
+    # expected fraction of its time done (boards/twin/progress.py) every 0.5 s
+    with tqdm(total=len(jobs) + len(results), initial=len(results), unit="run", desc="montecarlo",
+              file=sys.stderr, bar_format="{l_bar}{bar}| {n:.2f}/{total_fmt} runs [{elapsed}<{remaining}{postfix}]"
+              ) as bar:
+        done_n = float(len(results))
+        flying, landed = {}, set()
+        for kind, x in events:
+            if kind == "progress":
+                run, frac = x
+                if run not in landed:
+                    flying[run] = min(0.999, max(flying.get(run, 0.0), float(frac)))
+                continue
+            if kind == "result":
+                r = x
+                flying.pop(r["run"], None)
+                landed.add(r["run"])
+                results.append(r)
+                with open(partial, "a") as f:       # survives an interrupted Monte Carlo
+                    f.write(json.dumps(_jsonable({k: v for k, v in r.items() if k != "traceback"})) + "\n")
+                done_n += 1.0
+                bar.set_postfix(failed=sum(1 for y in results if not y["ok"]), refresh=False)
+            bar.n = done_n + sum(flying.values())
+            bar.refresh()
     results.sort(key=lambda r: r["run"])
-    meta = {"workers": workers, "extra_config": extra, "wall_total_s": time.perf_counter() - t0, "git": git_state}
+    meta = {"workers": workers, "engine": engine, "scheduler": args.scheduler, "batch": args.batch,
+            "extra_config": extra, "wall_total_s": time.perf_counter() - t0, "git": git_state}
     if only is not None:
         meta["only_run"] = only
     return _write_outputs(args, results, meta, plot_dir)
 
 
-def _drain(queue, flying, landed):
-    """Latest fraction done of each run in flight, from the workers' progress messages."""
-    import queue as queue_mod
-
-    while True:
-        try:
-            run, frac = queue.get_nowait()
-        except (queue_mod.Empty, EOFError, OSError):
-            return
-        if run not in landed:
-            flying[run] = min(0.999, max(flying.get(run, 0.0), float(frac)))
-
-
 # what must match for runs of two invocations to belong to one Monte Carlo
 _IDENTITY_ARGS = ("orbits", "profile", "filter", "seed", "scenario", "epoch", "duration_s", "cycle_ms",
                   "magcal_samples")
+
+
+def _keep_runs(text, runs):
+    """'0,5,17' -> {0, 5, 17}, each a run of the campaign (UsageError naming a bad one)."""
+    from ground.validate import UsageError
+
+    out = set()
+    for part in str(text or "").split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if not part.isdigit() or int(part) >= runs:
+            raise UsageError("--keep-runs %s: %r is not a run of --runs %d (0..%d) (command line)"
+                             % (text, part, runs, runs - 1))
+        out.add(int(part))
+    return out
 
 
 def _run_identity(args, extra, git_state, sim_extra=None):

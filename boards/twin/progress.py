@@ -13,7 +13,7 @@ The cycles left before the filter follow from the flight config the mission flie
 the magnetometer calibration (``magcal_samples`` x ``magcal_sample_s``, less the samples taken)
 and the gyro-bias window before TRIAD (``bias_init_s``); DETUMBLE's length depends on the
 dynamics and is taken as ending now.  Until a filter cycle has been timed, its cost is the
-pre-filter cost times ``POST_FILTER_COST_RATIO`` (measured, below); after that, the mean of the
+DETUMBLE / MAG_CAL cycle cost times ``POST_FILTER_COST_RATIO`` (measured, below); after that, the mean of the
 last ``WINDOW`` filter cycles, which follows the filter's size as the phases change (the
 calibrating filter of DIODE_CAL is larger than the attitude-only one of MEKF/POINTING).
 
@@ -55,6 +55,7 @@ class MissionProgress:
         self._dt = {False: deque(maxlen=WINDOW), True: deque(maxlen=WINDOW)}
         self._sum = {False: 0.0, True: 0.0}
         self._n = {False: 0, True: 0}
+        self._cheap = deque(maxlen=WINDOW)
         self.mode = None
         self.filter_on = False
         self._magcal_n = 0
@@ -90,6 +91,8 @@ class MissionProgress:
             d.append(dt)
             self._sum[on] += dt
             self._n[on] += 1
+            if not on and mode in (MODE_DETUMBLE, MODE_MAG_CAL):
+                self._cheap.append(dt)      # the prior's base: DIODE_CAL before TRIAD costs more
         self.k += 1
         if self.bar is not None:
             self.bar.update(1)
@@ -107,6 +110,8 @@ class MissionProgress:
         other = self._dt[not filter_on]
         if not other:
             return None
+        if filter_on and self._cheap:
+            return sum(self._cheap) / len(self._cheap) * POST_FILTER_COST_RATIO
         m = self._sum[not filter_on] / len(other)
         return m * POST_FILTER_COST_RATIO if filter_on else m / POST_FILTER_COST_RATIO
 
