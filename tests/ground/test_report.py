@@ -22,7 +22,7 @@ from ground import report as R
 
 MISSION = ["mission", "--quick", "--set", "fine_max_s=900", "--duration-s", "800", "--seed", "1",
            "--no-progress"]
-CAMPAIGN = ["montecarlo", "--runs", "2", "--seed", "7", "--duration-s", "90", "--workers", "1",
+CAMPAIGN = ["montecarlo", "--runs", "2", "--seed", "7", "--duration-s", "60", "--workers", "1",
             "--set", "start_mode=DIODE_CAL"]
 
 
