@@ -23,6 +23,7 @@ import csv
 import json
 import math
 import os
+import re
 import sys
 import time
 import traceback
@@ -32,6 +33,7 @@ HELP = "Monte Carlo of the flight code on the twin: thesis Table 5.4 (as compute
 
 THESIS_EPOCH = "2021-01-01T00:00:00"
 FILTERS = ("diode-cal", "simultaneous")
+ENGINES = ("dask", "pool")
 PROFILES = ("thesis-effective", "thesis-stated")
 # flight-config keys that may select the calibrating filter (the app's name for it)
 FILTER_KEYS = ("diodecal_filter", "cal_filter", "filter_mode", "mekf_mode")
@@ -46,7 +48,8 @@ PER_RUN_KEYS = (
     "final_orbit_s")
 RUN_INFO_KEYS = ("run", "seed", "ok", "error", "wall_s", "sim_s", "cycles", "ms_per_cycle", "final_mode",
                  "magcal_converged", "t_diodecal_start_s", "t_diodecal_end_s", "faults", "orbit_period_s",
-                 "field_phase", "simcal_rejected", "simcal_rms_uT", "simcal_batch_rms_uT")
+                 "field_phase", "simcal_rejected", "simcal_rms_uT", "simcal_batch_rms_uT", "t_detumble_s",
+                 "pointing_err_deg")
 
 
 def add_arguments(p):
@@ -57,7 +60,16 @@ def add_arguments(p):
                    help="diode-cal: batch magcal then calibrating MEKF; simultaneous: 33-state filter, no batch magcal")
     p.add_argument("--seed", type=int, default=1, help="master seed S (run i: SeedSequence([S, i]))")
     p.add_argument("--out", required=True, help="output directory (table, per-run JSON/CSV, plots)")
-    p.add_argument("--workers", type=int, default=None, help="parallel processes (default os.cpu_count())")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the LocalCluster or the pool (default os.cpu_count())")
+    p.add_argument("--engine", choices=ENGINES, default="dask",
+                   help="dask: a dask.distributed cluster (default; a LocalCluster on loopback unless --scheduler); "
+                        "pool: a local process pool, a fresh process per run")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="fly on this running dask scheduler's workers (start one with `dask scheduler` and "
+                        "`dask worker tcp://HOST:8786 --nthreads 1`; README)")
+    p.add_argument("--batch", type=int, default=1, metavar="N",
+                   help="runs per dask task (default 1; larger for many very short runs)")
     p.add_argument("--scenario", default="pycubed_1u", help="sim scenario (default pycubed_1u)")
     p.add_argument("--epoch", default=THESIS_EPOCH, help="epoch UTC (default the reference code's %s)" % THESIS_EPOCH)
     p.add_argument("--duration-s", type=float, default=None, help="run length in s (overrides --orbits; for tests)")
@@ -71,7 +83,10 @@ def add_arguments(p):
     # stored as args.sim_set (its name in table.json and run_identity.json); --sim-set is the old spelling
     V.add_sim_option(p, dest="sim_set", old="--sim-set")
     V.add_igrf_option(p)
-    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots of run 0")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots and records of the kept runs")
+    p.add_argument("--keep-runs", default="0", metavar="K,K,...",
+                   help="runs whose full per-cycle record and plots are kept in OUT/plots (default 0); every "
+                        "run's metrics go to runs.json either way")
     p.add_argument("--only-run", type=int, default=None, metavar="K",
                    help="fly only run K of the N-run set (same seed, same result as in the set), with its plots "
                         "and record; to look into one run of a finished Monte Carlo")
@@ -223,8 +238,10 @@ def one_run(job):
 
         cfg = flight_config(job["filter"], job["cycle_ms"], job.get("magcal_samples"), job.get("extra"),
                             profile=job["profile"])
+        q = job.get("progress_queue")
+        report = (lambda p: q.put((job["run"], p.fraction_done()))) if q is not None else False  # noqa: E731
         res = run_mission(job["scenario"], seed=job["seed"], duration_s=job.get("duration_s"),
-                          orbits=job["orbits"], config=cfg,
+                          orbits=job["orbits"], config=cfg, progress=report,
                           sim_overrides=dict(job.get("sim_extra") or {}, **{"sensors.profile": job["profile"],
                                                                             "epoch.utc": job["epoch"]}))
         s = res["summary"]
@@ -239,6 +256,14 @@ def one_run(job):
                    magcal_converged=(s.get("magcal") or {}).get("converged"), t_diodecal_start_s=t_dc0,
                    t_diodecal_end_s=t_dc1, faults=s.get("faults"), orbit_period_s=float(s["orbit_period_s"]),
                    ms_per_cycle=1e3 * float(s["wall_s"]) / max(1, int(s["cycles"])))
+        # detumble time: when the flight first left DETUMBLE (None: the run did not start in it);
+        # pointing error: the configured axis against the true Sun over POINTING (None: never reached)
+        tl = s.get("timeline") or []
+        for k, e in enumerate(tl[:-1]):
+            if e["mode"] == "DETUMBLE":
+                out["t_detumble_s"] = float(tl[k + 1]["t_s"])
+                break
+        out["pointing_err_deg"] = s.get("pointing_err_deg_true")
         sc = s.get("simcal")
         if sc:
             out.update(simcal_rejected=sc["rejected"], simcal_rms_uT=sc["rms_uT"],
@@ -387,6 +412,14 @@ def check(args, extra, sim_extra):
 
     V.number("--runs", args.runs, lo=1, integer=True)
     V.number("--workers", args.workers, lo=1, integer=True)
+    V.number("--batch", getattr(args, "batch", 1), lo=1, integer=True)
+    sch = getattr(args, "scheduler", None)
+    if sch is not None:
+        if getattr(args, "engine", "dask") != "dask":
+            raise V.UsageError("--scheduler %s: needs --engine dask (command line)" % sch)
+        if not re.match(r"^(tcp|tls|inproc|ucx)://[^/\s:]+(:\d+)?$", sch):
+            raise V.UsageError("--scheduler %s: expected a dask scheduler address tcp://HOST:PORT (command line)"
+                               % sch)
     V.seed("--seed", args.seed)
     V.length(args)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
@@ -440,6 +473,8 @@ def run(args):
         raise UsageError("--only-run and --resume do not go together")
     workers = args.workers or os.cpu_count() or 1
     workers = max(1, min(workers, args.runs if only is None else 1))
+    engine = getattr(args, "engine", "dask")
+    keep = _keep_runs(getattr(args, "keep_runs", "0"), args.runs)
     os.makedirs(args.out, exist_ok=True)
     plot_dir = None if args.no_plots else os.path.join(args.out, "plots")
     if plot_dir:
@@ -447,12 +482,10 @@ def run(args):
     jobs = [{"run": i, "seed": run_seed(args.seed, i), "filter": args.filter, "profile": args.profile,
              "scenario": args.scenario, "epoch": args.epoch, "orbits": args.orbits, "duration_s": args.duration_s,
              "cycle_ms": args.cycle_ms, "magcal_samples": args.magcal_samples, "extra": extra, "sim_extra": sim_extra,
-             "plot_dir": plot_dir if i == (only or 0) else None} for i in range(args.runs)]
+             "plot_dir": plot_dir if (i == only if only is not None else i in keep) else None}
+            for i in range(args.runs)]
     if only is not None:
         jobs = [jobs[only]]
-    import concurrent.futures as cf
-    import multiprocessing as mp
-
     from tqdm import tqdm
 
     git_state = _git_state()
@@ -477,24 +510,42 @@ def run(args):
     with open(os.path.join(args.out, "run_identity.json"), "w") as f:
         json.dump(ident, f, indent=2)
     t0 = time.perf_counter()
-    ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, max_tasks_per_child=1) as ex:
-        futs = [ex.submit(one_run, j) for j in jobs]
-        with tqdm(total=len(futs) + len(results), initial=len(results), unit="run", desc="montecarlo",
-                  file=sys.stderr) as bar:
-            for fu in cf.as_completed(futs):
-                try:
-                    r = fu.result()
-                except BaseException as e:  # noqa: BLE001 - a worker that died
-                    r = {"run": -1, "seed": -1, "ok": False, "error": "worker died: %s %s" % (type(e).__name__, e),
-                         "wall_s": 0.0}
+    from ground import mc_engines
+
+    if not jobs:
+        events = iter(())
+    elif engine == "pool":
+        events = mc_engines.pool_events(jobs, workers)
+    else:
+        events = mc_engines.dask_events(jobs, workers, scheduler=args.scheduler, batch=args.batch,
+                                        log=lambda m: print("montecarlo: " + m, file=sys.stderr))
+    # the bar moves as the runs in flight fly, not only when one finishes: each run reports the
+    # expected fraction of its time done (boards/twin/progress.py) every 0.5 s
+    with tqdm(total=len(jobs) + len(results), initial=len(results), unit="run", desc="montecarlo",
+              file=sys.stderr, bar_format="{l_bar}{bar}| {n:.2f}/{total_fmt} runs [{elapsed}<{remaining}{postfix}]"
+              ) as bar:
+        done_n = float(len(results))
+        flying, landed = {}, set()
+        for kind, x in events:
+            if kind == "progress":
+                run, frac = x
+                if run not in landed:
+                    flying[run] = min(0.999, max(flying.get(run, 0.0), float(frac)))
+                continue
+            if kind == "result":
+                r = x
+                flying.pop(r["run"], None)
+                landed.add(r["run"])
                 results.append(r)
                 with open(partial, "a") as f:       # survives an interrupted Monte Carlo
                     f.write(json.dumps(_jsonable({k: v for k, v in r.items() if k != "traceback"})) + "\n")
-                bar.set_postfix(failed=sum(1 for x in results if not x["ok"]))
-                bar.update(1)
+                done_n += 1.0
+                bar.set_postfix(failed=sum(1 for y in results if not y["ok"]), refresh=False)
+            bar.n = done_n + sum(flying.values())
+            bar.refresh()
     results.sort(key=lambda r: r["run"])
-    meta = {"workers": workers, "extra_config": extra, "wall_total_s": time.perf_counter() - t0, "git": git_state}
+    meta = {"workers": workers, "engine": engine, "scheduler": args.scheduler, "batch": args.batch,
+            "extra_config": extra, "wall_total_s": time.perf_counter() - t0, "git": git_state}
     if only is not None:
         meta["only_run"] = only
     return _write_outputs(args, results, meta, plot_dir)
@@ -503,6 +554,22 @@ def run(args):
 # what must match for runs of two invocations to belong to one Monte Carlo
 _IDENTITY_ARGS = ("orbits", "profile", "filter", "seed", "scenario", "epoch", "duration_s", "cycle_ms",
                   "magcal_samples")
+
+
+def _keep_runs(text, runs):
+    """'0,5,17' -> {0, 5, 17}, each a run of the campaign (UsageError naming a bad one)."""
+    from ground.validate import UsageError
+
+    out = set()
+    for part in str(text or "").split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if not part.isdigit() or int(part) >= runs:
+            raise UsageError("--keep-runs %s: %r is not a run of --runs %d (0..%d) (command line)"
+                             % (text, part, runs, runs - 1))
+        out.add(int(part))
+    return out
 
 
 def _run_identity(args, extra, git_state, sim_extra=None):
@@ -572,6 +639,8 @@ def _write_outputs(args, results, extra_meta, plot_dir):
             "runs": len(results), "orbits": args.orbits, "profile": args.profile, "filter": args.filter,
             "seed": args.seed, "scenario": args.scenario, "epoch": args.epoch, "duration_s": args.duration_s,
             "cycle_ms": args.cycle_ms, "set": list(args.set), "sim_set": list(getattr(args, "sim_set", []) or []),
+            "magcal_samples": args.magcal_samples, "allow_short": bool(getattr(args, "allow_short", False)),
+            "igrf_extrapolate": bool(getattr(args, "igrf_extrapolate", False)),
             "n_ok": sum(1 for r in results if r["ok"]),
             "n_failed": sum(1 for r in results if not r["ok"])}
     meta.update(extra_meta)

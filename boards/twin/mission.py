@@ -145,7 +145,7 @@ class Recorder:
         self.adcs = adcs
         self.k += 1
         if self.pbar is not None:
-            self.pbar.update(1)
+            self.pbar.step(adcs)
         if (self.k - 1) % self.every:
             return
         if self.n >= len(self.data["t_s"]):
@@ -262,7 +262,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     (default ``orbits`` orbital periods); config: dict of flight-config
     overrides (validated by adcs.config; bad keys reported in the summary),
     config_path: a config file to load instead; sim_overrides: dotted scenario
-    overrides; progress: tqdm bar; log: callable for the flight REPL output
+    overrides; progress: True for a tqdm bar (boards/twin/progress.py), or a callable given the
+    MissionProgress every 0.5 s; log: callable for the flight REPL output
     (default: collected, not printed); board_wrapper: ``f(board, cfg) -> board`` puts a wrapper
     between the flight and the twin board (boards/twin/recorder.py records the traffic, boards/twin/faults.py
     injects faults).  A ``microcontroller.TwinReset`` reaching the runner (``microcontroller.reset()``, the
@@ -317,8 +318,11 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     n_cycles = int(duration_s * 1000 / cfg.cycle_ms) + 2
     pbar = None
     if progress:
-        from tqdm import tqdm
-        pbar = tqdm(total=n_cycles, unit="cyc", desc="mission", mininterval=0.5)
+        # a bar whose ETA knows the filter's cost (boards/twin/progress.py); a callable
+        # progress gets the MissionProgress every 0.5 s instead of a bar (campaign workers)
+        from boards.twin.progress import MissionProgress
+        pbar = MissionProgress(n_cycles, cfg, bar=not callable(progress),
+                               on_update=progress if callable(progress) else None)
     rec = Recorder(sim, n_cycles // max(1, record_every) + 2, pbar=pbar, every=record_every)
     board.on_cycle = rec
     lines = []
@@ -382,6 +386,11 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "wall_s": wall, "heap_peak_bytes": int(hm.peak_bytes), "heap_live_bytes": int(hm.live_bytes),
         "heap_device_bytes": int(heap.HEAP_BYTES), "config_errors": list(cfg.errors),
         "config": cfg.as_dict(), "board": getattr(board, "name", "?"), "resets": resets, "boots": rec.boots,
+        # what re-flies this mission (adcs report prints the command) and the truth the
+        # report's calibration plots compare against
+        "config_overrides": {k: v for k, v in (config or {}).items() if k != "cal_path"},
+        "config_file": config_path, "sim_overrides": dict(sim_overrides or {}),
+        "truth_cal": _truth_cal(sim),
     })
     if hasattr(board, "chip_counts"):            # the drivers board: transfers its fake chips answered
         summary["chip_transfers"] = board.chip_counts()
@@ -440,6 +449,15 @@ def _reboot(board, exc, cfg, printer):
             while True:
                 hold(60.0)         # until MissionComplete
     return load_code_module()
+
+
+def _truth_cal(sim):
+    """The run's true calibration parameters (JSON-able): diodes C, alpha, eps (rad), magnetometer
+    (a, b, c, rho, lam, phi) and bias (uT)."""
+    tr = sim.truth()
+    return {k: np.asarray(getattr(tr, a), float).tolist() for k, a in (
+        ("diode_C", "diode_C"), ("diode_alpha", "diode_alpha"), ("diode_eps", "diode_eps"),
+        ("mag_params", "mag_params"), ("mag_bias_uT", "mag_bias_uT"))}
 
 
 def _json_default(o):
