@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 from ulab import numpy as np
 
 from adcs import mekf
+from adcs import mekf_models
 
 FULL = os.environ.get("ADCS_FULL") == "1"
 DEG = math.pi / 180.0
@@ -231,7 +232,7 @@ def test_predict_and_update_match_float64_ekf():
     n = f.n
     rng = onp.random.default_rng(5)
     # a random, correlated covariance (in normalised units) to start from
-    Fr = onp.triu(0.05 * rng.normal(size=(n, n))) + onp.diag(0.3 + 0.5 * rng.random(n))
+    Fr = onp.tril(0.05 * rng.normal(size=(n, n))) + onp.diag(0.3 + 0.5 * rng.random(n))
     Fr = Fr * onp.sign(onp.diag(Fr))[:, None]
     f.F[:, :] = u(Fr.ravel()).reshape((n, n))
     D = f64(f.D)[:n]
@@ -246,9 +247,18 @@ def test_predict_and_update_match_float64_ekf():
     assert f.predict(u(gyro), dt)
     assert err_deg(f64(f.q), q_pred) < 1e-4
     Fp = f64(f.F)
-    assert onp.allclose(onp.triu(Fp), Fp)
+    assert onp.allclose(onp.tril(Fp), Fp)                        # F lower: P = F^T F
     Pf = onp.diag(D) @ Fp.T @ Fp @ onp.diag(D)
-    assert onp.allclose(Pf, P_pred, rtol=2e-5, atol=1e-5 * onp.outer(D, D).max() * 1e-3)
+    # the calibration states' walk (W2) waits for mekf_models.W2_EVERY predicts: not in yet
+    W1 = onp.diag(onp.where(onp.arange(n) < 6, wd ** 2 * dt, 0.0))
+    atol = 1e-5 * onp.outer(D, D).max() * 1e-3
+    assert onp.allclose(Pf, A @ P @ A.T + W1, rtol=2e-5, atol=atol)
+    assert not onp.allclose(Pf, P_pred, rtol=1e-7, atol=0)
+    mekf_models.add_cal_noise(f)                                  # ... then all of it, for the dt elapsed
+    Fp = f64(f.F)
+    assert onp.allclose(onp.tril(Fp), Fp)
+    Pf = onp.diag(D) @ Fp.T @ Fp @ onp.diag(D)
+    assert onp.allclose(Pf, P_pred, rtol=2e-5, atol=atol)
 
     # one update against the textbook EKF with the same linearisation
     BN = onp.array([20.0, -30.0, 25.0])
@@ -277,7 +287,9 @@ def test_predict_and_update_match_float64_ekf():
     assert onp.allclose(f64(f.bias_rad_s) - x_state[1], dx1[3:6], atol=1e-7)
     assert onp.allclose(f64(f.C) - x_state[2], dx1[6:12], atol=1e-6)
     P1f = onp.diag(D) @ f64(f.F).T @ f64(f.F) @ onp.diag(D)
-    assert onp.allclose(P1f, P1, rtol=1e-4, atol=1e-9)
+    # the Cholesky-form update (mekf_update._apply) is accurate to ~cond(S~) eps in P's own
+    # metric: here 1.5e-5 of sqrt(P_ii P_jj) (the Joseph QR it replaced: 7e-7)
+    assert (onp.abs(P1f - P1) / onp.sqrt(onp.outer(onp.diag(P1), onp.diag(P1)))).max() < 5e-5
     # diode block at the updated state
     hm, Hm, hs, Hs, rows2 = f.measurement_model(u(BN), u(s), 1.0, None)
     assert rows2 == rows
@@ -435,24 +447,21 @@ def test_garbage_inputs_rejected_counted_state_unchanged():
     assert all(onp.isfinite(f64(f.F)).ravel()) and all(onp.isfinite(f64(f.q)))
 
 
-def test_linalg_and_memory_failures_rejected():
+def test_linalg_and_memory_failures_rejected(monkeypatch):
     f, tr = _lit_filter()
     g, m, cur, lit = tr.meas(20.0)
     B = tr.BN(20.0)
     snap = _snapshot(f)
-    real = f._kf
+    from adcs import mekf_update
 
-    class Boom:
-        def __init__(self, exc):
-            self.exc = exc
+    def boom(exc):
+        def f_(*a, **k):
+            raise exc("input matrix is singular")
+        return f_
 
-        def update(self, *a, **k):
-            raise self.exc("input matrix is singular")
-
-        def predict(self, *a, **k):
-            raise self.exc("input matrix is singular")
-
-    f._kf = Boom(ValueError)
+    # the factor's linear algebra: predict's RQ (mekf_models.rq_upper), the update's Cholesky
+    monkeypatch.setattr(mekf_models, "rq_upper", boom(ValueError))
+    monkeypatch.setattr(mekf_update, "_apply", boom(ValueError))
     assert f.update(u(m), u(cur), u(B), u(tr.s), lit) == mekf.UPD_NONE
     assert f.rejected["linalg"] == 1                     # the one batch update
     q_before = f64(f.q)
@@ -460,11 +469,11 @@ def test_linalg_and_memory_failures_rejected():
     assert f.rejected["linalg"] == 2
     assert onp.array_equal(f64(f.F), snap[2])
     assert err_deg(f64(f.q), q_before) > 0.5
-    f._kf = Boom(MemoryError)
+    monkeypatch.setattr(mekf_update, "_apply", boom(MemoryError))
     assert f.update(u(m), None, u(B), u(tr.s), lit) == mekf.UPD_NONE
     assert f.rejected["memory"] == 1
     assert onp.array_equal(f64(f.F), snap[2])
-    f._kf = real
+    monkeypatch.undo()
     assert f.predict(u(g), 1.0)
 
 
@@ -583,7 +592,7 @@ def test_real_memory_errors_from_the_heap_limit_keep_a_valid_filter():
     g, m, cur, lit = tr.meas(20.0)
     gu, mu, cu, Bu, su = u(g), u(m), u(cur), u(tr.BN(20.0)), u(tr.s)
     snap = _snapshot(f)
-    old = heap.set_limit(heap.live_bytes() + 1200)     # too little for a 24-state step
+    old = heap.set_limit(heap.live_bytes() + 300)      # too little for a 24-state step (~1 KB)
     try:
         ok_p = f.predict(gu, 1.0)
         r = f.update(mu, cu, Bu, su, lit)
@@ -649,7 +658,7 @@ def test_held_gyro_sample_noise_and_field_reference_error_enter_W_and_V():
     f = mekf.MEKF(cfg)
     f.set_attitude(u(R2q(Rotation.from_rotvec([0.3, -0.2, 0.5]))))
     rng = onp.random.default_rng(11)
-    Fr = onp.triu(0.02 * rng.normal(size=(6, 6))) + onp.diag(0.05 + 0.1 * rng.random(6))
+    Fr = onp.tril(0.02 * rng.normal(size=(6, 6))) + onp.diag(0.05 + 0.1 * rng.random(6))
     f.F[:, :] = u(Fr.ravel()).reshape((6, 6))
     D = f64(f.D)[:6]
     P = onp.diag(D) @ Fr.T @ Fr @ onp.diag(D)

@@ -101,7 +101,6 @@ import math
 from ulab import numpy as np
 
 from adcs import quat
-from adcs import sqrkf
 from adcs import sunsensor
 from adcs.mekf_config import (  # noqa: F401 - MODES, PROFILES, profile, n_states, UPD_* are this module's API
     _DEG, DEFAULTS, INFLATED, MODES, PROFILES, REASONS, n_states, profile)
@@ -109,6 +108,31 @@ from adcs import mekf_models as _models
 from adcs import mekf_update as _update
 from adcs.mekf_models import _finite, _finite_vec
 from adcs.mekf_update import UPD_INIT, UPD_NONE, UPD_OK  # noqa: F401 - update()'s return values
+
+
+def _parse(config):
+    # DEFAULTS updated with ``config`` and checked (unknown keys and bad values raise ValueError).
+    cfg = dict(DEFAULTS)
+    if config is not None:
+        for k in config:
+            if k not in DEFAULTS:
+                raise ValueError("MEKF config: unknown key %r" % (k,))
+            cfg[k] = config[k]
+    for k in cfg:
+        if k == "sigma_mag_frac":
+            if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
+                raise ValueError("MEKF config: sigma_mag_frac must be >= 0")
+        elif k.startswith("sigma0_") or k.startswith("sigma_"):
+            if not (_finite(float(cfg[k])) and float(cfg[k]) > 0.0):
+                raise ValueError("MEKF config: %s must be a positive number" % k)
+        elif k.startswith("q_") or k in ("gyro_noise_rad_s", "albedo_rel_err"):
+            if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
+                raise ValueError("MEKF config: %s must be >= 0" % k)
+    for k in ("triad_min_sep_deg", "triad_max_mismatch_deg"):
+        if not (_finite(float(cfg[k])) and 0.0 <= float(cfg[k]) <= 90.0):
+            raise ValueError("MEKF config: %s must be in 0..90 deg" % k)
+    n_states(cfg["mode"], 1)
+    return cfg
 
 
 class MEKF:
@@ -125,43 +149,74 @@ class MEKF:
     # ``mode``, ``n``, ``initialized``, ``needs_init``, ``rejected`` (dict),
     # ``reinits``, ``last_chi2_mag``, ``last_chi2_sun``, ``last_rows``.
 
-    def __init__(self, config=None):
-        cfg = dict(DEFAULTS)
-        if config is not None:
-            for k in config:
-                if k not in DEFAULTS:
-                    raise ValueError("MEKF config: unknown key %r" % (k,))
-                cfg[k] = config[k]
-        for k in cfg:
-            if k == "sigma_mag_frac":
-                if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
-                    raise ValueError("MEKF config: sigma_mag_frac must be >= 0")
-            elif k.startswith("sigma0_") or k.startswith("sigma_"):
-                if not (_finite(float(cfg[k])) and float(cfg[k]) > 0.0):
-                    raise ValueError("MEKF config: %s must be a positive number" % k)
-            elif k.startswith("q_") or k in ("gyro_noise_rad_s", "albedo_rel_err"):
-                if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
-                    raise ValueError("MEKF config: %s must be >= 0" % k)
-        for k in ("triad_min_sep_deg", "triad_max_mismatch_deg"):
-            if not (_finite(float(cfg[k])) and 0.0 <= float(cfg[k]) <= 90.0):
-                raise ValueError("MEKF config: %s must be in 0..90 deg" % k)
-        self.cfg = cfg
+    def __init__(self, config=None, n_max=None):
+        # Every array the filter works in is allocated here, once, for ``n_max`` states (default:
+        # the largest mode, 15 + 3 N); set_mode and reset() only take views of these buffers, so
+        # a long mission never asks the heap for a large block again (fragmentation).
+        cfg = _parse(config)
         N = int(cfg["n_diodes"])
         if N < 1:
             raise ValueError("MEKF config: n_diodes must be >= 1")
         self.N = N
+        nfull = 15 + 3 * N
+        nm = nfull if n_max is None else int(n_max)
+        if not 6 <= nm <= nfull:
+            raise ValueError("MEKF: n_max must be in 6..%d, got %r" % (nfull, n_max))
+        self.n_max = nm
+        mm = 3 + N                       # one batch: 3 magnetometer rows + up to N diodes
+        self.D = np.zeros(nfull)         # scales (physical units per normalised unit)
+        self._wd = np.zeros(nfull)       # process-noise densities, normalised per sqrt(s)
+        self._fa = np.zeros(nm * nm)     # the factor U (n x n views of these flat buffers) ...
+        self._fs = np.zeros(nm * nm)     # ... and the spare one (update results, mode changes)
+        self._Zf = np.zeros(nm * (2 * nm - 6)) if nm > 6 else None   # [G | U] of the noise step
+        self._Hf = np.zeros(mm * nm)     # Jacobian rows (physical, then whitened in place)
+        self._dxf = np.zeros(nm)
+        self._Bf = np.zeros(72)          # 6 x 12 [attitude/bias block | sqrt W1] of predict
+        self._B = self._Bf.reshape((6, 12))
+        self._Bd = self._Bf[6:72:13]     # its sqrt(W1) diagonal
+        self._sw = np.zeros(6)
+        self._Phi = np.zeros((3, 3))
+        self._tmp3 = np.zeros(3)
+        self._tmp3b = np.zeros(3)
+        self._dq = np.zeros(4)
+        self._qc = np.zeros(4)
+        self._y = np.zeros(mm)           # measured (mag rows first, then lit diodes)
+        self._h = np.zeros(mm)           # predicted
+        self._sig = np.zeros(mm)         # noise sigma, physical
+        self._z = np.zeros(mm)           # whitened innovation
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.bias_rad_s = np.zeros(3)
+        self.C = np.ones(N)
+        self.alpha = np.zeros(N)
+        self.eps = np.zeros(N)
+        self.normals = np.zeros((N, 3))
+        self.mag_s = np.ones(3)
+        self.mag_zeta = np.zeros(3)
+        self.mag_bias_uT = np.zeros(3)
+        self.diode_var_cal = np.zeros(N)
+        self.rejected = {}
+        self.inflated = {"mag": 0, "sun": 0}
+        self._FCt = None                 # whitened C~ U of the update in progress
+        self.reset(cfg)
+
+    def reset(self, config=None):
+        # A fresh filter in the buffers of this one (config as for MEKF(); same n_diodes, and
+        # its mode must fit n_max): state, calibration, counters and covariance.
+        cfg = _parse(config)
+        N = self.N
+        if int(cfg["n_diodes"]) != N:
+            raise ValueError("MEKF.reset: n_diodes must stay %d" % N)
+        if n_states(cfg["mode"], N) > self.n_max:
+            raise ValueError("MEKF.reset: mode %r needs more than n_max = %d states" % (cfg["mode"], self.n_max))
+        self.cfg = cfg
         self.i_C = 6
         self.i_alpha = 6 + N
         self.i_eps = 6 + 2 * N
         self.i_s = 6 + 3 * N
         self.i_zeta = self.i_s + 3
         self.i_bmag = self.i_s + 6
-        nmax = self.i_s + 9
-        self.n_max = nmax
-        # scales D (physical units per normalised unit) and process-noise
-        # densities in normalised units per sqrt(s), for every possible state
-        D = np.zeros(nmax)
-        wd = np.zeros(nmax)
+        D = self.D
+        wd = self._wd
         groups = (
             (0, 3, "sigma0_att_rad", "q_att_rad_rts"),
             (3, 3, "sigma0_bias_rad_s", "q_bias_rad_s_rts"),
@@ -174,35 +229,33 @@ class MEKF:
         )
         for g in groups:
             d = float(cfg[g[2]])
-            w = float(cfg[g[3]]) / d
-            for i in range(g[0], g[0] + g[1]):
-                D[i] = d
-                wd[i] = w
-        self.D = D
-        self._wd = wd
+            D[g[0]:g[0] + g[1]] = d
+            wd[g[0]:g[0] + g[1]] = float(cfg[g[3]]) / d
         self._wg = float(cfg["gyro_noise_rad_s"]) / float(cfg["sigma0_att_rad"])
         # physical state
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.bias_rad_s = np.zeros(3)
-        self.C = np.ones(N)
+        q = self.q
+        q[:] = 0.0
+        q[0] = 1.0
+        self.bias_rad_s[:] = 0.0
+        self.C[:] = 1.0
         if N == sunsensor.N_DIODES:
-            self.alpha = sunsensor.nominal_alpha()
-            self.eps = sunsensor.nominal_eps()
+            self.alpha[:] = sunsensor.nominal_alpha()
+            self.eps[:] = sunsensor.nominal_eps()
         else:
-            self.alpha = np.zeros(N)
-            self.eps = np.zeros(N)
-        self.normals = sunsensor.normals(self.alpha, self.eps)
-        self.mag_s = np.ones(3)
-        self.mag_zeta = np.zeros(3)
-        self.mag_bias_uT = np.zeros(3)
+            self.alpha[:] = 0.0
+            self.eps[:] = 0.0
+        sunsensor.normals(self.alpha, self.eps, self.normals)
+        self.mag_s[:] = 1.0
+        self.mag_zeta[:] = 0.0
+        self.mag_bias_uT[:] = 0.0
         # bookkeeping
         self.initialized = False
         self.needs_init = True
-        self.rejected = {}
         for r in REASONS:
             self.rejected[r] = 0
         self.reinits = 0
-        self.inflated = {"mag": 0, "sun": 0}
+        self.inflated["mag"] = 0
+        self.inflated["sun"] = 0
         self.n_predict = 0
         self.n_update = 0
         self.n_eclipse = 0
@@ -210,20 +263,14 @@ class MEKF:
         self.last_chi2_sun = 0.0
         self.last_rows = 0
         self._gated_run = 0
-        # small work arrays (allocated once)
-        self._tmp3 = np.zeros(3)
-        self._tmp3b = np.zeros(3)
-        self._dq = np.zeros(4)
-        self._qc = np.zeros(4)
-        self._y = np.zeros(3 + N)        # measured (mag rows first, then lit diodes)
-        self._h = np.zeros(3 + N)        # predicted
-        self._sig = np.zeros(3 + N)      # noise sigma, physical
-        self._scale = np.zeros(3 + N)    # row normalisation (|B_N| for mag rows, 1 for diodes)
+        self._w2_dt = 0.0                # calibration-state noise not yet added (s), see predict
+        self._w2_k = 0
         # per-diode signal variance from calibration states no longer estimated
         # (set when a mode switch drops C, alpha, eps; see set_mode)
-        self.diode_var_cal = np.zeros(N)
+        self.diode_var_cal[:] = 0.0
         self.mode = None
         self.n = 0
+        self._U = None
         self.F = None
         self.set_mode(cfg["mode"], reset="all")
 
@@ -259,40 +306,55 @@ class MEKF:
         # ``'attitude'`` (default: attitude block back to sigma0, correlations
         # with it dropped), ``'attitude+bias'``, ``'all'`` or ``'none'``.
         n = n_states(mode, self.N)
+        if n > self.n_max:
+            raise ValueError("set_mode: %r needs %d states, this filter holds n_max = %d" % (mode, n, self.n_max))
         if reset not in ("attitude", "attitude+bias", "all", "none"):
             raise ValueError("set_mode: reset must be 'attitude', 'attitude+bias', 'all' or 'none'")
-        if self.F is not None and self.n > 6 and n <= 6 and self.cfg["consider_diode_cal"]:
+        if self._U is not None and self.n > 6 and n <= 6 and self.cfg["consider_diode_cal"]:
             # dropping the diode calibration: its remaining uncertainty becomes
             # measurement noise of the diode rows ("consider" variance; |dh/dC|,
             # |dh/dalpha|, |dh/deps| <= 1): var_j = sC_j^2 + salpha_j^2 + seps_j^2
             sg = self.sigma()
-            for j in range(self.N):
-                self.diode_var_cal[j] = (sg[self.i_C + j] * sg[self.i_C + j]
-                                         + sg[self.i_alpha + j] * sg[self.i_alpha + j]
-                                         + sg[self.i_eps + j] * sg[self.i_eps + j])
+            sg *= sg
+            N = self.N
+            dv = self.diode_var_cal
+            dv[:] = sg[self.i_C:self.i_C + N]
+            dv += sg[self.i_alpha:self.i_alpha + N]
+            dv += sg[self.i_eps:self.i_eps + N]
             sg = None
         elif n > 6:
             self.diode_var_cal[:] = 0.0
-        Fn = np.eye(n)
-        if self.F is not None:
-            k = min(n, self.n)
-            Fn[0:k, 0:k] = self.F[0:k, 0:k]
-        self.F = Fn
+        # the new factor in the spare buffer: P[0:k, 0:k] of the old one (U upper, P = U U^T:
+        # the marginal of the leading k states is the RQ factor of U[0:k, :]), new states at I
+        U = self._U
+        k = self.n
+        Un = self._fs[0:n * n].reshape((n, n))
+        Un[:, :] = 0.0
+        dg = self._fs[0:n * n:n + 1]
+        if U is None:
+            dg[:] = 1.0
+        elif n >= k:
+            Un[0:k, 0:k] = U
+            dg[k:n] = 1.0
+        else:
+            _models.rq_upper(U, n, k, k - n)            # rows 0..n-1 of U, in place
+            Un[:, :] = U[0:n, k - n:k]
+        self._swap(n, Un)
         self.mode = mode
-        self.n = n
-        mm = 3 + self.N                   # one batch: 3 magnetometer rows + up to N diodes
-        self._kf = None                   # drop the old workspace before the new one
-        self._kf = sqrkf.SqrtKF(n, mm)    # preallocated QR / gain workspace
-        # spare factor: update results land here and are swapped in when accepted;
-        # predict uses it as the buffer of its dynamics Jacobian A (Eq. 5.12/5.33)
-        self._Fb = np.eye(n)
-        self._sw = np.zeros(n)            # sqrt(W) diagonal for this dt
-        self._dx = np.zeros(n)
-        self._H = np.zeros((mm, n))       # Jacobian rows (physical, then normalised in place)
-        self._z = np.zeros(mm)            # innovation (normalised)
-        self._sv = np.zeros(mm)           # sqrt(V) diagonal (normalised)
+        self._w2_dt = 0.0
+        self._w2_k = 0
         if reset != "none":
             self.reset_covariance(reset)
+
+    def _swap(self, n, Un):
+        # make Un (a view of the spare flat buffer) the factor; the old buffer becomes the spare
+        self._fa, self._fs = self._fs, self._fa
+        self.n = n
+        self._U = Un
+        self.F = Un.T
+        self._Us = self._fs[0:n * n].reshape((n, n))
+        self._H = self._Hf[0:(3 + self.N) * n].reshape((3 + self.N, n))
+        self._dx = self._dxf[0:n]
 
     def reset_covariance(self, part="attitude", sigma_att_rad=None, sigma_bias_rad_s=None):
         # Reset part of the covariance (phase changes, re-initialisation).
@@ -301,39 +363,30 @@ class MEKF:
         # default sigma0; everything else keeps its marginal covariance),
         # ``'attitude+bias'`` (also the gyro bias), ``'all'`` (diagonal sigma0
         # for every state; attitude/bias sigmas overridable).
+        # With P = U U^T and U upper, rows k.. of U do not touch the states 0..k-1, so the
+        # marginal of states k.. is kept by zeroing rows 0..k-1 (no factorisation).
         n = self.n
         sa = 1.0 if sigma_att_rad is None else float(sigma_att_rad) / self.D[0]
         sb = 1.0 if sigma_bias_rad_s is None else float(sigma_bias_rad_s) / self.D[3]
         if not (_finite(sa) and sa > 0.0 and _finite(sb) and sb > 0.0):
             raise ValueError("reset_covariance: sigmas must be positive and finite")
         if part == "all":
-            self.F = np.eye(n)
-            for i in range(3):
-                self.F[i, i] = sa
-                self.F[3 + i, 3 + i] = sb
-            return
-        if part == "attitude":
+            k = n
+        elif part == "attitude":
             k = 3
         elif part == "attitude+bias":
             k = 6
         else:
             raise ValueError("reset_covariance: part must be 'attitude', 'attitude+bias' or 'all'")
-        F = self.F
-        Fn = self._Fb
-        Fn[:, :] = 0.0
-        if n > k:
-            # marginal factor of states k.. : qr_r(F[:, k:])  (F[:, k:]^T F[:, k:] = P_n[k:, k:]),
-            # factored in place in one dense copy, written into the spare factor
-            M = F[:, k:].copy()
-            sqrkf.qr_r(M, out=Fn[k:, k:], overwrite=True, chunk_bytes=1024)
-            M = None
-        for i in range(3):
-            Fn[i, i] = sa
-        if k == 6:
-            for i in range(3, 6):
-                Fn[i, i] = sb
-        self._Fb = F
-        self.F = Fn
+        self._U[0:k, :] = 0.0
+        dg = self._fa[0:n * n:n + 1]
+        if k == n:
+            dg[:] = 1.0
+        dg[0:3] = sa
+        if k != 3:
+            dg[3:6] = sb
+        self._w2_dt = 0.0
+        self._w2_k = 0
 
     # --------------------------------------------------------- calibration I/O
     def set_diode_params(self, C=None, alpha=None, eps=None):
@@ -412,14 +465,11 @@ class MEKF:
 
     # --------------------------------------------------------------- outputs
     def sigma(self):
-        # 1-sigma of every state in physical units (n,): ``D_j |F[:, j]|``
+        # 1-sigma of every state in physical units (n,): ``D_j |U[j, :]|`` (P = U U^T)
         # (rad, rad/s, -, rad, rad, -, rad, uT in state order).
-        n = self.n
-        out = np.zeros(n)
-        F = self.F
-        for j in range(n):
-            col = F[0:j + 1, j]
-            out[j] = math.sqrt(np.dot(col, col)) * self.D[j]
+        U = self._U
+        out = np.sqrt(np.sum(U * U, axis=1))
+        out *= self.D[0:self.n]
         return out
 
     def sigma_groups(self):
@@ -451,17 +501,13 @@ class MEKF:
         # Unit-consistent covariance norm for the phase-exit threshold (fixes defect #14).
         #
         # RMS over the calibration states of the current mode of sigma_j / sigma0_j
-        # (= ``|F[:, cal]|_Frobenius / sqrt(n_cal)`` in the normalised units):
+        # (= ``|U[cal, :]|_Frobenius / sqrt(n_cal)`` in the normalised units):
         # 1.0 at a full reset, -> 0 as the calibration converges. In 'mekf' mode
         # (no calibration states) it is taken over attitude and bias.
-        F = self.F
         n = self.n
         j0 = 6 if n > 6 else 0
-        acc = 0.0
-        for j in range(j0, n):
-            col = F[0:j + 1, j]
-            acc += np.dot(col, col)
-        return math.sqrt(acc / (n - j0))
+        R = self._U[j0:n, :]
+        return math.sqrt(np.sum(R * R) / (n - j0))
 
     def rejected_total(self):
         t = 0

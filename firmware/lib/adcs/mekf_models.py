@@ -95,48 +95,110 @@ def predict(flt, gyro_rad_s, dt_s):
 
 
 def _check_factor(flt):
-    # After a failed in-place predict: keep F if it is still a valid factor
-    # (the normal case: the failure happened before F was written), else
+    # After a failed in-place predict: keep U if it is still a valid factor
+    # (the normal case: the failure happened before U was written), else
     # fall back to the initial covariance (never keep a broken factor).
-    F = flt.F
-    good = _finite(np.sum(F))
-    if good:
-        for i in range(flt.n):
-            if not (F[i, i] > 0.0):
-                good = False
-                break
+    n = flt.n
+    good = _finite(np.sum(flt._U)) and np.min(flt._fa[0:n * n:n + 1]) > 0.0
     if not good:
         flt.reset_covariance("all")
         flt.rejected["nonfinite_result"] += 1
 
 
+# The calibration states' random-walk noise (W2, tiny: ~1e-4 of sigma0 per sqrt(s)) is added
+# every W2_EVERY predicts, for the time elapsed since the last time (the same total): it needs
+# a full re-factorisation, the attitude/bias noise of every step only a 6-row one.
+W2_EVERY = 30
+
+
+def rq_upper(Z, k, c, p0):
+    # Upper-triangular R (k x k) with R R^T = Z Z^T for the k x c array Z (c >= p0 + k), by
+    # Householder reflections from the right, rows k-1 .. 0 (row i eliminated into column
+    # p0 + i; columns beyond it untouched). Works in place: R is Z[:, p0:p0 + k] afterwards,
+    # with a positive diagonal and zeros left of it. No absolute threshold (only an exactly
+    # zero row part is skipped). Temporaries: a (i, 1) and an (i, p0 + i + 1) dot result.
+    for i in range(k - 1, -1, -1):
+        p = p0 + i
+        x0 = Z[i, p]
+        nb2 = np.dot(Z[i, 0:p], Z[i, 0:p]) if p > 0 else 0.0
+        if not (nb2 > 0.0):
+            if x0 < 0.0:
+                col = Z[0:i + 1, p]
+                col *= -1.0
+            continue
+        a = math.sqrt(x0 * x0 + nb2)
+        v0 = -nb2 / (x0 + a) if x0 > 0.0 else x0 - a      # x0 - a without cancellation (Parlett)
+        if i > 0:
+            Z[i, p] = v0
+            v = Z[i:i + 1, 0:p + 1]                      # the reflector, a row
+            sub = Z[0:i, 0:p + 1]
+            w = np.dot(sub, v.T)                          # (i, 1)
+            w *= 2.0 / (v0 * v0 + nb2)
+            sub -= np.dot(w, v)
+        Z[i, 0:p] = 0.0
+        Z[i, p] = a
+
+
 def _predict_factor(flt, dq, dt):
-    # F- = qr_r([F A^T; sqrt(W)]) (Algorithm 1 line 5) in normalised units, into
-    # the spare buffer; raises on failure (flt.F untouched).
+    # U- with U- U-^T = A U U^T A^T + W (Algorithm 1 line 5) in normalised units, in place.
+    # A (Eq. 5.12/5.33) differs from I only in rows 0..2: [exp(-[w]x dt), -dt I] on the
+    # attitude and bias columns, so A U differs from U only in rows 0..2, and rows 6.. of U
+    # stay zero left of column 6: only the 6 x 6 block [A U]_{0:6, 0:6} and sqrt(W1) (the
+    # attitude/bias noise) need re-triangularising, an RQ of the 6 x 12 [block | sqrt(W1)].
+    # Raises on failure before U is written.
     n = flt.n
-    A = flt._Fb
-    A[:, :] = 0.0
-    for i in range(n):
-        A[i, i] = 1.0
+    U = flt._U
     c = -dt * flt.D[3] / flt.D[0]          # -dt I of Eq. 5.12 in normalised units
-    Phi = quat.Q(dq, A[0:3, 0:3])            # Q(dq) = exp([w]x dt), written in place ...
-    for i in range(3):
-        for j in range(i + 1, 3):            # ... and transposed: exp(-[w]x dt) = Q(dq)^T
-            t = Phi[i, j]
-            Phi[i, j] = Phi[j, i]
-            Phi[j, i] = t
-        A[i, 3 + i] = c
+    Phi = quat.Q(dq, flt._Phi)              # Q(dq) = exp([w]x dt); exp(-[w]x dt) = Q(dq)^T
+    Y = np.dot(Phi.T, U[0:3, :])            # rows 0..2 of A U
+    Y += U[3:6, :] * c
     rdt = math.sqrt(dt)
     sw = flt._sw
-    wd = flt._wd
-    for i in range(n):
-        sw[i] = wd[i] * rdt                  # sqrt(W): density * sqrt(dt)
+    sw[:] = flt._wd[0:6]
+    sw *= rdt                               # sqrt(W): density * sqrt(dt)
     wg = flt._wg * dt                       # held gyro sample: sigma * dt per step
     if wg > 0.0:
-        for i in range(3):
-            sw[i] = math.sqrt(sw[i] * sw[i] + wg * wg)
-    # in place: SqrtKF.predict reads F and A first and writes F only at the end
-    flt._kf.predict(flt.F, A, sw, out=flt.F)
+        s3 = sw[0:3]
+        s3 *= s3
+        s3 += wg * wg
+        s3[:] = np.sqrt(s3)
+    B = flt._B
+    B[0:3, 0:6] = Y[:, 0:6]
+    B[3:6, 0:6] = U[3:6, 0:6]
+    B[:, 6:12] = 0.0
+    flt._Bd[:] = sw
+    rq_upper(B, 6, 12, 6)
+    if not (_finite(np.sum(B)) and _finite(np.sum(Y))):
+        raise ValueError("predict: non-finite factor")
+    if n > 6:
+        U[0:3, 6:n] = Y[:, 6:n]
+    U[0:6, 0:6] = B[:, 6:12]
+    if n > 6:
+        flt._w2_dt += dt
+        flt._w2_k += 1
+        if flt._w2_k >= W2_EVERY:
+            add_cal_noise(flt)
+
+
+def add_cal_noise(flt):
+    # U U^T + W2 (W2 = the calibration states' random walk over the time since the last call),
+    # in place: RQ of [G | U] with G = sqrt(W2) (n x (n - 6), g_j at row 6 + j).
+    n = flt.n
+    T = flt._w2_dt
+    flt._w2_dt = 0.0
+    flt._w2_k = 0
+    if n <= 6 or not (T > 0.0):
+        return
+    c = 2 * n - 6
+    Z = flt._Zf[0:n * c].reshape((n, c))
+    Z[:, 0:n - 6] = 0.0
+    g = flt._Zf[6 * c:6 * c + (n - 6) * (c + 1):c + 1]
+    g[:] = flt._wd[6:n]
+    g *= math.sqrt(T)
+    Z[:, n - 6:c] = flt._U
+    rq_upper(Z, n, c, n - 6)
+    if _finite(np.sum(Z)):
+        flt._U[:, :] = Z[:, n - 6:c]
 
 
 # ------------------------------------------------------ measurement models

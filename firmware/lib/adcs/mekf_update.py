@@ -10,7 +10,6 @@ from ulab import numpy as np
 from ulab.scipy import linalg as spla
 
 from adcs import quat
-from adcs import sqrkf
 from adcs import sunsensor
 from adcs import triad as _triad
 from adcs.mekf_config import _DEG
@@ -155,6 +154,7 @@ def update(flt, mag_uT, sun, B_eci_uT, s_eci_unit, lit_fraction, albedo=None):
         flt.rejected["linalg"] += 1
     except MemoryError:
         flt.rejected["memory"] += 1
+    flt._FCt = None
     if applied:
         flt._gated_run = 0
         flt.n_update += 1
@@ -182,32 +182,31 @@ def _batch(flt, mag_ok, mag_uT, B_eci_uT, sun_ok, sun, s_eci_unit, lit, albedo):
             fr = float(flt.cfg["sigma_mag_frac"]) * Bn
             if fr > 0.0:
                 sig = math.sqrt(sig * sig + fr * fr)
-            for r in range(3):
-                flt._scale[r] = Bn
-                flt._sig[r] = sig
+            flt._sig[0:3] = sig
             mm = 3
         else:
             flt.rejected["nonfinite_input"] += 1
     ms = 0
     if sun_ok:
         ms = mekf_models.sun_rows(flt, sun, s_eci_unit, lit, albedo, mm)   # (sets their _sig)
-        for r in range(mm, mm + ms):
-            flt._scale[r] = 1.0
     m = mm + ms
     if m == 0:
         return 0
-    z = flt._z
-    sv = flt._sv
-    Dn = D[0:n]
-    for r in range(m):
-        k = 1.0 / flt._scale[r]
-        z[r] = (flt._y[r] - flt._h[r]) * k
-        sv[r] = flt._sig[r] * k
-        H[r, :] *= Dn
-        H[r, :] *= k
-    if not _finite_vec(z, m):
+    # whitened rows in normalised units: z~ = (y - h) / sigma, H~ = H diag(D) / sigma
+    z = flt._z[0:m]
+    z[:] = flt._y[0:m]
+    z -= flt._h[0:m]
+    iv = 1.0 / flt._sig[0:m]
+    z *= iv
+    Hm = H[0:m, :]
+    Hm *= D[0:n]
+    Hm *= iv.reshape((m, 1))
+    iv = None
+    if not _finite(np.sum(z)):
         flt.rejected["nonfinite_result"] += 1
         return 0
+    # C~ P^(1/2): FCt = H~ U (P = U U^T); the gates, the gain and the new factor all start here
+    flt._FCt = np.dot(Hm, flt._U)
     # per-block gates (thesis has none; an absurd innovation must not enter)
     a = 0
     b = m
@@ -234,8 +233,11 @@ def _batch(flt, mag_ok, mag_uT, B_eci_uT, sun_ok, sun, s_eci_unit, lit, albedo):
             b = mm
             gated = True
     if b <= a:
+        flt._FCt = None
         return 2 if gated else 0
-    return _apply(flt, a, b)
+    r = _apply(flt, a, b)
+    flt._FCt = None
+    return r
 
 
 def _over(flt, chi2, m):
@@ -257,9 +259,11 @@ def _gate(flt, chi2, r0, m, reason, block, may_inflate):
     if r <= 1.0:
         return False
     if may_inflate and r <= float(flt.cfg["gate_hard"]):
-        k = math.sqrt(r)
-        for i in range(r0, r0 + m):
-            flt._sv[i] *= k
+        k = 1.0 / math.sqrt(r)               # noise sigma x sqrt(r): whitened rows / sqrt(r)
+        rows = flt._FCt[r0:r0 + m, :]
+        rows *= k
+        zb = flt._z[r0:r0 + m]
+        zb *= k
         flt.inflated[block] += 1
         return False
     flt.rejected[reason] += 1
@@ -267,115 +271,113 @@ def _gate(flt, chi2, r0, m, reason, block, may_inflate):
 
 
 def _drop_worst_row(flt, r0, m):
-    # Remove, among rows r0..r0+m-1, the one with the largest |z_r| / sqrt(S_rr)
-    # (S_rr = |F H_r^T|^2 + sv_r^2); the last row moves into its slot. Returns m - 1.
-    F = flt.F
-    H = flt._H
+    # Remove, among rows r0..r0+m-1, the one with the largest z~_r^2 / S~_rr
+    # (S~_rr = |FCt_r|^2 + 1, whitened); the last row moves into its slot. Returns m - 1.
+    FCt = flt._FCt
     z = flt._z
-    sv = flt._sv
     worst = r0
     wv = -1.0
     for r in range(r0, r0 + m):
-        c = np.dot(F, H[r, :])
-        srr = np.dot(c, c) + sv[r] * sv[r]
-        v = z[r] * z[r] / srr
+        c = FCt[r, :]
+        zr = z[r]
+        v = zr * zr / (np.dot(c, c) + 1.0)
         if v > wv:
             wv = v
             worst = r
     last = r0 + m - 1
     if worst != last:
-        H[worst, :] = H[last, :]
+        FCt[worst, :] = FCt[last, :]
         z[worst] = z[last]
-        sv[worst] = sv[last]
     return m - 1
 
 
+def _gram(R):
+    # R R^T + I (m x m, exactly symmetric: the same products in the same order both ways)
+    k = R.shape[0]
+    S = np.dot(R, R.T)
+    d = S.reshape((k * k,))[0:k * k:k + 1]
+    d += 1.0
+    return S
+
+
 def _block_chi2(flt, r0, m):
-    # Normalised innovation squared z^T S^-1 z of rows r0..r0+m-1, S = H P H^T + V,
-    # from the whitened innovation factor G = qr_r([F H~^T; I]) (G^T G = S~ >= I):
-    # chi2 = |G^-T z~|^2 (whitened: H~ = H / sqrt V, z~ = z / sqrt V).
-    n = flt.n
-    M = np.zeros((n + m, m))
-    zt = np.zeros(m)
-    M[0:n, :] = np.dot(flt.F, flt._H[r0:r0 + m, :].transpose())
-    for i in range(m):
-        k = 1.0 / flt._sv[r0 + i]
-        M[0:n, i] *= k
-        M[n + i, i] = 1.0
-        zt[i] = flt._z[r0 + i] * k
-    G = sqrkf.qr_r(M, overwrite=True)
-    M = None
-    w = spla.solve_triangular(G.transpose().copy(), zt, lower=True)
+    # Normalised innovation squared z^T S^-1 z of rows r0..r0+m-1, whitened:
+    # S~ = C~ P C~^T + I = FCt FCt^T + I (>= I), chi2 = |L^-1 z~|^2 with L L^T = S~.
+    L = np.linalg.cholesky(_gram(flt._FCt[r0:r0 + m, :]))
+    w = spla.solve_triangular(L, flt._z[r0:r0 + m], lower=True)
     return np.dot(w, w)
 
 
 def _apply(flt, a, b):
-    # Square-root update with rows a..b-1 (Algorithm 1 lines 8-15, square-root
-    # Joseph form Eq. 5.28, by adcs.sqrkf.SqrtKF.update) in normalised units. The
-    # new factor goes to the spare buffer and is committed only if finite.
+    # Square-root update with the whitened rows a..b-1 (Algorithm 1 lines 8-15) in normalised
+    # units, P = U U^T, R = FCt[a:b] = C~ U:
+    #   dx = P C~^T S~^-1 z~ = U R^T (S~^-1 z~),  S~ = R R^T + I                (lines 9, 11)
+    #   P+ = P - P C~^T S~^-1 C~ P = U (I + R^T R)^-1 U^T                       (Woodbury)
+    #      = U+ U+^T with U+ = U L^-T, L L^T = I + R^T R (Cholesky; I + R^T R >= I, so no
+    #        cancellation and every pivot >= 1); U+ is upper (U upper, L^-T upper): row j of U+
+    #        solves L x = U[j, :] (Eq. 5.28's factor without the (n + m) x n Joseph QR).
+    # The new factor goes to the spare buffer and is committed only if finite.
     n = flt.n
     D = flt.D
-    m = b - a
-    H = flt._H
-    z = flt._z
-    sv = flt._sv
-    if a > 0:                       # move the accepted rows to the top ...
-        for i in range(m):
-            H[i, :] = H[a + i, :]
-            z[i] = z[a + i]
-            sv[i] = sv[a + i]
-    for i in range(m, H.shape[0]):  # ... and pad with null rows (H = 0, z = 0: no effect),
-        H[i, :] = 0.0               # so SqrtKF always sees one batch size (one workspace)
-        z[i] = 0.0
-        sv[i] = 1.0
-    kf = flt._kf
-    dx, Fn = kf.update(flt.F, H, sv, z, dx=flt._dx, out=flt._Fb)
-    if not _finite_vec(dx, n) or not _finite(np.sum(Fn)):
+    R = flt._FCt[a:b, :]
+    zr = flt._z[a:b]
+    U = flt._U
+    y = np.dot(np.linalg.inv(_gram(R)), zr)
+    dx = flt._dx
+    dx[:] = np.dot(U, np.dot(y, R))
+    y = None
+    L = np.dot(R.T, R)
+    d = L.reshape((n * n,))[0:n * n:n + 1]
+    d += 1.0
+    d = None
+    L = np.linalg.cholesky(L)
+    Un = flt._Us
+    for j in range(n):
+        Un[j, :] = spla.solve_triangular(L, U[j, :], lower=True)
+    L = None
+    if not _finite(np.sum(dx)) or not _finite(np.sum(Un)):
         flt.rejected["nonfinite_result"] += 1
         return 0
     # physical correction
     p = flt._tmp3b
-    for i in range(3):
-        p[i] = dx[i] * D[i]
-    if not (p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 1.0):   # > 57 deg in one step
+    p[:] = dx[0:3]
+    p *= D[0:3]
+    if not (np.dot(p, p) < 1.0):                        # > 57 deg in one step
         flt.rejected["absurd_step"] += 1
         return 2
     dq = quat.exp_rv(p, flt._dq)
     qc = quat.qmul(flt.q, dq, flt._qc)
     quat.normalize(qc)
+    N = flt.N
     if n > 6:
-        for j in range(flt.N):
-            if not (flt.C[j] + dx[flt.i_C + j] * D[flt.i_C + j] > 0.05):
+        iC = flt.i_C
+        if not np.min(flt.C + dx[iC:iC + N] * D[iC:iC + N]) > 0.05:
+            flt.rejected["absurd_step"] += 1
+            return 2
+        if n > flt.i_s:
+            i = flt.i_s
+            if not np.min(flt.mag_s + dx[i:i + 3] * D[i:i + 3]) > 0.05:
                 flt.rejected["absurd_step"] += 1
                 return 2
-        if n > flt.i_s:
-            for i in range(3):
-                if not (flt.mag_s[i] + dx[flt.i_s + i] * D[flt.i_s + i] > 0.05):
-                    flt.rejected["absurd_step"] += 1
-                    return 2
     # commit (Algorithm 1 line 15): multiplicative attitude, additive rest
-    flt._Fb = flt.F
-    flt.F = Fn
-    for i in range(4):
-        flt.q[i] = qc[i]
-    for i in range(3):
-        flt.bias_rad_s[i] = flt.bias_rad_s[i] + dx[3 + i] * D[3 + i]
+    flt._swap(n, Un)
+    flt.q[:] = qc
+    _add(flt.bias_rad_s, dx, D, 3, 3)
     if n > 6:
-        for j in range(flt.N):
-            i = flt.i_C + j
-            flt.C[j] = flt.C[j] + dx[i] * D[i]
-            i = flt.i_alpha + j
-            flt.alpha[j] = flt.alpha[j] + dx[i] * D[i]
-            i = flt.i_eps + j
-            flt.eps[j] = flt.eps[j] + dx[i] * D[i]
+        _add(flt.C, dx, D, flt.i_C, N)
+        _add(flt.alpha, dx, D, flt.i_alpha, N)
+        _add(flt.eps, dx, D, flt.i_eps, N)
         sunsensor.normals(flt.alpha, flt.eps, flt.normals)
         if n > flt.i_s:
-            for i in range(3):
-                k = flt.i_s + i
-                flt.mag_s[i] = flt.mag_s[i] + dx[k] * D[k]
-                k = flt.i_zeta + i
-                flt.mag_zeta[i] = flt.mag_zeta[i] + dx[k] * D[k]
-                k = flt.i_bmag + i
-                flt.mag_bias_uT[i] = flt.mag_bias_uT[i] + dx[k] * D[k]
+            _add(flt.mag_s, dx, D, flt.i_s, 3)
+            _add(flt.mag_zeta, dx, D, flt.i_zeta, 3)
+            _add(flt.mag_bias_uT, dx, D, flt.i_bmag, 3)
+    m = b - a
     flt.last_rows = m
     return 1
+
+
+def _add(x, dx, D, i, k):
+    # x += dx[i:i+k] D[i:i+k] (normalised correction to physical units)
+    t = dx[i:i + k] * D[i:i + k]
+    x += t

@@ -286,7 +286,7 @@ def dot(a, b):
     if x.ndim == 2 and y.ndim == 2:
         if x.shape[1] != y.shape[0]:
             raise ValueError("dimensions do not match")
-        return _W(_seqdot(x, y), FLOAT)
+        return _W(_np.ascontiguousarray(_seqdot(x, y)), FLOAT)    # dense, as ulab's (reshape is a view)
     if x.ndim == 2:
         if x.shape[1] != y.shape[0]:
             raise ValueError("dimensions do not match")
