@@ -177,6 +177,48 @@ def test_a_step_the_mekf_skips_for_memory_is_not_silent():
     assert ev and "mode FINE_DETUMBLE" in ev[-1][2]
 
 
+def test_filter_arrays_are_made_once_at_start_up_and_reused():
+    """Fragmentation by design: the MEKF's arrays are allocated when the ADCS starts (for the
+    largest state set the configuration can ask for) and every later filter, after SAFE or a
+    rejected calibration, restarts in the same buffers; steps add nothing that persists."""
+    from boards.twin import heap
+    b = ScriptedBoard()
+    adcs = make(b, start_mode="FINE_DETUMBLE", diodecal_filter="simultaneous")
+    flt = adcs.est.filter
+    assert flt is adcs.est._flt and flt.n_max == 33 and flt.n == 6
+    bufs = {id(flt._fa), id(flt._fs), id(flt._Hf), id(flt._Zf)}
+    adcs.run(max_cycles=3)
+    with heap.measure() as m:
+        adcs.run(max_cycles=3)
+    assert m.live_bytes <= 1024                  # no array made by a cycle outlives it (views only)
+    adcs.est.drop()
+    adcs._est_new("simultaneous")
+    assert adcs.est.filter is flt and flt.n == 33 and not flt.initialized
+    assert {id(flt._fa), id(flt._fs), id(flt._Hf), id(flt._Zf)} == bufs
+    small = make(ScriptedBoard(), start_mode="FINE_DETUMBLE")        # diode-cal: 24 states at most
+    assert small.est.filter.n_max == 24
+
+
+def test_a_memory_error_at_start_up_is_counted_not_fatal(monkeypatch):
+    """ADCS start-up survives a MemoryError while it makes the filter: counted in mem_errors,
+    logged as a MEMORY_ERROR event; the filter is made later, when a mode needs it."""
+    from adcs import mekf
+    real = mekf.MEKF
+
+    def starved(*a, **k):
+        raise MemoryError("memory allocation failed, allocating 4356 bytes")
+    monkeypatch.setattr(mekf, "MEKF", starved)
+    b = ScriptedBoard()
+    adcs = make(b)
+    assert adcs.mem_errors == 1 and adcs.est._flt is None and adcs.mode == A.DETUMBLE
+    ev = [e for e in adcs.events if e[1] == telemetry.event_id("MEMORY_ERROR")]
+    assert ev and "mekf init" in ev[-1][2]
+    adcs.run(max_cycles=2)
+    monkeypatch.setattr(mekf, "MEKF", real)
+    adcs._est_new("mekf")
+    assert adcs.est.filter is not None and adcs.est.filter.n == 6
+
+
 def test_magcal_failure_is_retried_with_reason_then_given_up():
     b = ScriptedBoard(rate_deg_s=1.0, mag_const=True)          # no field variation at all
     adcs = make(b, start_mode="MAG_CAL", magcal_sample_s=1, magcal_samples=20, magcal_extend_samples=10,

@@ -8,7 +8,10 @@
 #     est.q_est, est.bias_est, est.sigma_att_deg, est.sigma_bias_deg_s, est.sig_groups
 #
 # One MEKF instance is kept across DIODE_CAL -> FINE_DETUMBLE -> MEKF -> POINTING (its set_mode
-# keeps the attitude/bias covariance); after SAFE or a MemoryError it is dropped and rebuilt.
+# keeps the attitude/bias covariance); after SAFE or a MemoryError it is dropped and started
+# afresh.  Its arrays (sized for the largest state set the configuration can ask for) are
+# allocated once, at start-up while the heap is still unfragmented, and reused by every later
+# filter (MEKF.reset): no filter step or restart asks the heap for a large block again.
 #
 # CircuitPython + ulab 6.5.3 only.
 import gc
@@ -37,6 +40,11 @@ class Estimation:
         self.albedo_on = albedo_on
         self.filter = None
         self._mem_seen = 0                   # the filter's rejected['memory'] already reported
+        self._flt = None                     # the preallocated filter (see new())
+        if mekf_mod is not None:
+            kind = "simultaneous" if cfg.diodecal_filter == "simultaneous" else "diode-cal"
+            self._flt = health.call(lambda: mekf_mod.MEKF(self.mekf_config(kind),
+                                                          mekf_mod.n_states(kind)), "mekf init")
         self.kind = None
         self.ready = False
         self.t0_ns = None
@@ -63,9 +71,14 @@ class Estimation:
             return
         self.ready = False
         self.t0_ns = None
-        gc.collect()
         mc = self.mekf_config(kind)
-        flt = self.health.call(lambda: mm.MEKF(mc), "mekf init")
+        flt = self._flt
+        if flt is not None and self.health.call(lambda: flt.reset(mc) or True, "mekf init") is None:
+            flt = None
+        if flt is None:                      # not made at start-up (or not reusable): make it now
+            gc.collect()
+            flt = self.health.call(lambda: mm.MEKF(mc), "mekf init")
+            self._flt = flt
         if flt is None:
             self.kind = None
             return
@@ -79,7 +92,8 @@ class Estimation:
             flt.set_diode_params(C, alpha, eps)
 
     def drop(self, forget_kind=False):
-        # Free the filter (SAFE, MemoryError, a rejected calibration); the next new() rebuilds it.
+        # Stop the filter (SAFE, MemoryError, a rejected calibration); the next new() starts it
+        # afresh in the same buffers.
         self.filter = None
         self.ready = False
         self.t0_ns = None
