@@ -186,7 +186,7 @@ def test_filter_arrays_are_made_once_at_start_up_and_reused():
     adcs = make(b, start_mode="FINE_DETUMBLE", diodecal_filter="simultaneous")
     flt = adcs.est.filter
     assert flt is adcs.est._flt and flt.n_max == 33 and flt.n == 6
-    bufs = {id(flt._fa), id(flt._fs), id(flt._Hf), id(flt._Zf)}
+    bufs = {id(flt._Zf), id(flt._Hf), id(flt._dxf), id(flt._Bf)}
     adcs.run(max_cycles=3)
     with heap.measure() as m:
         adcs.run(max_cycles=3)
@@ -194,7 +194,7 @@ def test_filter_arrays_are_made_once_at_start_up_and_reused():
     adcs.est.drop()
     adcs._est_new("simultaneous")
     assert adcs.est.filter is flt and flt.n == 33 and not flt.initialized
-    assert {id(flt._fa), id(flt._fs), id(flt._Hf), id(flt._Zf)} == bufs
+    assert {id(flt._Zf), id(flt._Hf), id(flt._dxf), id(flt._Bf)} == bufs
     small = make(ScriptedBoard(), start_mode="FINE_DETUMBLE")        # diode-cal: 24 states at most
     assert small.est.filter.n_max == 24
 

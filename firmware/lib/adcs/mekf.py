@@ -166,9 +166,9 @@ class MEKF:
         mm = 3 + N                       # one batch: 3 magnetometer rows + up to N diodes
         self.D = np.zeros(nfull)         # scales (physical units per normalised unit)
         self._wd = np.zeros(nfull)       # process-noise densities, normalised per sqrt(s)
-        self._fa = np.zeros(nm * nm)     # the factor U (n x n views of these flat buffers) ...
-        self._fs = np.zeros(nm * nm)     # ... and the spare one (update results, mode changes)
-        self._Zf = np.zeros(nm * (2 * nm - 6)) if nm > 6 else None   # [G | U] of the noise step
+        # one n x 2n work area [spare | U] (or [U | spare]): the factor, the spare that update
+        # results go to (swapped in when accepted), and [G | U] of the calibration-noise step
+        self._Zf = np.zeros(2 * nm * nm)
         self._Hf = np.zeros(mm * nm)     # Jacobian rows (physical, then whitened in place)
         self._dxf = np.zeros(nm)
         self._Bf = np.zeros(72)          # 6 x 12 [attitude/bias block | sqrt W1] of predict
@@ -272,6 +272,7 @@ class MEKF:
         self.n = 0
         self._U = None
         self.F = None
+        self._side = 0
         self.set_mode(cfg["mode"], reset="all")
 
     # ------------------------------------------------- time and measurement update
@@ -324,37 +325,53 @@ class MEKF:
             sg = None
         elif n > 6:
             self.diode_var_cal[:] = 0.0
-        # the new factor in the spare buffer: P[0:k, 0:k] of the old one (U upper, P = U U^T:
-        # the marginal of the leading k states is the RQ factor of U[0:k, :]), new states at I
+        # the new factor: P[0:k, 0:k] of the old one (U upper, P = U U^T: the marginal of the
+        # leading k states is the RQ factor of U[0:k, :]), new states at I.  The layout of the
+        # work area depends on n, so the kept block is copied out first (at most k x k floats).
         U = self._U
         k = self.n
-        Un = self._fs[0:n * n].reshape((n, n))
-        Un[:, :] = 0.0
-        dg = self._fs[0:n * n:n + 1]
-        if U is None:
+        T = None
+        if U is not None:
+            if n < k:
+                _models.rq_upper(U, n, k, k - n)        # rows 0..n-1 of U, in place
+                T = U[0:n, k - n:k].copy()
+            else:
+                T = U.copy()
+        U = None
+        self._layout(n, 0)
+        self._Z[:, :] = 0.0
+        dg = self._diag()
+        if T is None:
             dg[:] = 1.0
-        elif n >= k:
-            Un[0:k, 0:k] = U
-            dg[k:n] = 1.0
         else:
-            _models.rq_upper(U, n, k, k - n)            # rows 0..n-1 of U, in place
-            Un[:, :] = U[0:n, k - n:k]
-        self._swap(n, Un)
+            j = T.shape[0]
+            self._U[0:j, 0:j] = T
+            dg[j:n] = 1.0
+        T = None
         self.mode = mode
         self._w2_dt = 0.0
         self._w2_k = 0
         if reset != "none":
             self.reset_covariance(reset)
 
-    def _swap(self, n, Un):
-        # make Un (a view of the spare flat buffer) the factor; the old buffer becomes the spare
-        self._fa, self._fs = self._fs, self._fa
+    def _layout(self, n, side):
+        # views of the work area for n states, the factor in half ``side`` (0 left, 1 right)
+        Z = self._Zf[0:2 * n * n].reshape((n, 2 * n))
+        o = side * n
         self.n = n
-        self._U = Un
-        self.F = Un.T
-        self._Us = self._fs[0:n * n].reshape((n, n))
+        self._side = side
+        self._Z = Z
+        self._U = Z[:, o:o + n]
+        self._Us = Z[:, n - o:2 * n - o]
+        self.F = self._U.T
         self._H = self._Hf[0:(3 + self.N) * n].reshape((3 + self.N, n))
         self._dx = self._dxf[0:n]
+
+    def _diag(self):
+        # U's diagonal, as a (strided) view of the work area
+        n = self.n
+        o = self._side * n
+        return self._Zf[o:o + (n - 1) * (2 * n + 1) + 1:2 * n + 1]
 
     def reset_covariance(self, part="attitude", sigma_att_rad=None, sigma_bias_rad_s=None):
         # Reset part of the covariance (phase changes, re-initialisation).
@@ -379,7 +396,7 @@ class MEKF:
         else:
             raise ValueError("reset_covariance: part must be 'attitude', 'attitude+bias' or 'all'")
         self._U[0:k, :] = 0.0
-        dg = self._fa[0:n * n:n + 1]
+        dg = self._diag()
         if k == n:
             dg[:] = 1.0
         dg[0:3] = sa
@@ -480,11 +497,7 @@ class MEKF:
         N = self.N
 
         def mx(i0, k, f):
-            v = 0.0
-            for i in range(i0, i0 + k):
-                if s[i] > v:
-                    v = s[i]
-            return v * f
+            return float(np.max(s[i0:i0 + k])) * f
 
         out = {"att_deg": mx(0, 3, r2d), "bias_deg_s": mx(3, 3, r2d)}
         if self.n > 6:

@@ -99,7 +99,7 @@ def _check_factor(flt):
     # (the normal case: the failure happened before U was written), else
     # fall back to the initial covariance (never keep a broken factor).
     n = flt.n
-    good = _finite(np.sum(flt._U)) and np.min(flt._fa[0:n * n:n + 1]) > 0.0
+    good = _finite(np.sum(flt._U)) and np.min(flt._diag()) > 0.0
     if not good:
         flt.reset_covariance("all")
         flt.rejected["nonfinite_result"] += 1
@@ -182,23 +182,26 @@ def _predict_factor(flt, dq, dt):
 
 def add_cal_noise(flt):
     # U U^T + W2 (W2 = the calibration states' random walk over the time since the last call),
-    # in place: RQ of [G | U] with G = sqrt(W2) (n x (n - 6), g_j at row 6 + j).
+    # in place: RQ of [G | U] (n x 2n work area) with G = sqrt(W2) (g_j at row 6 + j, column j).
     n = flt.n
     T = flt._w2_dt
     flt._w2_dt = 0.0
     flt._w2_k = 0
     if n <= 6 or not (T > 0.0):
         return
-    c = 2 * n - 6
-    Z = flt._Zf[0:n * c].reshape((n, c))
-    Z[:, 0:n - 6] = 0.0
+    Z = flt._Z
+    if flt._side == 0:                       # the factor must be the right half
+        Z[:, n:2 * n] = flt._U
+        flt._layout(n, 1)
+    Z[:, 0:n] = 0.0
+    c = 2 * n
     g = flt._Zf[6 * c:6 * c + (n - 6) * (c + 1):c + 1]
     g[:] = flt._wd[6:n]
     g *= math.sqrt(T)
-    Z[:, n - 6:c] = flt._U
-    rq_upper(Z, n, c, n - 6)
-    if _finite(np.sum(Z)):
-        flt._U[:, :] = Z[:, n - 6:c]
+    rq_upper(Z, n, c, n)
+    if not _finite(np.sum(flt._U)):
+        flt.reset_covariance("all")
+        flt.rejected["nonfinite_result"] += 1
 
 
 # ------------------------------------------------------ measurement models

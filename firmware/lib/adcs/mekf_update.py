@@ -360,7 +360,7 @@ def _apply(flt, a, b):
                 flt.rejected["absurd_step"] += 1
                 return 2
     # commit (Algorithm 1 line 15): multiplicative attitude, additive rest
-    flt._swap(n, Un)
+    flt._layout(n, 1 - flt._side)
     flt.q[:] = qc
     _add(flt.bias_rad_s, dx, D, 3, 3)
     if n > 6:
