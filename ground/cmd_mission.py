@@ -101,7 +101,9 @@ def print_report(s, out=print):
     rows += [
         ("faults / MemoryError / read errors", "%s / %s / %s" % (s.get("faults"), s.get("mem_errors"),
                                                                  s.get("read_errors"))),
-        ("device heap peak (twin accountant)", "%d B of %d B" % (s["heap_peak_bytes"], s["heap_device_bytes"])),
+        ("device heap peak (twin accountant)", "%d B of %d B (arrays %d B + the rest %d B, calibrated on the device)"
+         % (s["heap_peak_bytes"] + s.get("heap_resident_bytes", 0), s["heap_device_bytes"], s["heap_peak_bytes"],
+            s.get("heap_resident_bytes", 0))),
         ("wall time", "%.1f s" % s["wall_s"]),
     ]
     w = max(len(r[0]) for r in rows)

@@ -14,8 +14,11 @@ PyCubed (CircuitPython, REPR_C, 16-byte GC blocks):
 Frees are tracked when the Python object dies (CPython reference counting),
 i.e. as if the device's garbage collector ran immediately.  Garbage that
 lingers on the device until the next ``gc.collect()`` is therefore *not*
-counted: these figures are the live data, a lower bound on the heap the
-device needs.
+counted: these figures are the live arrays.  The rest of the device's live heap
+(everything that is not an ndarray) is RESIDENT_BYTES, measured on the device
+interpreter; ``mem_free()`` includes it.  Neither sees fragmentation: the
+smallest heap a mission runs in is measured on the device (``adcs bench --only
+device_heap``).
 
 Usage::
 
@@ -35,6 +38,15 @@ raise ``MemoryError`` beyond ``n`` live bytes.
 """
 
 HEAP_BYTES = 157376      # gc.mem_free() of a fresh 192 KB SAMD51 (ulab-on-circuitpython.md §6.2)
+# The heap the flight application holds on the device besides its ulab arrays (module dicts,
+# class and function objects, instances, lists, strings; the frozen form): calibrated on the
+# device interpreter (boards/micropython, 32-bit MicroPython 1.25 + ulab 6.5.3, code frozen),
+# replaying the two short missions of boards/twin/recorder.SHORT_MISSIONS at a 256 KiB heap:
+# (device heap in use after the cycle's gc.collect()) - (the twin's live arrays at the same
+# cycle), largest over the mission: 45,280 B (33-state) and 46,048 B (24-state).  It includes the
+# replay harness (~3 KiB) where a board has its drivers.  mem_free() subtracts it, so the twin's
+# gc.mem_free() reads what the device's does (tests/twin/test_device_replay.py checks it).
+RESIDENT_BYTES = 46048
 HEADER_BYTES = 48        # ndarray_obj_t (36 B) rounded to 16-byte blocks
 BLOCK_BYTES = 16
 
@@ -144,8 +156,9 @@ def reset_peak():
 
 
 def mem_free():
-    """What ``gc.mem_free()`` reports on the twin: the device heap minus live arrays."""
-    return HEAP_BYTES - _live
+    """What ``gc.mem_free()`` reports on the twin: the device heap minus the application's
+    non-array heap (RESIDENT_BYTES, calibrated on the device) minus live arrays."""
+    return HEAP_BYTES - RESIDENT_BYTES - _live
 
 
 def mem_alloc():

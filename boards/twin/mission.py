@@ -302,7 +302,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "orbit_period_s": float(sim.orbit_period_s), "cycle_ms": int(cfg.cycle_ms),
         "settle_ms": int(cfg.settle_ms), "cycles": int(adcs.cycle) if adcs else 0, "ended": ended,
         "wall_s": wall, "heap_peak_bytes": int(hm.peak_bytes), "heap_live_bytes": int(hm.live_bytes),
-        "heap_device_bytes": int(heap.HEAP_BYTES), "config_errors": list(cfg.errors),
+        "heap_device_bytes": int(heap.HEAP_BYTES), "heap_resident_bytes": int(heap.RESIDENT_BYTES),
+        "config_errors": list(cfg.errors),
         "config": cfg.as_dict(),
     })
     result = {"summary": summary, "arrays": arrays, "adcs": adcs, "log": lines}

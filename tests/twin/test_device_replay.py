@@ -22,15 +22,30 @@ S33 = SHORT_MISSIONS["33-state"]
 HEAP = {"py": 400 * 1024, "mpy": 400 * 1024, "frozen": 256 * 1024}
 
 
-def _replay(tmp_path, tape, twin_out, form):
+def _replay(tmp_path, tape, twin_out, form, probe=0):
     dev_out = str(tmp_path / ("device_%s.out" % form))
-    r = interp.replay(tape, dev_out, form=form, heap=HEAP[form])
+    r = interp.replay(tape, dev_out, form=form, heap=HEAP[form], probe_every=probe)
     assert r.ok, "replay on the device interpreter (%s) ended %s:\n%s\n%s" % (form, r.status, r.stdout[-2000:],
                                                                               r.stderr[-2000:])
     twin, dev = rc.read(twin_out), rc.read(dev_out)
     diff = rc.compare(twin, dev)
     assert diff is None, "%s form: %s" % (form, diff)
+    if probe:
+        _heap_calibrated(r, form)
     return twin, dev
+
+
+_TWIN_SUMMARY = {}
+
+
+def _heap_calibrated(r, form):
+    """The twin's heap accountant against the device (issue 11 item 4): the heap in use after the
+    cycle's collection, largest over the mission, device vs twin (live arrays + RESIDENT_BYTES,
+    boards/twin/heap.py), within -10 % / +15 %: the twin is not optimistic."""
+    from boards.twin import heap
+    dev = HEAP[form] - r.mem_free_min
+    twin = heap.HEAP_BYTES - _TWIN_SUMMARY["s"]["mem_free_min"]
+    assert 0.90 * dev <= twin <= 1.15 * dev, "heap in use: twin %d B vs device %d B" % (twin, dev)
 
 
 def _record(tmp_path, name, **change):
@@ -39,6 +54,7 @@ def _record(tmp_path, name, **change):
     tape, twin_out = str(tmp_path / "mission.tape"), str(tmp_path / "twin.out")
     s = record_short_in_subprocess(name, tape, twin_out, **change)
     assert not s["config_errors"] and s["faults"] == 0, s
+    _TWIN_SUMMARY["s"] = s
     return tape, twin_out, s
 
 
@@ -48,7 +64,7 @@ def test_24_state_mission_replays_equal_on_the_device(tmp_path):
     tape, twin_out, s = _record(tmp_path, "24-state")
     assert [p["mode"] for p in s["timeline"]] == MODES, s["timeline"]
     for form in ("py", "frozen"):
-        twin, dev = _replay(tmp_path, tape, twin_out, form)
+        twin, dev = _replay(tmp_path, tape, twin_out, form, probe=25 if form == "frozen" else 0)
         assert len(dev) == s["cycles"] and dev.final and dev.mag_params is not None
         assert int(dev.mem_errors[-1]) == 0
     assert [rc.MODE_NAMES[m] for _, m in dev.timeline] == MODES
@@ -61,7 +77,7 @@ def test_33_state_simultaneous_filter_replays_equal_on_the_device(tmp_path):
     assert [p["mode"] for p in s["timeline"]][:1] == ["DIODE_CAL"] and "POINTING" in [p["mode"] for p in s["timeline"]]
     assert "simcal" in s and not s["simcal"]["rejected"], s.get("simcal")   # the 33-state filter flew and was adopted
     for form in ("py", "mpy", "frozen"):
-        twin, dev = _replay(tmp_path, tape, twin_out, form)
+        twin, dev = _replay(tmp_path, tape, twin_out, form, probe=25 if form == "frozen" else 0)
         assert dev.mag_params is not None and dev.C_est is not None
 
 

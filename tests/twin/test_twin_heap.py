@@ -98,7 +98,7 @@ def test_heap_limit_raises_memory_error():
 
 
 def test_gc_mem_free_reports_from_the_accountant():
-    assert gc.mem_free() == heap.HEAP_BYTES - heap.live_bytes()
+    assert gc.mem_free() == heap.HEAP_BYTES - heap.RESIDENT_BYTES - heap.live_bytes()
     before = gc.mem_free()
     a = np.zeros(250)                        # 48 + 1008 (1000 rounded up to 16)
     assert before - gc.mem_free() == 48 + 1008

@@ -101,6 +101,15 @@ CASES = [
     ("solve_tri_upper", "spy.linalg.solve_triangular(L.T.copy(), a, lower=False)"),
     ("solve_tri_view", "spy.linalg.solve_triangular(L.T, a, lower=False)"),
     ("solve_tri_matrix", "spy.linalg.solve_triangular(L, M, lower=True)"),
+    # the MEKF's update (adcs/mekf_update.py): a dot result is dense, so its reshape is a view and
+    # its diagonal can be raised in place through a strided flat view; a row of a dense 2-D array
+    # (also of a column-sliced view of one) is a dense right-hand side
+    ("dot result diagonal through a reshape view",
+     "r = np.dot(A.T, A)\nd = r.reshape((9,))[0:9:4]\nd += 1.0"),
+    ("solve_tri row of a column-sliced view",
+     "Z = np.zeros((3, 6))\nZ[:, 3:6] = M\nr = spy.linalg.solve_triangular(L, Z[:, 3:6][1, :], lower=True)"),
+    ("in-place broadcast of a row vector and a column over a 2-D view",
+     "r = np.zeros((3, 6))\nr[:, 0:3] = M\nv = r[0:2, 0:3]\nv *= a\nv *= b[0:2].reshape((2, 1))"),
     ("solve_tri_sing", "spy.linalg.solve_triangular(np.zeros((3, 3)), a)"),
     ("cho_solve", "spy.linalg.cho_solve(L, a)"),
 ]
