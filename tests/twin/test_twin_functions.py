@@ -165,3 +165,47 @@ def test_compiled_running_means_equal_the_reference_loops_bit_for_bit():
                 assert onp.asarray(M1, onp.float32).tobytes() == onp.asarray(M2, onp.float32).tobytes()
                 if std:
                     assert onp.asarray(S1, onp.float32).tobytes() == onp.asarray(S2, onp.float32).tobytes()
+
+
+def test_compiled_triangular_solve_equals_the_reference_loop_bit_for_bit():
+    """solve_triangular's substitution runs compiled (numba); it must give exactly what the
+    numpy-scalar reference loop gives, lower and upper, including the MEKF's 33 x 33 Cholesky
+    factors with a zero-led right-hand side."""
+    import numpy as onp
+
+    from ulab import _linalg
+
+    rng = onp.random.default_rng(7)
+    for n in (1, 3, 9, 33):
+        G = rng.standard_normal((n, n)) * 3.0
+        L = onp.linalg.cholesky(onp.eye(n) + G.T @ G).astype(onp.float32)
+        for a in (L, onp.ascontiguousarray(L.T)):
+            for lower in (True, False):
+                b = (rng.standard_normal(n) * 10.0 ** rng.uniform(-5, 2, n)).astype(onp.float32)
+                b[:n // 3] = 0.0
+                k = _linalg._kernels.tri_solve(a, b, lower)
+                r = _linalg._tri_solve_loop(a, b, lower)
+                assert k.dtype == onp.float32 and k.tobytes() == r.tobytes()
+
+
+def test_compiled_cholesky_equals_the_reference_loop_bit_for_bit():
+    """cholesky runs ulab's loop compiled (numba): the same float32 factor as the numpy-scalar
+    reference, and the same failure (not positive definite) on an indefinite matrix."""
+    import numpy as onp
+
+    from ulab import _linalg
+
+    rng = onp.random.default_rng(9)
+    for n in (1, 2, 6, 33):
+        G = rng.standard_normal((n, n)) * 10.0 ** rng.uniform(-3, 2)
+        A = (onp.eye(n) + G.T @ G).astype(onp.float32)
+        A = onp.tril(A) + onp.tril(A, -1).T
+        k = onp.tril(A).astype(onp.float32)
+        assert _linalg._kernels.cholesky_lower(k) == -1
+        r = _linalg._cholesky_loop(onp.tril(A).astype(onp.float32))
+        assert k.tobytes() == r.tobytes()
+        assert onp.allclose(k.astype(float) @ k.T.astype(float), A, rtol=1e-4, atol=1e-4 * abs(A).max())
+    bad = onp.array([[1.0, 2.0], [2.0, 1.0]], onp.float32)
+    assert _linalg._kernels.cholesky_lower(onp.tril(bad)) == 1
+    with pytest.raises(ValueError, match="not positive definite"):
+        _linalg._cholesky_loop(onp.tril(bad))

@@ -35,18 +35,17 @@
 # NUMERICAL UNITS (why this is safe against ulab's absolute 1.2e-7 epsilon):
 # the filter works internally on a *normalised* error state ``x_n = x / D``
 # where ``D`` is the vector of the configured initial 1-sigma values
-# (``sigma0_*``: 8 deg, 5.5 deg/s, 0.2, 4 deg, 0.2, 4 deg, 1 uT). The stored
-# factor ``F`` is the upper square-root factor of the normalised covariance
+# (``sigma0_*``: 8 deg, 5.5 deg/s, 0.2, 4 deg, 0.2, 4 deg, 1 uT). The factor
+# ``F`` is the LOWER square-root factor of the normalised covariance
 # (``P_n = F^T F``, identity at a full reset, positive diagonal), so
-# ``P = diag(D) F^T F diag(D)`` in physical units. Magnetometer residuals,
-# Jacobian rows and sigma are divided by ``|B_N|`` (the field magnitude, ~20-60
-# uT); diode residuals are already order 1. Every state and residual is
-# therefore order 1e-4..1 (the smallest: calibration process noise per step,
-# ~1e-4 at dt = 1 s), so nothing in F sits near 1.2e-7 even for a converged
-# gyro bias (~1e-5 rad/s = 1e-4 normalised). On top of that the QR is
-# adcs.sqrkf's Householder ``qr_r``, which has no absolute threshold, and its
-# update whitens the rows so the only triangular solve is on a factor with
-# diagonal >= 1.
+# ``P = diag(D) F^T F diag(D)`` in physical units; it is stored as its transpose
+# ``U = F^T`` (upper, ``P_n = U U^T``; ``F`` is the view ``U.T``). Measurement rows
+# are whitened (divided by their noise sigma). Every state is order 1e-4..1, and
+# the only tolerance-checked routines see well-scaled input: ulab's ``cholesky``
+# of ``I + R^T R`` and of the innovation covariance ``I + R R^T`` (exactly
+# symmetric, >= I), ``inv`` of the latter, and ``solve_triangular`` on a Cholesky
+# factor of diagonal >= 1. The RQ steps (mekf_models.rq_upper) are our own
+# Householder reflections, with no absolute threshold.
 #
 # NOISE MODEL (derive it from the sensors, see adcs.app ADCS.mekf_config):
 # attitude ``sqrt(W) = sqrt(q_att^2 dt + (gyro_noise dt)^2)`` per step (the
@@ -58,21 +57,28 @@
 # after a diode-cal -> mekf switch with ``consider_diode_cal``, the dropped
 # calibration states' variance ``sC_j^2 + salpha_j^2 + seps_j^2``.
 #
-# Square-root steps (adcs.sqrkf.SqrtKF): predict ``F- = qr_r([F A^T; sqrt W])``
-# (Algorithm 1 line 5) with ``A`` of Eqs. 5.12/5.33 in normalised units and the
-# diagonal ``sqrt W = density * sqrt(dt) / D``; update = square-root Joseph form
-# (Eq. 5.28) on one batch: the magnetometer rows (3) and the lit diode rows
-# (<= N), all linearised at the prior state (Eq. 5.22). Each block is first
-# chi-square gated on its own normalised innovation (from a small whitened
-# innovation factor); only the accepted blocks enter the update.
+# Square-root steps (mekf_models.predict, mekf_update._apply): predict
+# ``U- U-^T = A U U^T A^T + W`` (Algorithm 1 line 5, ``A`` of Eqs. 5.12/5.33 in
+# normalised units): A differs from I in the attitude rows only, so with U upper
+# only the 6 x 6 attitude/bias block is re-triangularised, with sqrt(W1) (an RQ of
+# a 6 x 12 array); the calibration states' tiny random walk (W2) is added every
+# mekf_models.W2_EVERY predicts for the time elapsed (the same total; a full RQ).
+# Update on one batch, the magnetometer rows (3) and the lit diode rows (<= N),
+# all linearised at the prior state (Eq. 5.22): with R = C~ U (whitened rows),
+# ``dx = U R^T (R R^T + I)^-1 z~`` and ``U+ = U L^-T``, ``L L^T = I + R^T R``
+# (Woodbury: the Joseph form's P+, Eq. 5.28, as an upper factor from one Cholesky
+# and n triangular solves; accurate to ~cond(S~) eps in P's own metric). Each
+# block is first chi-square gated on its own normalised innovation (Cholesky of
+# its I + R R^T); only the accepted blocks enter the update.
 #
-# Memory: SqrtKF never forms Q (ulab's ``qr`` would allocate a 66x66 Q); its
-# workspace and the filter's factor, spare factor and Jacobian rows are
-# allocated once per ``set_mode``. Measured on the twin (ground/benchmarks/
-# bench_mekf.py, live ulab arrays): 33 states = 27.0 KB persistent (incl. the
-# SqrtKF workspace, 13 KB) + 4.9 KB step peak = 31.2 KiB (goal 32 KiB); 24
-# states 16.8 + 3.7 KB; 6 states 5.2 + 0.9 KB; a TRIAD re-init / covariance
-# reset peaks at 5.5 KB (33 states).
+# Memory: every array is allocated once, in MEKF() (Estimation makes it at ADCS
+# start-up for the largest state set the configuration uses): an n x 2n work
+# area [spare | U] (the factor, its spare for update results, [G | U] of the W2
+# step), the Jacobian rows, small vectors. set_mode and reset() take views.
+# A step's transients are its np.dot / cholesky results (largest n x n, 4.4 KB at
+# 33 states, two at once in the update). Cortex-M4F instructions (adcs bench --only
+# cycles): 33 states predict 0.45 M + update 2.6 M (was 4.8 + 6.9 M with the
+# Householder/Joseph QR of adcs.sqrkf, which the filter no longer uses).
 #
 # ROBUSTNESS: ``predict`` and ``update`` never raise on bad data and never store
 # NaN: non-finite inputs, a non-physical dt, a ValueError/ZeroDivisionError from

@@ -131,10 +131,15 @@ def rq_upper(Z, k, c, p0):
         if i > 0:
             Z[i, p] = v0
             v = Z[i:i + 1, 0:p + 1]                      # the reflector, a row
-            sub = Z[0:i, 0:p + 1]
-            w = np.dot(sub, v.T)                          # (i, 1)
+            w = np.dot(Z[0:i, 0:p + 1], v.T)              # (i, 1)
             w *= 2.0 / (v0 * v0 + nb2)
-            sub -= np.dot(w, v)
+            step = 1024 // (p + 1)                        # rank-1 update in blocks of <= 4 KB
+            r = 0
+            while r < i:
+                e = r + step if r + step < i else i
+                sub = Z[r:e, 0:p + 1]
+                sub -= np.dot(w[r:e, :], v)
+                r = e
         Z[i, 0:p] = 0.0
         Z[i, p] = a
 

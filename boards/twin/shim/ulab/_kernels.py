@@ -38,3 +38,44 @@ def welford_rows(x, std):
                 S[j] = S[j] + (v - mj) * (v - mm)
             M[j] = mm
     return M, S
+
+
+@njit(cache=True)
+def tri_solve(a, b, lower):
+    """ulab solve_triangular's substitution on float32 ``a`` (n x n) and ``b`` (n): each row's
+    sum of a[i, k] x[k] accumulated in order, then x[i] = (b[i] - sum) / a[i, i], all float32
+    (the reference is _linalg._tri_solve_loop)."""
+    n = a.shape[0]
+    x = _np.zeros(n, _np.float32)
+    for t in range(n):
+        i = t if lower else n - 1 - t
+        s = _np.float32(0.0)
+        if lower:
+            for k in range(i):
+                s = s + a[i, k] * x[k]
+        else:
+            for k in range(i + 1, n):
+                s = s + a[i, k] * x[k]
+        x[i] = (b[i] - s) / a[i, i]
+    return x
+
+
+@njit(cache=True)
+def cholesky_lower(La):
+    """ulab cholesky's loop, in place on the float32 ``La`` (upper triangle already zeroed):
+    row by row, sum = L[i, j] - L[i, k] L[j, k] (k < j, in order), sqrt on the diagonal, else
+    sum / L[j, j]. Returns the first row whose pivot is not > 0, or -1 (the reference is
+    _linalg._cholesky_loop)."""
+    N = La.shape[0]
+    for i in range(N):
+        for j in range(i + 1):
+            s = La[i, j]
+            for k in range(j):
+                s = s - La[i, k] * La[j, k]
+            if i == j:
+                if not s > _np.float32(0.0):
+                    return i
+                La[i, i] = _np.sqrt(s)
+            else:
+                La[i, j] = s / La[j, j]
+    return -1

@@ -189,6 +189,15 @@ def cholesky(A):
         if _np.any(_np.abs(La[iu] - La.T[iu]) > EPS):
             raise ValueError("input matrix is asymmetric")
     La[_np.triu_indices(N, 1)] = 0
+    with _np.errstate(all="ignore"):
+        if _kernels.cholesky_lower(La) >= 0:            # compiled; _cholesky_loop is the reference
+            raise ValueError("matrix is not positive definite")
+    return L
+
+
+def _cholesky_loop(La):
+    """Reference of the compiled cholesky loop (numpy float32, same operations in the same order)."""
+    N = La.shape[0]
     # ulab loops row by row: sum = L[i,j]; sum -= L[i,k] L[j,k] (k < j, in order); diagonal sqrt, else / L[j,j].
     # Every entry needs only entries left of it, so computing column by column gives the same float32
     # operations in the same order (and the same first failing pivot).
@@ -205,7 +214,7 @@ def cholesky(A):
             d = _np.sqrt(s[0])
             La[j, j] = d
             La[j + 1:, j] = s[1:] / d
-    return L
+    return La
 
 
 # --- eig (Jacobi) ----------------------------------------------------------------
@@ -342,7 +351,15 @@ def solve_triangular(A, b, lower=True):
     if _np.any(_np.abs(_np.diagonal(a)) < EPS):
         raise ValueError("input matrix is singular")
     out = _W(_np.zeros(n, dtype=_np.float32), FLOAT)
-    x = out._a
+    with _np.errstate(all="ignore"):
+        out._a[:] = _kernels.tri_solve(_np.ascontiguousarray(a), _np.ascontiguousarray(bb), bool(lower))
+    return out
+
+
+def _tri_solve_loop(a, bb, lower):
+    """Reference of the compiled substitution in solve_triangular (numpy float32, same order)."""
+    n = a.shape[0]
+    x = _np.zeros(n, dtype=_np.float32)
     with _np.errstate(all="ignore"):
         if lower:
             for i in range(n):
@@ -352,7 +369,7 @@ def solve_triangular(A, b, lower=True):
             for i in range(n - 1, -1, -1):
                 s = _seq_sum(a[i, i + 1:] * x[i + 1:])
                 x[i] = (bb[i] - s) / a[i, i]
-    return out
+    return x
 
 
 def cho_solve(L, b):
