@@ -581,8 +581,9 @@ def test_33_state_step_fits_the_heap_budget():
         f.update(mu, cu, Bu, su, lit)
     assert f.last_rows >= 5
     persistent = m0.live_bytes
-    # the whole filter (its persistent arrays) plus one step's transients <= 32 KiB
-    assert persistent + ms.peak_bytes <= 32 * 1024, (persistent, ms.peak_bytes)
+    # the whole filter (its persistent arrays) plus one step's transients: 22.5 KiB measured
+    # (adcs bench --only mekf; 31.2 KiB with the Householder/Joseph-QR steps it replaced)
+    assert persistent + ms.peak_bytes <= 24 * 1024, (persistent, ms.peak_bytes)
     assert ms.live_bytes <= 512
 
 

@@ -48,8 +48,9 @@ OVER_RESIDENT = ("resident 138.5 KiB (device, bd4129e) of bytecode, qstrs and mo
                  "resident)")
 OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 179 KiB (device, bd4129e) > 138"
 # The frozen form must not grow: resident and sequence heap (KiB, 32-bit build), measured + 2 KiB.
-FROZEN_RATCHET = 28                       # KiB: 25.9 measured at the component refactor (21.9 before it, 4088dfa)
-FROZEN_SEQUENCE_RATCHET = 32              # KiB: 29.5 measured (25.8 before)
+FROZEN_RATCHET = 27.5                     # KiB: 25.4 measured with the lower-factor MEKF (no adcs.sqrkf
+#                                           import; 25.9 at the component refactor, 21.9 before it, 4088dfa)
+FROZEN_SEQUENCE_RATCHET = 30.5            # KiB: 28.5 measured (29.5 at the component refactor, 25.8 before)
 
 
 def _exe():
