@@ -191,7 +191,7 @@ class Recorder:
         try:
             F = np.asarray(est.F, float)
             D = np.asarray(est.D, float)[: F.shape[0]]
-            sg = np.linalg.norm(np.triu(F), axis=0) * D      # P = diag(D) F^T F diag(D)
+            sg = np.linalg.norm(F, axis=0) * D                # P = diag(D) F^T F diag(D), any F
             d["sigma"][i, : min(33, len(sg))] = sg[:33]
             if getattr(est, "mode", None) == "simultaneous":
                 d["mag_s_est"][i] = _arr(est.mag_s)
