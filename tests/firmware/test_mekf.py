@@ -254,7 +254,8 @@ def test_predict_and_update_match_float64_ekf():
     atol = 1e-5 * onp.outer(D, D).max() * 1e-3
     assert onp.allclose(Pf, A @ P @ A.T + W1, rtol=2e-5, atol=atol)
     assert not onp.allclose(Pf, P_pred, rtol=1e-7, atol=0)
-    mekf_models.add_cal_noise(f)                                  # ... then all of it, for the dt elapsed
+    for c in range((n - 1) // 6):                                 # ... then all of it, block by block,
+        mekf_models.add_cal_noise(f, block=c)                     # for the dt elapsed
     Fp = f64(f.F)
     assert onp.allclose(onp.tril(Fp), Fp)
     Pf = onp.diag(D) @ Fp.T @ Fp @ onp.diag(D)

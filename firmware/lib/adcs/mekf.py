@@ -172,9 +172,9 @@ class MEKF:
         mm = 3 + N                       # one batch: 3 magnetometer rows + up to N diodes
         self.D = np.zeros(nfull)         # scales (physical units per normalised unit)
         self._wd = np.zeros(nfull)       # process-noise densities, normalised per sqrt(s)
-        # one n x 2n work area [spare | U] (or [U | spare]): the factor, the spare that update
-        # results go to (swapped in when accepted), and [G | U] of the calibration-noise step
-        self._Zf = np.zeros(2 * nm * nm)
+        # one n x (n + 6) work area [G | U]: the factor U and, left of it, six columns for the
+        # calibration-noise step (mekf_models.add_cal_noise)
+        self._Zf = np.zeros(nm * (nm + 6))
         self._Hf = np.zeros(mm * nm)     # Jacobian rows (physical, then whitened in place)
         self._dxf = np.zeros(nm)
         self._Bf = np.zeros(72)          # 6 x 12 [attitude/bias block | sqrt W1] of predict
@@ -269,8 +269,9 @@ class MEKF:
         self.last_chi2_sun = 0.0
         self.last_rows = 0
         self._gated_run = 0
-        self._w2_dt = 0.0                # calibration-state noise not yet added (s), see predict
-        self._w2_k = 0
+        self._w2_k = 0                   # predicts since the last calibration-noise step
+        self._w2_c = 0                   # the block of six calibration states it does next
+        self._w2_acc = [0.0] * ((self.n_max - 1) // 6)   # s of walk not yet added, per block
         # per-diode signal variance from calibration states no longer estimated
         # (set when a mode switch drops C, alpha, eps; see set_mode)
         self.diode_var_cal[:] = 0.0
@@ -278,7 +279,6 @@ class MEKF:
         self.n = 0
         self._U = None
         self.F = None
-        self._side = 0
         self.set_mode(cfg["mode"], reset="all")
 
     # ------------------------------------------------- time and measurement update
@@ -344,7 +344,7 @@ class MEKF:
             else:
                 T = U.copy()
         U = None
-        self._layout(n, 0)
+        self._layout(n)
         self._Z[:, :] = 0.0
         dg = self._diag()
         if T is None:
@@ -355,20 +355,16 @@ class MEKF:
             dg[j:n] = 1.0
         T = None
         self.mode = mode
-        self._w2_dt = 0.0
-        self._w2_k = 0
+        self._w2_reset()
         if reset != "none":
             self.reset_covariance(reset)
 
-    def _layout(self, n, side):
-        # views of the work area for n states, the factor in half ``side`` (0 left, 1 right)
-        Z = self._Zf[0:2 * n * n].reshape((n, 2 * n))
-        o = side * n
+    def _layout(self, n):
+        # views of the work area for n states: Z = [G | U] (n x (n + 6)), U = F^T
+        Z = self._Zf[0:n * (n + 6)].reshape((n, n + 6))
         self.n = n
-        self._side = side
         self._Z = Z
-        self._U = Z[:, o:o + n]
-        self._Us = Z[:, n - o:2 * n - o]
+        self._U = Z[:, 6:n + 6]
         self.F = self._U.T
         self._H = self._Hf[0:(3 + self.N) * n].reshape((3 + self.N, n))
         self._dx = self._dxf[0:n]
@@ -376,8 +372,14 @@ class MEKF:
     def _diag(self):
         # U's diagonal, as a (strided) view of the work area
         n = self.n
-        o = self._side * n
-        return self._Zf[o:o + (n - 1) * (2 * n + 1) + 1:2 * n + 1]
+        return self._Zf[6:6 + (n - 1) * (n + 7) + 1:n + 7]
+
+    def _w2_reset(self):
+        self._w2_k = 0
+        self._w2_c = 0
+        a = self._w2_acc
+        for i in range(len(a)):
+            a[i] = 0.0
 
     def reset_covariance(self, part="attitude", sigma_att_rad=None, sigma_bias_rad_s=None):
         # Reset part of the covariance (phase changes, re-initialisation).
@@ -408,8 +410,8 @@ class MEKF:
         dg[0:3] = sa
         if k != 3:
             dg[3:6] = sb
-        self._w2_dt = 0.0
-        self._w2_k = 0
+        if k == n:
+            self._w2_reset()
 
     # --------------------------------------------------------- calibration I/O
     def set_diode_params(self, C=None, alpha=None, eps=None):

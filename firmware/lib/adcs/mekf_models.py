@@ -106,8 +106,10 @@ def _check_factor(flt):
 
 
 # The calibration states' random-walk noise (W2, tiny: ~1e-4 of sigma0 per sqrt(s)) is added
-# every W2_EVERY predicts, for the time elapsed since the last time (the same total): it needs
-# a full re-factorisation, the attitude/bias noise of every step only a 6-row one.
+# for one block of six states every W2_EVERY predicts, by turns, each for the time since its
+# last step (the same total; 33 states: five blocks, each every 150 s at 1 Hz): it needs a
+# re-factorisation of the rows above the block, the attitude/bias noise of every step only a
+# 6-row one.
 W2_EVERY = 30
 
 
@@ -179,31 +181,39 @@ def _predict_factor(flt, dq, dt):
         U[0:3, 6:n] = Y[:, 6:n]
     U[0:6, 0:6] = B[:, 6:12]
     if n > 6:
-        flt._w2_dt += dt
+        acc = flt._w2_acc
+        for i in range((n - 1) // 6):
+            acc[i] += dt
         flt._w2_k += 1
         if flt._w2_k >= W2_EVERY:
             add_cal_noise(flt)
 
 
-def add_cal_noise(flt):
-    # U U^T + W2 (W2 = the calibration states' random walk over the time since the last call),
-    # in place: RQ of [G | U] (n x 2n work area) with G = sqrt(W2) (g_j at row 6 + j, column j).
+def add_cal_noise(flt, block=None):
+    # U U^T + W2 for the next block of (up to) six calibration states (the next after ``block``
+    # by turns, or ``block``), W2 = their random walk over the time since that block's last
+    # step, in place: RQ of [G | U] (the n x (n + 6) work area), G = sqrt(W2) (g_c at row
+    # 6 + 6 block + c, column c). Rows below the block have G = 0 and cost almost nothing.
     n = flt.n
-    T = flt._w2_dt
-    flt._w2_dt = 0.0
     flt._w2_k = 0
-    if n <= 6 or not (T > 0.0):
+    if n <= 6:
         return
+    nb = (n - 1) // 6
+    c = flt._w2_c if block is None else block
+    flt._w2_c = (c + 1) % nb
+    T = flt._w2_acc[c]
+    flt._w2_acc[c] = 0.0
+    if not (T > 0.0):
+        return
+    j0 = 6 + 6 * c
+    k = 6 if j0 + 6 <= n else n - j0
+    w = n + 6
     Z = flt._Z
-    if flt._side == 0:                       # the factor must be the right half
-        Z[:, n:2 * n] = flt._U
-        flt._layout(n, 1)
-    Z[:, 0:n] = 0.0
-    c = 2 * n
-    g = flt._Zf[6 * c:6 * c + (n - 6) * (c + 1):c + 1]
-    g[:] = flt._wd[6:n]
+    Z[:, 0:6] = 0.0
+    g = flt._Zf[j0 * w:j0 * w + (k - 1) * (w + 1) + 1:w + 1]
+    g[:] = flt._wd[j0:j0 + k]
     g *= math.sqrt(T)
-    rq_upper(Z, n, c, n)
+    rq_upper(Z, n, w, 6)
     if not _finite(np.sum(flt._U)):
         flt.reset_covariance("all")
         flt.rejected["nonfinite_result"] += 1

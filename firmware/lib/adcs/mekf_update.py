@@ -316,7 +316,7 @@ def _apply(flt, a, b):
     #      = U+ U+^T with U+ = U L^-T, L L^T = I + R^T R (Cholesky; I + R^T R >= I, so no
     #        cancellation and every pivot >= 1); U+ is upper (U upper, L^-T upper): row j of U+
     #        solves L x = U[j, :] (Eq. 5.28's factor without the (n + m) x n Joseph QR).
-    # The new factor goes to the spare buffer and is committed only if finite.
+    # dx and its checks come first; then the factor is replaced in place.
     n = flt.n
     D = flt.D
     R = flt._FCt[a:b, :]
@@ -326,16 +326,7 @@ def _apply(flt, a, b):
     dx = flt._dx
     dx[:] = np.dot(U, np.dot(y, R))
     y = None
-    L = np.dot(R.T, R)
-    d = L.reshape((n * n,))[0:n * n:n + 1]
-    d += 1.0
-    d = None
-    L = np.linalg.cholesky(L)
-    Un = flt._Us
-    for j in range(n):
-        Un[j, :] = spla.solve_triangular(L, U[j, :], lower=True)
-    L = None
-    if not _finite(np.sum(dx)) or not _finite(np.sum(Un)):
+    if not _finite(np.sum(dx)):
         flt.rejected["nonfinite_result"] += 1
         return 0
     # physical correction
@@ -345,9 +336,6 @@ def _apply(flt, a, b):
     if not (np.dot(p, p) < 1.0):                        # > 57 deg in one step
         flt.rejected["absurd_step"] += 1
         return 2
-    dq = quat.exp_rv(p, flt._dq)
-    qc = quat.qmul(flt.q, dq, flt._qc)
-    quat.normalize(qc)
     N = flt.N
     if n > 6:
         iC = flt.i_C
@@ -359,8 +347,22 @@ def _apply(flt, a, b):
             if not np.min(flt.mag_s + dx[i:i + 3] * D[i:i + 3]) > 0.05:
                 flt.rejected["absurd_step"] += 1
                 return 2
+    dq = quat.exp_rv(p, flt._dq)
+    qc = quat.qmul(flt.q, dq, flt._qc)
+    quat.normalize(qc)
+    # the new factor, row by row in place (row j of U+ needs only row j of U)
+    L = np.dot(R.T, R)
+    d = L.reshape((n * n,))[0:n * n:n + 1]
+    d += 1.0
+    d = None
+    L = np.linalg.cholesky(L)
+    for j in range(n):
+        U[j, :] = spla.solve_triangular(L, U[j, :], lower=True)
+    L = None
+    if not _finite(np.sum(U)):                          # (never with finite rows: L >= I)
+        flt.reset_covariance("all")
+        flt.rejected["nonfinite_result"] += 1
     # commit (Algorithm 1 line 15): multiplicative attitude, additive rest
-    flt._layout(n, 1 - flt._side)
     flt.q[:] = qc
     _add(flt.bias_rad_s, dx, D, 3, 3)
     if n > 6:
