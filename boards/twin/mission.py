@@ -208,7 +208,7 @@ class Recorder:
         try:
             F = np.asarray(est.F, float)
             D = np.asarray(est.D, float)[: F.shape[0]]
-            sg = np.linalg.norm(np.triu(F), axis=0) * D      # P = diag(D) F^T F diag(D)
+            sg = np.linalg.norm(F, axis=0) * D                # P = diag(D) F^T F diag(D), any F
             d["sigma"][i, : min(33, len(sg))] = sg[:33]
             if getattr(est, "mode", None) == "simultaneous":
                 d["mag_s_est"][i] = _arr(est.mag_s)
@@ -384,7 +384,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "orbit_period_s": float(sim.orbit_period_s), "cycle_ms": int(cfg.cycle_ms),
         "settle_ms": int(cfg.settle_ms), "cycles": int(adcs.cycle) if adcs else 0, "ended": ended,
         "wall_s": wall, "heap_peak_bytes": int(hm.peak_bytes), "heap_live_bytes": int(hm.live_bytes),
-        "heap_device_bytes": int(heap.HEAP_BYTES), "config_errors": list(cfg.errors),
+        "heap_device_bytes": int(heap.HEAP_BYTES), "heap_resident_bytes": int(heap.RESIDENT_BYTES),
+        "config_errors": list(cfg.errors),
         "config": cfg.as_dict(), "board": getattr(board, "name", "?"), "resets": resets, "boots": rec.boots,
         # what re-flies this mission (adcs report prints the command) and the truth the
         # report's calibration plots compare against

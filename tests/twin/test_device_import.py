@@ -51,10 +51,8 @@ OVER_RESIDENT = ("resident 138.5 KiB (device, bd4129e) of bytecode, qstrs and mo
                  "resident)")
 OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 179 KiB (device, bd4129e) > 138"
 # The frozen form must not grow: resident and sequence heap (KiB, 32-bit build), measured + 2 KiB.
-FROZEN_RATCHET = 30                       # KiB: 27.4 measured with the persistent store (issue 15: persist,
-                                          # checkpoint, resume, watchdog +1.5 KiB); 25.9 at the component
-                                          # refactor (21.9 before it, 4088dfa)
-FROZEN_SEQUENCE_RATCHET = 35              # KiB: 32.5 measured (29.5 before the store, 25.8 before the refactor)
+FROZEN_RATCHET = 26.5                     # KiB: measured after this wave's merges (see the docstring)
+FROZEN_SEQUENCE_RATCHET = 32              # KiB: measured after this wave's merges
 
 
 def _exe():

@@ -35,18 +35,17 @@
 # NUMERICAL UNITS (why this is safe against ulab's absolute 1.2e-7 epsilon):
 # the filter works internally on a *normalised* error state ``x_n = x / D``
 # where ``D`` is the vector of the configured initial 1-sigma values
-# (``sigma0_*``: 8 deg, 5.5 deg/s, 0.2, 4 deg, 0.2, 4 deg, 1 uT). The stored
-# factor ``F`` is the upper square-root factor of the normalised covariance
+# (``sigma0_*``: 8 deg, 5.5 deg/s, 0.2, 4 deg, 0.2, 4 deg, 1 uT). The factor
+# ``F`` is the LOWER square-root factor of the normalised covariance
 # (``P_n = F^T F``, identity at a full reset, positive diagonal), so
-# ``P = diag(D) F^T F diag(D)`` in physical units. Magnetometer residuals,
-# Jacobian rows and sigma are divided by ``|B_N|`` (the field magnitude, ~20-60
-# uT); diode residuals are already order 1. Every state and residual is
-# therefore order 1e-4..1 (the smallest: calibration process noise per step,
-# ~1e-4 at dt = 1 s), so nothing in F sits near 1.2e-7 even for a converged
-# gyro bias (~1e-5 rad/s = 1e-4 normalised). On top of that the QR is
-# adcs.sqrkf's Householder ``qr_r``, which has no absolute threshold, and its
-# update whitens the rows so the only triangular solve is on a factor with
-# diagonal >= 1.
+# ``P = diag(D) F^T F diag(D)`` in physical units; it is stored as its transpose
+# ``U = F^T`` (upper, ``P_n = U U^T``; ``F`` is the view ``U.T``). Measurement rows
+# are whitened (divided by their noise sigma). Every state is order 1e-4..1, and
+# the only tolerance-checked routines see well-scaled input: ulab's ``cholesky``
+# of ``I + R^T R`` and of the innovation covariance ``I + R R^T`` (exactly
+# symmetric, >= I), ``inv`` of the latter, and ``solve_triangular`` on a Cholesky
+# factor of diagonal >= 1. The RQ steps (mekf_models.rq_upper) are our own
+# Householder reflections, with no absolute threshold.
 #
 # NOISE MODEL (derive it from the sensors, see adcs.app ADCS.mekf_config):
 # attitude ``sqrt(W) = sqrt(q_att^2 dt + (gyro_noise dt)^2)`` per step (the
@@ -58,21 +57,28 @@
 # after a diode-cal -> mekf switch with ``consider_diode_cal``, the dropped
 # calibration states' variance ``sC_j^2 + salpha_j^2 + seps_j^2``.
 #
-# Square-root steps (adcs.sqrkf.SqrtKF): predict ``F- = qr_r([F A^T; sqrt W])``
-# (Algorithm 1 line 5) with ``A`` of Eqs. 5.12/5.33 in normalised units and the
-# diagonal ``sqrt W = density * sqrt(dt) / D``; update = square-root Joseph form
-# (Eq. 5.28) on one batch: the magnetometer rows (3) and the lit diode rows
-# (<= N), all linearised at the prior state (Eq. 5.22). Each block is first
-# chi-square gated on its own normalised innovation (from a small whitened
-# innovation factor); only the accepted blocks enter the update.
+# Square-root steps (mekf_models.predict, mekf_update._apply): predict
+# ``U- U-^T = A U U^T A^T + W`` (Algorithm 1 line 5, ``A`` of Eqs. 5.12/5.33 in
+# normalised units): A differs from I in the attitude rows only, so with U upper
+# only the 6 x 6 attitude/bias block is re-triangularised, with sqrt(W1) (an RQ of
+# a 6 x 12 array); the calibration states' tiny random walk (W2) is added every
+# mekf_models.W2_EVERY predicts for the time elapsed (the same total; a full RQ).
+# Update on one batch, the magnetometer rows (3) and the lit diode rows (<= N),
+# all linearised at the prior state (Eq. 5.22): with R = C~ U (whitened rows),
+# ``dx = U R^T (R R^T + I)^-1 z~`` and ``U+ = U L^-T``, ``L L^T = I + R^T R``
+# (Woodbury: the Joseph form's P+, Eq. 5.28, as an upper factor from one Cholesky
+# and n triangular solves; accurate to ~cond(S~) eps in P's own metric). Each
+# block is first chi-square gated on its own normalised innovation (Cholesky of
+# its I + R R^T); only the accepted blocks enter the update.
 #
-# Memory: SqrtKF never forms Q (ulab's ``qr`` would allocate a 66x66 Q); its
-# workspace and the filter's factor, spare factor and Jacobian rows are
-# allocated once per ``set_mode``. Measured on the twin (ground/benchmarks/
-# bench_mekf.py, live ulab arrays): 33 states = 27.0 KB persistent (incl. the
-# SqrtKF workspace, 13 KB) + 4.9 KB step peak = 31.2 KiB (goal 32 KiB); 24
-# states 16.8 + 3.7 KB; 6 states 5.2 + 0.9 KB; a TRIAD re-init / covariance
-# reset peaks at 5.5 KB (33 states).
+# Memory: every array is allocated once, in MEKF() (Estimation makes it at ADCS
+# start-up for the largest state set the configuration uses): an n x 2n work
+# area [spare | U] (the factor, its spare for update results, [G | U] of the W2
+# step), the Jacobian rows, small vectors. set_mode and reset() take views.
+# A step's transients are its np.dot / cholesky results (largest n x n, 4.4 KB at
+# 33 states, two at once in the update). Cortex-M4F instructions (adcs bench --only
+# cycles): 33 states predict 0.45 M + update 2.6 M (was 4.8 + 6.9 M with the
+# Householder/Joseph QR of adcs.sqrkf, which the filter no longer uses).
 #
 # ROBUSTNESS: ``predict`` and ``update`` never raise on bad data and never store
 # NaN: non-finite inputs, a non-physical dt, a ValueError/ZeroDivisionError from
@@ -101,7 +107,6 @@ import math
 from ulab import numpy as np
 
 from adcs import quat
-from adcs import sqrkf
 from adcs import sunsensor
 from adcs.mekf_config import (  # noqa: F401 - MODES, PROFILES, profile, n_states, UPD_* are this module's API
     _DEG, DEFAULTS, INFLATED, MODES, PROFILES, REASONS, n_states, profile)
@@ -109,6 +114,31 @@ from adcs import mekf_models as _models
 from adcs import mekf_update as _update
 from adcs.mekf_models import _finite, _finite_vec
 from adcs.mekf_update import UPD_INIT, UPD_NONE, UPD_OK  # noqa: F401 - update()'s return values
+
+
+def _parse(config):
+    # DEFAULTS updated with ``config`` and checked (unknown keys and bad values raise ValueError).
+    cfg = dict(DEFAULTS)
+    if config is not None:
+        for k in config:
+            if k not in DEFAULTS:
+                raise ValueError("MEKF config: unknown key %r" % (k,))
+            cfg[k] = config[k]
+    for k in cfg:
+        if k == "sigma_mag_frac":
+            if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
+                raise ValueError("MEKF config: sigma_mag_frac must be >= 0")
+        elif k.startswith("sigma0_") or k.startswith("sigma_"):
+            if not (_finite(float(cfg[k])) and float(cfg[k]) > 0.0):
+                raise ValueError("MEKF config: %s must be a positive number" % k)
+        elif k.startswith("q_") or k in ("gyro_noise_rad_s", "albedo_rel_err"):
+            if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
+                raise ValueError("MEKF config: %s must be >= 0" % k)
+    for k in ("triad_min_sep_deg", "triad_max_mismatch_deg"):
+        if not (_finite(float(cfg[k])) and 0.0 <= float(cfg[k]) <= 90.0):
+            raise ValueError("MEKF config: %s must be in 0..90 deg" % k)
+    n_states(cfg["mode"], 1)
+    return cfg
 
 
 class MEKF:
@@ -125,43 +155,74 @@ class MEKF:
     # ``mode``, ``n``, ``initialized``, ``needs_init``, ``rejected`` (dict),
     # ``reinits``, ``last_chi2_mag``, ``last_chi2_sun``, ``last_rows``.
 
-    def __init__(self, config=None):
-        cfg = dict(DEFAULTS)
-        if config is not None:
-            for k in config:
-                if k not in DEFAULTS:
-                    raise ValueError("MEKF config: unknown key %r" % (k,))
-                cfg[k] = config[k]
-        for k in cfg:
-            if k == "sigma_mag_frac":
-                if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
-                    raise ValueError("MEKF config: sigma_mag_frac must be >= 0")
-            elif k.startswith("sigma0_") or k.startswith("sigma_"):
-                if not (_finite(float(cfg[k])) and float(cfg[k]) > 0.0):
-                    raise ValueError("MEKF config: %s must be a positive number" % k)
-            elif k.startswith("q_") or k in ("gyro_noise_rad_s", "albedo_rel_err"):
-                if not (_finite(float(cfg[k])) and float(cfg[k]) >= 0.0):
-                    raise ValueError("MEKF config: %s must be >= 0" % k)
-        for k in ("triad_min_sep_deg", "triad_max_mismatch_deg"):
-            if not (_finite(float(cfg[k])) and 0.0 <= float(cfg[k]) <= 90.0):
-                raise ValueError("MEKF config: %s must be in 0..90 deg" % k)
-        self.cfg = cfg
+    def __init__(self, config=None, n_max=None):
+        # Every array the filter works in is allocated here, once, for ``n_max`` states (default:
+        # the largest mode, 15 + 3 N); set_mode and reset() only take views of these buffers, so
+        # a long mission never asks the heap for a large block again (fragmentation).
+        cfg = _parse(config)
         N = int(cfg["n_diodes"])
         if N < 1:
             raise ValueError("MEKF config: n_diodes must be >= 1")
         self.N = N
+        nfull = 15 + 3 * N
+        nm = nfull if n_max is None else int(n_max)
+        if not 6 <= nm <= nfull:
+            raise ValueError("MEKF: n_max must be in 6..%d, got %r" % (nfull, n_max))
+        self.n_max = nm
+        mm = 3 + N                       # one batch: 3 magnetometer rows + up to N diodes
+        self.D = np.zeros(nfull)         # scales (physical units per normalised unit)
+        self._wd = np.zeros(nfull)       # process-noise densities, normalised per sqrt(s)
+        # one n x (n + 6) work area [G | U]: the factor U and, left of it, six columns for the
+        # calibration-noise step (mekf_models.add_cal_noise)
+        self._Zf = np.zeros(nm * (nm + 6))
+        self._Hf = np.zeros(mm * nm)     # Jacobian rows (physical, then whitened in place)
+        self._dxf = np.zeros(nm)
+        self._Bf = np.zeros(72)          # 6 x 12 [attitude/bias block | sqrt W1] of predict
+        self._B = self._Bf.reshape((6, 12))
+        self._Bd = self._Bf[6:72:13]     # its sqrt(W1) diagonal
+        self._sw = np.zeros(6)
+        self._Phi = np.zeros((3, 3))
+        self._tmp3 = np.zeros(3)
+        self._tmp3b = np.zeros(3)
+        self._dq = np.zeros(4)
+        self._qc = np.zeros(4)
+        self._y = np.zeros(mm)           # measured (mag rows first, then lit diodes)
+        self._h = np.zeros(mm)           # predicted
+        self._sig = np.zeros(mm)         # noise sigma, physical
+        self._z = np.zeros(mm)           # whitened innovation
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.bias_rad_s = np.zeros(3)
+        self.C = np.ones(N)
+        self.alpha = np.zeros(N)
+        self.eps = np.zeros(N)
+        self.normals = np.zeros((N, 3))
+        self.mag_s = np.ones(3)
+        self.mag_zeta = np.zeros(3)
+        self.mag_bias_uT = np.zeros(3)
+        self.diode_var_cal = np.zeros(N)
+        self.rejected = {}
+        self.inflated = {"mag": 0, "sun": 0}
+        self._FCt = None                 # whitened C~ U of the update in progress
+        self.reset(cfg)
+
+    def reset(self, config=None):
+        # A fresh filter in the buffers of this one (config as for MEKF(); same n_diodes, and
+        # its mode must fit n_max): state, calibration, counters and covariance.
+        cfg = _parse(config)
+        N = self.N
+        if int(cfg["n_diodes"]) != N:
+            raise ValueError("MEKF.reset: n_diodes must stay %d" % N)
+        if n_states(cfg["mode"], N) > self.n_max:
+            raise ValueError("MEKF.reset: mode %r needs more than n_max = %d states" % (cfg["mode"], self.n_max))
+        self.cfg = cfg
         self.i_C = 6
         self.i_alpha = 6 + N
         self.i_eps = 6 + 2 * N
         self.i_s = 6 + 3 * N
         self.i_zeta = self.i_s + 3
         self.i_bmag = self.i_s + 6
-        nmax = self.i_s + 9
-        self.n_max = nmax
-        # scales D (physical units per normalised unit) and process-noise
-        # densities in normalised units per sqrt(s), for every possible state
-        D = np.zeros(nmax)
-        wd = np.zeros(nmax)
+        D = self.D
+        wd = self._wd
         groups = (
             (0, 3, "sigma0_att_rad", "q_att_rad_rts"),
             (3, 3, "sigma0_bias_rad_s", "q_bias_rad_s_rts"),
@@ -174,35 +235,33 @@ class MEKF:
         )
         for g in groups:
             d = float(cfg[g[2]])
-            w = float(cfg[g[3]]) / d
-            for i in range(g[0], g[0] + g[1]):
-                D[i] = d
-                wd[i] = w
-        self.D = D
-        self._wd = wd
+            D[g[0]:g[0] + g[1]] = d
+            wd[g[0]:g[0] + g[1]] = float(cfg[g[3]]) / d
         self._wg = float(cfg["gyro_noise_rad_s"]) / float(cfg["sigma0_att_rad"])
         # physical state
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.bias_rad_s = np.zeros(3)
-        self.C = np.ones(N)
+        q = self.q
+        q[:] = 0.0
+        q[0] = 1.0
+        self.bias_rad_s[:] = 0.0
+        self.C[:] = 1.0
         if N == sunsensor.N_DIODES:
-            self.alpha = sunsensor.nominal_alpha()
-            self.eps = sunsensor.nominal_eps()
+            self.alpha[:] = sunsensor.nominal_alpha()
+            self.eps[:] = sunsensor.nominal_eps()
         else:
-            self.alpha = np.zeros(N)
-            self.eps = np.zeros(N)
-        self.normals = sunsensor.normals(self.alpha, self.eps)
-        self.mag_s = np.ones(3)
-        self.mag_zeta = np.zeros(3)
-        self.mag_bias_uT = np.zeros(3)
+            self.alpha[:] = 0.0
+            self.eps[:] = 0.0
+        sunsensor.normals(self.alpha, self.eps, self.normals)
+        self.mag_s[:] = 1.0
+        self.mag_zeta[:] = 0.0
+        self.mag_bias_uT[:] = 0.0
         # bookkeeping
         self.initialized = False
         self.needs_init = True
-        self.rejected = {}
         for r in REASONS:
             self.rejected[r] = 0
         self.reinits = 0
-        self.inflated = {"mag": 0, "sun": 0}
+        self.inflated["mag"] = 0
+        self.inflated["sun"] = 0
         self.n_predict = 0
         self.n_update = 0
         self.n_eclipse = 0
@@ -210,20 +269,15 @@ class MEKF:
         self.last_chi2_sun = 0.0
         self.last_rows = 0
         self._gated_run = 0
-        # small work arrays (allocated once)
-        self._tmp3 = np.zeros(3)
-        self._tmp3b = np.zeros(3)
-        self._dq = np.zeros(4)
-        self._qc = np.zeros(4)
-        self._y = np.zeros(3 + N)        # measured (mag rows first, then lit diodes)
-        self._h = np.zeros(3 + N)        # predicted
-        self._sig = np.zeros(3 + N)      # noise sigma, physical
-        self._scale = np.zeros(3 + N)    # row normalisation (|B_N| for mag rows, 1 for diodes)
+        self._w2_k = 0                   # predicts since the last calibration-noise step
+        self._w2_c = 0                   # the block of six calibration states it does next
+        self._w2_acc = [0.0] * ((self.n_max - 1) // 6)   # s of walk not yet added, per block
         # per-diode signal variance from calibration states no longer estimated
         # (set when a mode switch drops C, alpha, eps; see set_mode)
-        self.diode_var_cal = np.zeros(N)
+        self.diode_var_cal[:] = 0.0
         self.mode = None
         self.n = 0
+        self._U = None
         self.F = None
         self.set_mode(cfg["mode"], reset="all")
 
@@ -259,40 +313,73 @@ class MEKF:
         # ``'attitude'`` (default: attitude block back to sigma0, correlations
         # with it dropped), ``'attitude+bias'``, ``'all'`` or ``'none'``.
         n = n_states(mode, self.N)
+        if n > self.n_max:
+            raise ValueError("set_mode: %r needs %d states, this filter holds n_max = %d" % (mode, n, self.n_max))
         if reset not in ("attitude", "attitude+bias", "all", "none"):
             raise ValueError("set_mode: reset must be 'attitude', 'attitude+bias', 'all' or 'none'")
-        if self.F is not None and self.n > 6 and n <= 6 and self.cfg["consider_diode_cal"]:
+        if self._U is not None and self.n > 6 and n <= 6 and self.cfg["consider_diode_cal"]:
             # dropping the diode calibration: its remaining uncertainty becomes
             # measurement noise of the diode rows ("consider" variance; |dh/dC|,
             # |dh/dalpha|, |dh/deps| <= 1): var_j = sC_j^2 + salpha_j^2 + seps_j^2
             sg = self.sigma()
-            for j in range(self.N):
-                self.diode_var_cal[j] = (sg[self.i_C + j] * sg[self.i_C + j]
-                                         + sg[self.i_alpha + j] * sg[self.i_alpha + j]
-                                         + sg[self.i_eps + j] * sg[self.i_eps + j])
+            sg *= sg
+            N = self.N
+            dv = self.diode_var_cal
+            dv[:] = sg[self.i_C:self.i_C + N]
+            dv += sg[self.i_alpha:self.i_alpha + N]
+            dv += sg[self.i_eps:self.i_eps + N]
             sg = None
         elif n > 6:
             self.diode_var_cal[:] = 0.0
-        Fn = np.eye(n)
-        if self.F is not None:
-            k = min(n, self.n)
-            Fn[0:k, 0:k] = self.F[0:k, 0:k]
-        self.F = Fn
+        # the new factor: P[0:k, 0:k] of the old one (U upper, P = U U^T: the marginal of the
+        # leading k states is the RQ factor of U[0:k, :]), new states at I.  The layout of the
+        # work area depends on n, so the kept block is copied out first (at most k x k floats).
+        U = self._U
+        k = self.n
+        T = None
+        if U is not None:
+            if n < k:
+                _models.rq_upper(U, n, k, k - n)        # rows 0..n-1 of U, in place
+                T = U[0:n, k - n:k].copy()
+            else:
+                T = U.copy()
+        U = None
+        self._layout(n)
+        self._Z[:, :] = 0.0
+        dg = self._diag()
+        if T is None:
+            dg[:] = 1.0
+        else:
+            j = T.shape[0]
+            self._U[0:j, 0:j] = T
+            dg[j:n] = 1.0
+        T = None
         self.mode = mode
-        self.n = n
-        mm = 3 + self.N                   # one batch: 3 magnetometer rows + up to N diodes
-        self._kf = None                   # drop the old workspace before the new one
-        self._kf = sqrkf.SqrtKF(n, mm)    # preallocated QR / gain workspace
-        # spare factor: update results land here and are swapped in when accepted;
-        # predict uses it as the buffer of its dynamics Jacobian A (Eq. 5.12/5.33)
-        self._Fb = np.eye(n)
-        self._sw = np.zeros(n)            # sqrt(W) diagonal for this dt
-        self._dx = np.zeros(n)
-        self._H = np.zeros((mm, n))       # Jacobian rows (physical, then normalised in place)
-        self._z = np.zeros(mm)            # innovation (normalised)
-        self._sv = np.zeros(mm)           # sqrt(V) diagonal (normalised)
+        self._w2_reset()
         if reset != "none":
             self.reset_covariance(reset)
+
+    def _layout(self, n):
+        # views of the work area for n states: Z = [G | U] (n x (n + 6)), U = F^T
+        Z = self._Zf[0:n * (n + 6)].reshape((n, n + 6))
+        self.n = n
+        self._Z = Z
+        self._U = Z[:, 6:n + 6]
+        self.F = self._U.T
+        self._H = self._Hf[0:(3 + self.N) * n].reshape((3 + self.N, n))
+        self._dx = self._dxf[0:n]
+
+    def _diag(self):
+        # U's diagonal, as a (strided) view of the work area
+        n = self.n
+        return self._Zf[6:6 + (n - 1) * (n + 7) + 1:n + 7]
+
+    def _w2_reset(self):
+        self._w2_k = 0
+        self._w2_c = 0
+        a = self._w2_acc
+        for i in range(len(a)):
+            a[i] = 0.0
 
     def reset_covariance(self, part="attitude", sigma_att_rad=None, sigma_bias_rad_s=None):
         # Reset part of the covariance (phase changes, re-initialisation).
@@ -301,39 +388,30 @@ class MEKF:
         # default sigma0; everything else keeps its marginal covariance),
         # ``'attitude+bias'`` (also the gyro bias), ``'all'`` (diagonal sigma0
         # for every state; attitude/bias sigmas overridable).
+        # With P = U U^T and U upper, rows k.. of U do not touch the states 0..k-1, so the
+        # marginal of states k.. is kept by zeroing rows 0..k-1 (no factorisation).
         n = self.n
         sa = 1.0 if sigma_att_rad is None else float(sigma_att_rad) / self.D[0]
         sb = 1.0 if sigma_bias_rad_s is None else float(sigma_bias_rad_s) / self.D[3]
         if not (_finite(sa) and sa > 0.0 and _finite(sb) and sb > 0.0):
             raise ValueError("reset_covariance: sigmas must be positive and finite")
         if part == "all":
-            self.F = np.eye(n)
-            for i in range(3):
-                self.F[i, i] = sa
-                self.F[3 + i, 3 + i] = sb
-            return
-        if part == "attitude":
+            k = n
+        elif part == "attitude":
             k = 3
         elif part == "attitude+bias":
             k = 6
         else:
             raise ValueError("reset_covariance: part must be 'attitude', 'attitude+bias' or 'all'")
-        F = self.F
-        Fn = self._Fb
-        Fn[:, :] = 0.0
-        if n > k:
-            # marginal factor of states k.. : qr_r(F[:, k:])  (F[:, k:]^T F[:, k:] = P_n[k:, k:]),
-            # factored in place in one dense copy, written into the spare factor
-            M = F[:, k:].copy()
-            sqrkf.qr_r(M, out=Fn[k:, k:], overwrite=True, chunk_bytes=1024)
-            M = None
-        for i in range(3):
-            Fn[i, i] = sa
-        if k == 6:
-            for i in range(3, 6):
-                Fn[i, i] = sb
-        self._Fb = F
-        self.F = Fn
+        self._U[0:k, :] = 0.0
+        dg = self._diag()
+        if k == n:
+            dg[:] = 1.0
+        dg[0:3] = sa
+        if k != 3:
+            dg[3:6] = sb
+        if k == n:
+            self._w2_reset()
 
     # --------------------------------------------------------- calibration I/O
     def set_diode_params(self, C=None, alpha=None, eps=None):
@@ -412,14 +490,11 @@ class MEKF:
 
     # --------------------------------------------------------------- outputs
     def sigma(self):
-        # 1-sigma of every state in physical units (n,): ``D_j |F[:, j]|``
+        # 1-sigma of every state in physical units (n,): ``D_j |U[j, :]|`` (P = U U^T)
         # (rad, rad/s, -, rad, rad, -, rad, uT in state order).
-        n = self.n
-        out = np.zeros(n)
-        F = self.F
-        for j in range(n):
-            col = F[0:j + 1, j]
-            out[j] = math.sqrt(np.dot(col, col)) * self.D[j]
+        U = self._U
+        out = np.sqrt(np.sum(U * U, axis=1))
+        out *= self.D[0:self.n]
         return out
 
     def sigma_groups(self):
@@ -430,11 +505,7 @@ class MEKF:
         N = self.N
 
         def mx(i0, k, f):
-            v = 0.0
-            for i in range(i0, i0 + k):
-                if s[i] > v:
-                    v = s[i]
-            return v * f
+            return float(np.max(s[i0:i0 + k])) * f
 
         out = {"att_deg": mx(0, 3, r2d), "bias_deg_s": mx(3, 3, r2d)}
         if self.n > 6:
@@ -451,17 +522,13 @@ class MEKF:
         # Unit-consistent covariance norm for the phase-exit threshold (fixes defect #14).
         #
         # RMS over the calibration states of the current mode of sigma_j / sigma0_j
-        # (= ``|F[:, cal]|_Frobenius / sqrt(n_cal)`` in the normalised units):
+        # (= ``|U[cal, :]|_Frobenius / sqrt(n_cal)`` in the normalised units):
         # 1.0 at a full reset, -> 0 as the calibration converges. In 'mekf' mode
         # (no calibration states) it is taken over attitude and bias.
-        F = self.F
         n = self.n
         j0 = 6 if n > 6 else 0
-        acc = 0.0
-        for j in range(j0, n):
-            col = F[0:j + 1, j]
-            acc += np.dot(col, col)
-        return math.sqrt(acc / (n - j0))
+        R = self._U[j0:n, :]
+        return math.sqrt(np.sum(R * R) / (n - j0))
 
     def rejected_total(self):
         t = 0
