@@ -29,8 +29,9 @@ Measured (frozen, 32-bit, the same build): 21.9 KiB resident and a 25.8 KiB sequ
 created in RAM at import even when its bytecode is frozen: the components cost ~4 KiB, of which
 modes.py 1.6 KiB and the application 1.6 KiB), then 22.1 and 26.0 KiB once the tables that were
 built in RAM at import became constants that stay in flash: the config keys (3.4 -> 0.8 KiB),
-the mode transition table and the ADCS's ground-view names.  FROZEN_RATCHET holds it (2 KiB of
-slack).
+the mode transition table and the ADCS's ground-view names.  Then 24.3 and 30.3 KiB with this wave's flight additions: the persistent store, checkpoint and
+watchdog (issue 15), telecommands with SHA-256 (issue 15) and the lower-factor MEKF, which no
+longer imports adcs.sqrkf (issue 11).  FROZEN_RATCHET holds it (2 KiB of slack).
 """
 import pytest
 
