@@ -72,7 +72,11 @@ SCHEMA = {
     "spacecraft.residual_dipole_sigma_Am2": ("float", 1e-3, (0.0, 1.0)),
     # attitude
     "attitude.dt_s": ("float", 0.1, (1e-3, 1.0)),
-    "attitude.initial": ("choice", "detumbled", ("detumbled", "tumbling", "fixed")),
+    "attitude.initial": ("choice", "detumbled", ("detumbled", "tumbling", "fixed", "dispersed")),
+    # "dispersed": |omega0| uniform in [omega0_min_deg_s, omega0_max_deg_s] about an axis uniform on
+    # the sphere (Willis et al. 2024: 30 deg/s, random direction)
+    "attitude.omega0_min_deg_s": ("float", 30.0, (0.0, 360.0)),
+    "attitude.omega0_max_deg_s": ("float", 30.0, (0.0, 360.0)),
     "attitude.omega0_rad_s": ("vec3", [0.0, 0.0, 0.0], (-10.0, 10.0)),
     "attitude.q0": ("vec4", [0.0, 0.0, 0.0, 0.0], (-1.0, 1.0)),
     "attitude.torques.gravity_gradient": ("bool", True, None),
@@ -286,6 +290,9 @@ def load_scenario(path_or_name, overrides=None):
         if abs(n - 1.0) > 1e-6:
             raise ScenarioError("%s: attitude.q0 = %r must be a unit quaternion when attitude.initial = 'fixed' "
                                 "(norm %.6g)" % (where, q0, n))
+    if resolved["attitude.omega0_min_deg_s"] > resolved["attitude.omega0_max_deg_s"]:
+        raise ScenarioError("%s: attitude.omega0_min_deg_s = %g must not exceed attitude.omega0_max_deg_s = %g"
+                            % (where, resolved["attitude.omega0_min_deg_s"], resolved["attitude.omega0_max_deg_s"]))
     if resolved["sim.chunk_s"] / resolved["sim.knot_s"] != round(resolved["sim.chunk_s"] / resolved["sim.knot_s"]):
         raise ScenarioError("%s: sim.chunk_s must be a multiple of sim.knot_s" % where)
     if abs(resolved["sim.knot_s"] / resolved["attitude.dt_s"] - round(resolved["sim.knot_s"] / resolved["attitude.dt_s"])) > 1e-9:

@@ -135,6 +135,10 @@ class Simulator:
             q /= np.linalg.norm(q)
             if att["initial"] == "detumbled":   # reference code: one magnitude, random sign per axis
                 w = abs(0.05 + 0.02 * r_att.standard_normal()) * np.sign(r_att.standard_normal(3))
+            elif att["initial"] == "dispersed":  # |w| uniform in [min, max] about a uniform random axis
+                ax = r_att.standard_normal(3)
+                ax /= np.linalg.norm(ax)
+                w = math.radians(r_att.uniform(att["omega0_min_deg_s"], att["omega0_max_deg_s"])) * ax
             else:                               # tumbling: per axis N(0.35, 0.15), random sign
                 w = np.abs(0.35 + 0.15 * r_att.standard_normal(3)) * np.sign(r_att.standard_normal(3))
         if q[0] < 0:

@@ -91,14 +91,15 @@ def make(board, **cfg):
 
 def test_duty_cycle_and_integer_ticks():
     b = ScriptedBoard(rate_deg_s=30.0)
-    adcs = make(b, cycle_ms=500, settle_ms=100, detumble_law="bcross")
+    adcs = make(b, cycle_ms=500, settle_ms=100, detumble_law="bdot")
     adcs.run(max_cycles=4)
-    assert adcs.mode == A.DETUMBLE and len(b.dipoles) >= 3
+    assert adcs.mode == A.DETUMBLE and len(b.dipoles) >= 2
     # every cycle after an actuation: coils_off, settle wait, then the magnetometer
+    # (B-dot's first command needs two field samples: the coils first go on in cycle 1)
     seq = b.calls
     i = seq.index("set_dipole")
     j = seq.index("coils_off", i)
-    assert seq[j + 1] == ("wait", T0 + 500 * 10 ** 6 + 100 * 10 ** 6)
+    assert seq[j + 1] == ("wait", T0 + 2 * 500 * 10 ** 6 + 100 * 10 ** 6)
     assert seq.index("mag", j) > j + 1
     waits = [c[1] for c in seq if isinstance(c, tuple)]
     ticks = [w for w in waits if (w - T0) % (500 * 10 ** 6) == 0]
@@ -138,8 +139,8 @@ def test_actuator_and_wait_failures_never_stop_the_loop():
             raise RuntimeError("rtc")
         return real_wait(t)
     b.wait_until = flaky_wait
-    adcs.run(max_cycles=4)
-    assert adcs.cycle == 4
+    adcs.run(max_cycles=6)          # B-dot (the fallback until the bias is known) commands from cycle 1
+    assert adcs.cycle == 6
     texts = " ".join(e[2] for e in adcs.events)
     assert "coil bus" in texts and "rtc" in texts
     assert adcs.faults >= 4

@@ -203,7 +203,9 @@ class ADCS:
     # ------------------------------------------------------------------ mode entry
     def _enter(self, mode):
         # The entry action of each mode: set up the components it uses.
-        if mode == MAG_CAL:
+        if mode == DETUMBLE:
+            self.ctl.start_detumble()
+        elif mode == MAG_CAL:
             self.cal.start_sampling()
         elif mode == DIODE_CAL:
             kind = "diode-cal" if self.cal.simcal_rejected else self.cfg.diodecal_filter

@@ -235,9 +235,10 @@ def _cross_check(cfg):
         cfg.errors.append("config: key 'settle_ms' (%d) must be below cycle_ms (%d); default used"
                           % (cfg.settle_ms, cfg.cycle_ms))
         cfg.settle_ms = min(SPEC["settle_ms"][0], cfg.cycle_ms // 2)
-    if cfg.detumble_law not in ("bdot", "bcross"):
-        cfg.errors.append("config: key 'detumble_law' must be 'bdot' or 'bcross', got %r; default used" % cfg.detumble_law)
-        cfg.detumble_law = "bdot"
+    if cfg.detumble_law not in ("bdot", "bcross", "projection"):
+        cfg.errors.append("config: key 'detumble_law' must be 'bdot', 'bcross' or 'projection', got %r; default used"
+                          % cfg.detumble_law)
+        cfg.detumble_law = SPEC["detumble_law"][0]
     if cfg.pointing_target not in ("sun",):
         cfg.errors.append("config: key 'pointing_target' must be 'sun', got %r; default used" % cfg.pointing_target)
         cfg.pointing_target = "sun"

@@ -12,18 +12,27 @@ SPEC = {
     "status_every": (60, int, 0, 1000000),  # print a one-line status every N cycles (0 = never)
     "beacon_every": (10, int, 0, 1000000),  # pack a telemetry beacon every N cycles (0 = never)
     # --- detumble (thesis tau_1) --------------------------------------------
-    "detumble_exit_deg_s": (15.0, float, 0.01, 360.0),  # tau_1: leave DETUMBLE when |raw gyro| is below this
+    # tau_1: leave DETUMBLE when the bias-corrected rate |g - beta^| (beta^ estimated in DETUMBLE from the field
+    # direction rate, adcs.detumble.BiasTracker) and the field-direction rate are both below this
+    "detumble_exit_deg_s": (15.0, float, 0.01, 360.0),
     "detumble_hold_s": (30, int, 0, 86400),  # the rate must stay below the threshold this long
     "detumble_max_s": (21600, int, 10, 10000000),  # time cap of DETUMBLE (then MAG_CAL anyway, logged)
-    # rough DETUMBLE law: 'bdot' (magnetometer only, immune to the gyro bias) or 'bcross' (raw gyro, thesis)
-    "detumble_law": ("bdot", str, None, None),
-    # B-cross/B-dot gain k in N m s; 0 = Avanzini-Giulietti from inertia and orbit (too weak for the DRV8830 dead
-    # band below VSET 6)
+    # DETUMBLE law: 'bdot' (filtered field-direction rate, no gyro), 'bcross' (thesis Eq. 5.1) or 'projection'
+    # (Willis et al. 2024) on the bias-corrected gyro (filtered B-dot until the DETUMBLE bias estimate exists)
+    "detumble_law": ("projection", str, None, None),
+    # DETUMBLE's B-cross/B-dot gain k (N m s); 0 = Avanzini-Giulietti k = 2 n (1 + sin xi_m) J_min
+    "detumble_gain": (0.0, float, 0.0, 1.0),
+    # fading-memory time constant (s) of the DETUMBLE gyro-bias estimate (adcs.detumble.BiasTracker)
+    "detumble_bias_tau_s": (300.0, float, 10.0, 86400.0),
+    # B-cross gain k in N m s for FINE_DETUMBLE and the POINTING fallback damping; 0 = Avanzini-Giulietti from
+    # inertia and orbit (too weak for the DRV8830 dead band below VSET 6)
     "bcross_gain": (4.0e-5, float, 0.0, 1.0),
     # principal inertias (kg m^2) for the controllers
     "inertia_kg_m2": ([2.48e-3, 2.45e-3, 2.17e-3], list, 1e-6, 100.0),
     "orbit_alt_km": (420.0, float, 150.0, 2000.0),  # nominal altitude for the detumble gain (mean motion)
     "dipole_max_Am2": (0.07, float, 0.0, 10.0),  # per-axis dipole saturation used by the controllers
+    # per-axis limits x, y, z (A m^2) when the coils differ (e.g. a 3U's short z coil); 0 = dipole_max_Am2
+    "dipole_max_xyz_Am2": ([0.0, 0.0, 0.0], list, 0.0, 10.0),
     # --- magnetometer calibration -------------------------------------------
     "magcal_sample_s": (60, int, 1, 3600),  # one magnetometer sample every this many seconds (coils off)
     "magcal_samples": (186, int, 12, 2000),  # samples per attempt (186 at 60 s is 2 orbits)

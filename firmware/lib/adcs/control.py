@@ -1,7 +1,10 @@
 # Control: the magnetorquer laws, each returning a dipole m_B (A m^2) into the caller's array:
-# detumbling (B-dot or B-cross, adcs.detumble, thesis Eq. 5.1, with the Avanzini-Giulietti gain
-# when none is configured), rate damping with the bias-corrected gyro, and pointing of a body
-# axis at the Sun (adcs.pointing).
+# detumbling (adcs.detumble: filtered B-dot, B-cross (thesis Eq. 5.1) or the projection-based law of
+# Willis et al. 2024, with the Avanzini-Giulietti gain when none is configured), rate damping with
+# the bias-corrected gyro, and pointing of a body axis at the Sun (adcs.pointing).
+# In DETUMBLE the gyro bias is tracked from the field-direction rate (adcs.detumble.BiasTracker):
+# the gyro laws act on g - beta^ once that estimate exists (filtered B-dot until then), and the
+# record ``det_rate_deg_s`` (|g - beta^|, -1 without an estimate) is what the DETUMBLE exit reads.
 #
 #     ctl = Control(cfg, detumble_mod, pointing_mod, health)
 #     ctl.detumble(meas, dt_s, out)                 # DETUMBLE's law
@@ -25,38 +28,79 @@ class Control:
         self.cfg = cfg
         self.pointing_mod = pointing_mod
         self.detumbler = None            # B-cross with the bias-corrected gyro (FINE_DETUMBLE)
-        self.detumbler_rough = None      # the DETUMBLE law (B-dot by default)
+        self.detumbler_rough = None      # the DETUMBLE law
+        self.detumbler_bdot = None       # DETUMBLE's gyro-free fallback (filtered B-dot)
+        self.bias_tracker = None         # DETUMBLE's gyro-bias estimate
+        self.det_rate_deg_s = -1.0       # |g - beta^| in DETUMBLE (-1: no bias estimate yet)
+        self._w = np.zeros(3)            # g - beta^ (rad/s)
+        self._m2 = np.zeros(3)           # scratch dipole
         if detumble_mod:
             self.detumbler = health.call(lambda: self._make_detumbler(detumble_mod), "detumble init")
-            if cfg.detumble_law == "bdot":
-                self.detumbler_rough = health.call(lambda: self._make_detumbler(detumble_mod, "bdot"),
-                                                   "detumble init")
+            law = cfg.detumble_law
+            self.detumbler_bdot = health.call(lambda: self._make_detumbler(detumble_mod, "bdot", True),
+                                              "detumble init")
+            if law == "bdot":
+                self.detumbler_rough = self.detumbler_bdot
             else:
-                self.detumbler_rough = self.detumbler
+                self.detumbler_rough = health.call(lambda: self._make_detumbler(detumble_mod, law, True),
+                                                   "detumble init")
+            tr = getattr(detumble_mod, "BiasTracker", None)
+            if tr is not None:
+                self.bias_tracker = health.call(lambda: tr(float(cfg.detumble_bias_tau_s)), "detumble init")
         self.pointer = None
         self.pointing_err_deg = 0.0
         ax = cfg.pointing_axis
         an = norm3(ax) or 1.0
         self._axis_B = np.array([ax[0] / an, ax[1] / an, ax[2] / an])
 
-    def _make_detumbler(self, mod, law="bcross"):
-        # B-cross (thesis Eq. 5.1) or B-dot, with the configured gain, or the
-        # Avanzini-Giulietti gain when bcross_gain is 0.
+    def dipole_limits(self):
+        # Per-axis coil limits (A m^2): dipole_max_xyz_Am2 where set, else dipole_max_Am2.
         cfg = self.cfg
-        k = float(cfg.bcross_gain)
-        return mod.Detumbler(cfg.inertia_kg_m2, float(cfg.dipole_max_Am2), mode=law,
+        m = float(cfg.dipole_max_Am2)
+        xyz = cfg.dipole_max_xyz_Am2
+        return [float(xyz[i]) if float(xyz[i]) > 0.0 else m for i in range(3)]
+
+    def _make_detumbler(self, mod, law="bcross", rough=False):
+        # B-cross (thesis Eq. 5.1), B-dot or projection, with the configured gain (detumble_gain in
+        # DETUMBLE, bcross_gain for damping), or the Avanzini-Giulietti gain when it is 0.
+        cfg = self.cfg
+        k = float(cfg.detumble_gain if rough else cfg.bcross_gain)
+        return mod.Detumbler(cfg.inertia_kg_m2, self.dipole_limits(), mode=law,
                              gain=k if k > 0.0 else None, altitude_km=float(cfg.orbit_alt_km))
 
     # -- detumbling ----------------------------------------------------------------------
+    def start_detumble(self):
+        # DETUMBLE entry: a fresh bias estimate and fresh field-rate filters.
+        self.det_rate_deg_s = -1.0
+        for d in (self.bias_tracker, self.detumbler_bdot, self.detumbler_rough):
+            if d is not None:
+                d.reset()
+
     def detumble(self, meas, dt_s, out):
-        # DETUMBLE: B-dot on successive magnetometer readings (needs no gyro), or B-cross on
-        # the raw gyro.
-        if meas.ok_mag:
-            dr = self.detumbler_rough
-            if dr is not None and dr.mode == "bdot":
-                dr.command(meas.gyro, meas.mag_body, out, dt_s)
-            elif meas.ok_gyro:
-                self.damp(meas.gyro, meas.mag_body, out)
+        # DETUMBLE: track the gyro bias from the field-direction rate; the configured law on
+        # g - beta^ once the estimate exists, else filtered B-dot (needs no gyro).
+        if not meas.ok_mag:
+            self.det_rate_deg_s = -1.0
+            return
+        bt = self.bias_tracker
+        have_w = False
+        if bt is not None and meas.ok_gyro and bt.add(meas.mag_body, meas.gyro, meas.t_ns):
+            be = bt.beta
+            w = self._w
+            g = meas.gyro
+            for i in range(3):
+                w[i] = g[i] - be[i]
+            self.det_rate_deg_s = bt.rate_deg_s
+            have_w = True
+        else:
+            self.det_rate_deg_s = -1.0
+        fb = self.detumbler_bdot
+        dr = self.detumbler_rough
+        if fb is not None:
+            # the fallback's filter runs every cycle, so it is warm when needed
+            fb.command(None, meas.mag_body, out if (dr is fb or not have_w) else self._m2, dt_s)
+        if dr is not None and dr is not fb and have_w:
+            dr.command(self._w, meas.mag_body, out, dt_s)
 
     def damp(self, omega, B, out):
         # Thesis Eq. 5.1 as a dipole: m = (k/|B|) (w x b^), so that tau = m x B =

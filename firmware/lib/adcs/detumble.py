@@ -8,15 +8,33 @@
 # Gain (Avanzini & Giulietti 2012, Eq. 30, "quasi-minimum-time"):  k = 2 n (1 + sin xi_m) J_min,
 #   n the orbital mean motion, xi_m the inclination to the geomagnetic equator, J_min the smallest
 #   principal inertia.
+# Projection-based (Willis, Fisch, Seletskiy & Manchester 2024, arXiv 2407.02724, "Building a Better
+#   B-dot"; anchors.md 3.2):  h = J omega,
+#           m = (k/|B|) (h x b),  k = k1 exp(-k2 |b . h| / (|h| + eps))   ->  tau = -k (I - b b^T) h
+#   the gain is highest when h is perpendicular to the field (where a torque can remove it) and
+#   falls when h lies along B; the law's own fixed gains k1 = 5e-2 1/s, k2 = 4 (the paper's
+#   Monte Carlo), per-axis clip as in the paper.  Its k acts on the momentum, so it scales with
+#   the inertia by itself.
+# B-dot's field rate is filtered: a first-order low-pass on d(b)/dt whose time constant follows the
+#   rate, tau_f = min(bdot_tau_max_s, lag_rad / |d(b)/dt|): a fixed lag ANGLE (lag_rad of body
+#   rotation, cos(0.3) = 0.96 of the dissipation kept) at any rate, strong smoothing when slow, where
+#   magnetometer noise (0.3 uT on 25 uT at 1 Hz is ~0.8 deg/s of apparent rate) would dominate.
 # Saturation per axis to the coil limit m_max (A m^2): "scale" (default) shrinks the whole vector by
 #   the worst axis, which keeps its direction, so the torque stays dissipative (omega . tau <= 0);
 #   "clip" clips each axis independently.
 #
+# BiasTracker: the gyro bias during DETUMBLE, attitude-free, from the field direction rate
+#   (adcs.gyrobias: b^ x beta = b^ x g - db^/dt) with fading memory (time constant tau_s), so the
+#   gyro-based laws and the DETUMBLE exit see omega = g - beta^, the rate about B included.  A
+#   fast tumble sweeps B through the body, which is what makes every bias component observable.
+#
 # Units: omega rad/s (body), B uT (body, calibrated), m A m^2 (body), k N m s.
-# Flight code: CircuitPython + ulab only; command() allocates nothing.
+# Flight code: CircuitPython + ulab only; command() allocates no array.
 
 import math
 from ulab import numpy as np
+
+from adcs.gyrobias import GyroBias
 
 MU_EARTH_KM3_S2 = 398600.4418   # EGM/WGS-84 GM
 R_EARTH_KM = 6378.137           # WGS-84 equatorial radius
@@ -59,9 +77,27 @@ def _j_min(inertia):
     return min(vals)
 
 
+def _inertia3x3(inertia):
+    # 3x3 inertia as nested float lists (diagonal from a 3-vector).
+    try:
+        shape = inertia.shape
+    except AttributeError:
+        inertia = np.array(inertia)
+        shape = inertia.shape
+    if shape == (3,):
+        return [[float(inertia[0]), 0.0, 0.0], [0.0, float(inertia[1]), 0.0], [0.0, 0.0, float(inertia[2])]]
+    return [[float(inertia[i, j]) for j in range(3)] for i in range(3)]
+
+
+MODES = ("bcross", "bdot", "projection")
+PROJ_K1 = 5.0e-2        # 1/s, Willis et al. 2024's projection-based gain k1
+PROJ_K2 = 4.0           # Willis et al. 2024's k2
+
+
 class Detumbler:
     # Detumbler(inertia, m_max_Am2, mode="bcross", gain=None, mean_motion=None, altitude_km=400,
-    # xi_m_rad=radians(51.6), saturation="scale", min_field_uT=1.0)
+    # xi_m_rad=radians(51.6), saturation="scale" ("clip" for projection), min_field_uT=1.0,
+    # k1=PROJ_K1, k2=PROJ_K2, lag_rad=0.3, bdot_tau_max_s=30)
     #
     # inertia: 3 principal values or a 3x3 matrix (kg m^2); m_max_Am2: scalar or 3 per-axis limits.
     # gain None -> Avanzini-Giulietti k from J_min, n (mean_motion or altitude_km) and xi_m.
@@ -69,14 +105,24 @@ class Detumbler:
     # when no valid command exists (non-finite input, |B| < min_field_uT, first B-dot sample).
 
     def __init__(self, inertia, m_max_Am2, mode="bcross", gain=None, mean_motion=None,
-                 altitude_km=400.0, xi_m_rad=math.radians(51.6), saturation="scale", min_field_uT=1.0):
-        if mode not in ("bcross", "bdot"):
-            raise ValueError("Detumbler: mode must be 'bcross' or 'bdot'")
+                 altitude_km=400.0, xi_m_rad=math.radians(51.6), saturation=None, min_field_uT=1.0,
+                 k1=PROJ_K1, k2=PROJ_K2, lag_rad=0.3, bdot_tau_max_s=30.0):
+        if mode not in MODES:
+            raise ValueError("Detumbler: mode must be one of %s, got %r" % (", ".join(MODES), mode))
+        if saturation is None:
+            saturation = "clip" if mode == "projection" else "scale"
         if saturation not in ("scale", "clip"):
             raise ValueError("Detumbler: saturation must be 'scale' or 'clip'")
         self.mode = mode
         self.saturation = saturation
         self.j_min = _j_min(inertia)
+        self.J = _inertia3x3(inertia)
+        if not (k1 > 0.0 and k2 >= 0.0 and lag_rad > 0.0 and bdot_tau_max_s >= 0.0):
+            raise ValueError("Detumbler: k1 > 0, k2 >= 0, lag_rad > 0, bdot_tau_max_s >= 0 required")
+        self.k1 = float(k1)
+        self.k2 = float(k2)
+        self.lag_rad = float(lag_rad)
+        self.tau_max_s = float(bdot_tau_max_s)
         try:
             mm = [float(m_max_Am2[i]) for i in range(3)]
         except TypeError:
@@ -94,12 +140,56 @@ class Detumbler:
             raise ValueError("Detumbler: gain must be positive (N m s)")
         self.gain = gain
         self.min_field_uT = min_field_uT
-        self._bprev = None      # previous unit field (B-dot)
+        self._bprev = [0.0, 0.0, 0.0]   # previous unit field (B-dot)
+        self._have_prev = False
+        self._bdot = [0.0, 0.0, 0.0]    # filtered d(b)/dt (1/s)
+        self._have_bdot = False
         self.saturated = False  # last command was saturated
         self.n_invalid = 0      # commands refused for bad input
 
     def reset(self):
-        self._bprev = None
+        self._have_prev = False
+        self._have_bdot = False
+
+    def bdot_rate(self):
+        # |filtered d(b)/dt| (rad/s): the field direction's rate, the rate perpendicular to B.
+        d = self._bdot
+        return math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) if self._have_bdot else -1.0
+
+    def _update_bdot(self, ux, uy, uz, dt_s):
+        # Backward difference of the unit field, low-passed with a rate-following time constant.
+        # -> True when a filtered derivative exists.
+        p = self._bprev
+        had = self._have_prev
+        p0, p1, p2 = p[0], p[1], p[2]
+        p[0] = ux
+        p[1] = uy
+        p[2] = uz
+        self._have_prev = True
+        if not had:
+            return False
+        if dt_s is None or not (dt_s > 0.0):
+            self.n_invalid += 1
+            return False
+        rx = (ux - p0) / dt_s
+        ry = (uy - p1) / dt_s
+        rz = (uz - p2) / dt_s
+        d = self._bdot
+        if not self._have_bdot:
+            d[0] = rx
+            d[1] = ry
+            d[2] = rz
+            self._have_bdot = True
+            return True
+        rate = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        tau = self.tau_max_s
+        if rate * tau > self.lag_rad:
+            tau = self.lag_rad / rate
+        a = dt_s / (dt_s + tau)
+        d[0] += a * (rx - d[0])
+        d[1] += a * (ry - d[1])
+        d[2] += a * (rz - d[2])
+        return True
 
     def _zero(self, out):
         out[0] = 0.0
@@ -113,57 +203,117 @@ class Detumbler:
         bn = math.sqrt(bx * bx + by * by + bz * bz)
         if not math.isfinite(bn) or bn < self.min_field_uT:
             self.n_invalid += 1
-            self._bprev = None
+            self._have_prev = False
             return self._zero(out)
         ux, uy, uz = bx / bn, by / bn, bz / bn
         kb = self.gain / (bn * _UT_TO_T)  # k / |B| with |B| in tesla
-        if self.mode == "bcross":
+        if self.mode == "bdot":
+            if not self._update_bdot(ux, uy, uz, dt_s):
+                return self._zero(out)
+            # m = -(k/|B|) db/dt, filtered backward difference of the unit field
+            d = self._bdot
+            mx = -kb * d[0]
+            my = -kb * d[1]
+            mz = -kb * d[2]
+        else:
             wx, wy, wz = omega_rad_s[0], omega_rad_s[1], omega_rad_s[2]
             if not (math.isfinite(wx) and math.isfinite(wy) and math.isfinite(wz)):
                 self.n_invalid += 1
                 return self._zero(out)
-            # m = (k/|B|) omega x b   (Eq. 5.1 realised by a dipole)
+            if self.mode == "projection":
+                # h = J omega; k = k1 exp(-k2 |b.h| / (|h| + eps)); m = (k/|B|) (h x b)
+                J = self.J
+                hx = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
+                hy = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
+                hz = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
+                hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+                k = self.k1 * math.exp(-self.k2 * abs(hx * ux + hy * uy + hz * uz) / (hn + 1e-12))
+                kb = k / (bn * _UT_TO_T)
+                wx, wy, wz = hx, hy, hz
+            # m = (k/|B|) omega x b   (Eq. 5.1 realised by a dipole; h x b for projection)
             mx = kb * (wy * uz - wz * uy)
             my = kb * (wz * ux - wx * uz)
             mz = kb * (wx * uy - wy * ux)
-        else:
-            prev = self._bprev
-            self._bprev = (ux, uy, uz)
-            if prev is None:
-                return self._zero(out)
-            if dt_s is None or not (dt_s > 0.0):
-                self.n_invalid += 1
-                return self._zero(out)
-            # m = -(k/|B|) db/dt, backward difference of the unit field
-            f = -kb / dt_s
-            mx = f * (ux - prev[0])
-            my = f * (uy - prev[1])
-            mz = f * (uz - prev[2])
         mm = self.m_max
         self.saturated = False
-        if self.saturation == "scale":
-            s = 1.0
-            for v, lim in ((mx, mm[0]), (my, mm[1]), (mz, mm[2])):
-                a = abs(v)
-                if a * s > lim:
-                    s = lim / a
-            if s < 1.0:
-                self.saturated = True
-                mx *= s
-                my *= s
-                mz *= s
-        else:
-            lims = (mm[0], mm[1], mm[2])
-            vals = [mx, my, mz]
-            for i in range(3):
-                if vals[i] > lims[i]:
-                    vals[i] = lims[i]
-                    self.saturated = True
-                elif vals[i] < -lims[i]:
-                    vals[i] = -lims[i]
-                    self.saturated = True
-            mx, my, mz = vals[0], vals[1], vals[2]
         out[0] = mx
         out[1] = my
         out[2] = mz
+        if self.saturation == "scale":
+            s = 1.0
+            for i in range(3):
+                a = abs(out[i])
+                if a * s > mm[i]:
+                    s = mm[i] / a
+            if s < 1.0:
+                self.saturated = True
+                for i in range(3):
+                    out[i] = out[i] * s
+        else:
+            for i in range(3):
+                v = out[i]
+                if v > mm[i]:
+                    out[i] = mm[i]
+                    self.saturated = True
+                elif v < -mm[i]:
+                    out[i] = -mm[i]
+                    self.saturated = True
+        return True
+
+
+class BiasTracker:
+    # BiasTracker(tau_s=300, min_n=30, min_det=1e-3): the gyro bias during DETUMBLE (header).
+    #   add(b_uT, gyro_rad_s, t_ns): one sample (raw or calibrated field, any scale: only its
+    #   direction is used); the accumulated normal equations of adcs.gyrobias fade by
+    #   exp(-dt/tau_s) per sample, so the estimate follows what the recent tumble made observable
+    #   and the old, fast samples (where magnetometer distortion errs in proportion to the rate)
+    #   stop weighing.  -> True while a well-conditioned estimate exists; then ``beta`` (rad/s)
+    #   and ``rate_deg_s`` = |g - beta| of the last sample.
+    def __init__(self, tau_s=300.0, min_n=30.0, min_det=1e-3):
+        if not (tau_s > 0.0):
+            raise ValueError("BiasTracker: tau_s must be positive (s)")
+        self.tau_s = float(tau_s)
+        self.min_n = float(min_n)
+        self.min_det = float(min_det)
+        self.gb = GyroBias()
+        self.beta = [0.0, 0.0, 0.0]
+        self.valid = False
+        self.rate_deg_s = -1.0
+        self._t_ns = None
+
+    def reset(self):
+        self.gb.reset()
+        self.valid = False
+        self.rate_deg_s = -1.0
+        self._t_ns = None
+
+    def add(self, B, g, t_ns):
+        bx, by, bz = B[0], B[1], B[2]
+        bn = math.sqrt(bx * bx + by * by + bz * bz)
+        gx, gy, gz = g[0], g[1], g[2]
+        if not (bn > 1.0) or not (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz)):
+            return self.valid
+        gb = self.gb
+        tp = self._t_ns
+        if tp is not None and (t_ns - tp) > 10 * 1000000000:
+            gb.reset()          # a gap (a new DETUMBLE): no pair across it
+            tp = None
+        if tp is not None and t_ns > tp:
+            lam = math.exp(-((t_ns - tp) / 1e9) / self.tau_s)
+            a = gb.a
+            for i in range(9):
+                a[i] *= lam
+            gb.n = gb.n * lam
+        self._t_ns = t_ns
+        gb.add(bx / bn, by / bn, bz / bn, gx, gy, gz, t_ns)
+        r = gb.solve(self.min_n, self.min_det)
+        if r is None:
+            self.valid = False
+            self.rate_deg_s = -1.0
+            return False
+        be = self.beta
+        be[0], be[1], be[2] = r[0], r[1], r[2]
+        wx, wy, wz = gx - r[0], gy - r[1], gz - r[2]
+        self.rate_deg_s = math.sqrt(wx * wx + wy * wy + wz * wz) * (180.0 / math.pi)
+        self.valid = True
         return True

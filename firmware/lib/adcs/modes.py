@@ -40,6 +40,7 @@ NEXT_PHASE = -1         # the first phase after DETUMBLE not yet achieved (ModeM
 FINISH_DIODECAL = -2    # the application ends the diode calibration (it may be rejected)
 
 R2D = 180.0 / math.pi
+_FIELD_RATE_NOISE_DEG_S = 1.0   # allowance for magnetometer noise in the 1-cycle field-direction rate
 
 # outcomes of Calibration.magcal_step (adcs/calibration.py MAGCAL_*)
 _SOLVED = 1
@@ -54,15 +55,19 @@ def _raw_rate_deg_s(meas):
 
 # -- conditions: (manager) -> reason text, or None ------------------------------------------
 def _detumbled(mm):
-    # |w~| below tau_1 (raw gyro), or, for B-dot, the field direction's rate below tau_1,
-    # held for detumble_hold_s.
+    # Bias-tolerant exit: the rate with the gyro bias removed, |g - beta^| (beta^ tracked in
+    # DETUMBLE from the field-direction rate, adcs.detumble.BiasTracker: every component of the
+    # rate, about B too), below tau_1, and the field-direction rate |db^/dt| (a gyro-free lower
+    # bound of the rate perpendicular to B; ~1 deg/s of magnetometer noise at 1 Hz allowed) also,
+    # held for detumble_hold_s.  No bias estimate yet (the field has not swept the body enough):
+    # not detumbled.  The raw gyro alone is never trusted (its bias can reach tau_1).
     cfg = mm.cfg
     m = mm.meas
-    raw = _raw_rate_deg_s(m)
     tau1 = float(cfg.detumble_exit_deg_s)
-    slow = (m.ok_gyro and raw < tau1) or (cfg.detumble_law == "bdot" and m.mag_rate_deg_s < tau1)
+    w = mm.ctl.det_rate_deg_s
+    slow = m.ok_gyro and m.ok_mag and 0.0 <= w < tau1 and m.mag_rate_deg_s < tau1 + _FIELD_RATE_NOISE_DEG_S
     if mm.held(slow, cfg.detumble_hold_s):
-        return "|w~| = %.2f deg/s, |db/dt| = %.2f deg/s < tau_1" % (raw, m.mag_rate_deg_s)
+        return "|w~ - b^| = %.2f deg/s, |db/dt| = %.2f deg/s < tau_1" % (w, m.mag_rate_deg_s)
     return None
 
 
