@@ -103,12 +103,13 @@ def flight_config_for(sc, law, cap_s, extra=None):
     return cfg
 
 
-def replay_exit(t_s, w_hat, mag_rate, tau1, hold_s, noise_deg_s=1.0):
+def replay_exit(t_s, w_hat, mag_rate, tau1, hold_s, err_frac=0.0, noise_deg_s=1.0):
     """The flight's DETUMBLE exit condition (adcs.modes._detumbled) on the recorded per-cycle
-    values: 0 <= |g - beta^| < tau1 and |db/dt| < tau1 + noise, held hold_s -> index or None."""
+    values: 0 <= |g - beta^| < tau1 / (1 + err_frac) and |db/dt| < tau1 + noise, held hold_s
+    -> index or None."""
     t0 = None
     for k in range(len(t_s)):
-        ok = 0.0 <= w_hat[k] < tau1 and mag_rate[k] < tau1 + noise_deg_s
+        ok = 0.0 <= w_hat[k] < tau1 / (1.0 + err_frac) and mag_rate[k] < tau1 + noise_deg_s
         if not ok:
             t0 = None
             continue
@@ -211,7 +212,7 @@ def one_run(job):
         t_end = cap_s if ended == "cap" else float(t[-1]) + 1.0
         tau1 = float(cfg.detumble_exit_deg_s)
         modes = [m for _, m in st["adcs"].timeline] if st["adcs"] is not None else []
-        ix = replay_exit(t, rec["what"][:k], rec["mrate"][:k], tau1, 30.0)
+        ix = replay_exit(t, rec["what"][:k], rec["mrate"][:k], tau1, 30.0, float(cfg.detumble_rate_err_frac))
         out.update(ok=True, ended=ended, sim_s=float(t[-1]) if k else 0.0, w0_deg_s=float(w[0]) if k else None,
                    w_final_deg_s=float(w[-1]) if k else None, tau1_deg_s=tau1,
                    t_tau1_s=settle_time(t, w, tau1, settle, cap_s if ended == "cap" else 1e30),

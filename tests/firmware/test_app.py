@@ -190,30 +190,66 @@ def test_magcal_failure_is_retried_with_reason_then_given_up():
     assert any("gave up" in e[2] for e in adcs.events)
 
 
-def test_detumble_exit_needs_hold_time_and_goes_to_magcal():
-    b = ScriptedBoard(rate_deg_s=5.0)
+class SpinBoard(ScriptedBoard):
+    """Consistent kinematics: a constant body rate w (deg/s) in a fixed inertial field b_N, the
+    gyro reading w + bias (deg/s): b_B(t) = R(t)^T b_N with R(t) = exp([w] t)."""
+
+    def __init__(self, w_deg_s, bias_deg_s, b_N=(0.0, 0.0, 1.0)):
+        super().__init__()
+        self.w = np.radians(np.asarray(w_deg_s, float))
+        self.beta = np.radians(np.asarray(bias_deg_s, float))
+        self.b_N = np.asarray(b_N, float) / np.linalg.norm(b_N)
+
+    def read_gyro(self, out):
+        g = self.w + self.beta
+        out[0], out[1], out[2] = float(g[0]), float(g[1]), float(g[2])
+        return True
+
+    def read_mag(self, out):
+        t = (self.t - T0) / NS
+        wn = np.linalg.norm(self.w)
+        k = self.w / wn
+        th = -wn * t
+        v = self.b_N
+        b = v * math.cos(th) + np.cross(k, v) * math.sin(th) + k * np.dot(k, v) * (1 - math.cos(th))
+        out[0], out[1], out[2] = 30.0 * float(b[0]), 30.0 * float(b[1]), 30.0 * float(b[2])
+        return True
+
+
+def _w_oblique(rate, off_deg):
+    a = math.radians(off_deg)
+    return [rate * math.sin(a), 0.0, rate * math.cos(a)]
+
+
+def test_detumble_exit_holds_for_a_biased_gyro():
+    """True rate 5 deg/s, 60 deg off the field, gyro bias 12 deg/s along it: the raw gyro reads
+    17 deg/s > tau_1 = 10, but the bias estimated in DETUMBLE gives |g - beta^| = 5: the exit
+    fires after the hold, with the bias-free rate in its reason."""
+    b = SpinBoard(_w_oblique(5.0, 60.0), np.array(_w_oblique(12.0, 60.0)))
     adcs = make(b, detumble_exit_deg_s=10.0, detumble_hold_s=5)
-    adcs.run(max_cycles=4)
-    assert adcs.mode == A.DETUMBLE
-    adcs.run(max_cycles=4)
+    adcs.run(max_cycles=30)
+    assert adcs.mode == A.DETUMBLE                   # the bias estimate needs 30 samples
+    adcs.run(max_cycles=60)
     assert adcs.mode == A.MAG_CAL
+    ev = [e[2] for e in adcs.events if "DETUMBLE -> MAG_CAL" in e[2]]
+    assert ev and "|w~ - b^| = 5.0" in ev[0], ev
 
 
-def test_detumble_ends_on_field_rate_when_gyro_bias_exceeds_tau1():
-    """A 30 deg/s gyro reading that is all bias: the field does not turn in the
-    body frame, so B-dot's |db/dt| test ends DETUMBLE; the thesis's raw-gyro
-    test alone (bcross law) never would."""
-    b = ScriptedBoard(rate_deg_s=30.0, mag_const=True)
-    adcs = make(b, detumble_exit_deg_s=15.0, detumble_hold_s=5)
-    adcs.run(max_cycles=10)
-    assert adcs.mode == A.MAG_CAL and adcs.meas.mag_rate_deg_s < 1e-3
-    assert any("|db/dt|" in e[2] for e in adcs.events)
-    adcs.run(max_cycles=5)
-    assert adcs.mode == A.MAG_CAL                    # no bounce back: the field rate is low
-    b2 = ScriptedBoard(rate_deg_s=30.0, mag_const=True)
-    a2 = make(b2, detumble_exit_deg_s=15.0, detumble_hold_s=5, detumble_law="bcross")
-    a2.run(max_cycles=10)
-    assert a2.mode == A.DETUMBLE
+def test_detumble_exit_stays_while_the_true_rate_is_high():
+    """Two cases that the previous exit (raw gyro OR field-direction rate below tau_1) let out:
+    20 deg/s exactly about the field line (|db/dt| = 0: the rate about B is unobservable, no
+    estimate, stay); 20 deg/s 10 deg off the field (|db/dt| = 3.5 deg/s < tau_1; the bias
+    estimate sees the 20 deg/s: stay), with a gyro bias that makes the raw reading 14 deg/s."""
+    for w in (_w_oblique(20.0, 0.0), _w_oblique(20.0, 10.0)):
+        bias = -0.3 * np.asarray(w)
+        b = SpinBoard(w, bias)
+        adcs = make(b, detumble_exit_deg_s=15.0, detumble_hold_s=5)
+        adcs.run(max_cycles=150)
+        assert adcs.mode == A.DETUMBLE, adcs.events
+        assert adcs.meas.mag_rate_deg_s < 15.0
+        assert np.degrees(np.linalg.norm(b.w + b.beta)) < 15.0
+        dr = adcs.ctl.det_rate_deg_s
+        assert dr < 0 or dr == pytest.approx(20.0, abs=0.5)
 
 
 def test_field_rate_measures_rotation():
@@ -442,6 +478,24 @@ def test_twin_detumble_reduces_rate():
     w = np.degrees(np.linalg.norm(a["omega_true"], axis=1))
     assert np.all(a["mode"] == A.DETUMBLE)
     assert w[-30:].mean() < 0.7 * w[:30].mean(), (w[:30].mean(), w[-30:].mean())
+
+
+def test_twin_detumble_from_30_deg_s_exits_only_below_tau1():
+    """Closed loop on the twin, default flight config (projection law, bias-tolerant exit), from
+    30 deg/s about a random axis with the thesis priors (gyro bias N(0, 5 deg/s) per axis,
+    uncalibrated magnetometer): the true rate falls and DETUMBLE is never left while the TRUE
+    rate is above tau_1."""
+    from boards.twin.mission import run_mission
+    r = run_mission("pycubed_1u", seed=2, duration_s=700, config={"status_every": 0},
+                    sim_overrides={"attitude.initial": "dispersed", "sensors.sun.albedo": False})
+    a = r["arrays"]
+    w = np.degrees(np.linalg.norm(a["omega_true"], axis=1))
+    det = a["mode"] == A.DETUMBLE
+    assert w[0] == pytest.approx(30.0, abs=0.1)
+    assert w[det][-1] < 0.7 * w[0]
+    if not det.all():
+        k = int(np.argmin(det))                    # first cycle after DETUMBLE
+        assert det[:k].all() and w[k] < 15.0, (k, w[k])
 
 
 def test_twin_runs_at_the_thesis_5hz_rate():

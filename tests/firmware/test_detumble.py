@@ -195,3 +195,135 @@ def test_bad_input_gives_zero_dipole():
         Detumbler([2e-3, -2e-3, 2e-3], 0.1)
     with pytest.raises(ValueError, match="m_max"):
         Detumbler([2e-3, 2e-3, 2e-3], 0.0)
+
+
+# ---------------------------------------------------------------- closed-form cases (issue 14)
+from adcs.detumble import PROJ_K1, PROJ_K2, BiasTracker  # noqa: E402
+
+
+def _cmd(det, w, B, dt=None):
+    out = unp.zeros(3)
+    ok = det.command(unp.array(w) if w is not None else None, unp.array(B), out, dt_s=dt)
+    return ok, np.array(out.tolist(), dtype=float)
+
+
+@pytest.mark.parametrize("mode", ["bcross", "projection"])
+def test_pure_spin_perpendicular_to_field_torque_is_minus_k_omega(mode):
+    """Spin w about body z in a field along body x: b.h = 0, so tau = m x B = -k w (B-cross,
+    k the gain) or -k1 J_z w (projection, k = k1 exp(0)); unsaturated."""
+    J = [2e-3, 3e-3, 4e-3]
+    det = Detumbler(J, 1e3, mode=mode, gain=1e-5)
+    w = 0.2
+    ok, m = _cmd(det, [0.0, 0.0, w], [25.0, 0.0, 0.0])
+    assert ok
+    tau = np.cross(m, [25e-6, 0.0, 0.0])
+    k_eff = 1e-5 * w if mode == "bcross" else PROJ_K1 * 4e-3 * w
+    np.testing.assert_allclose(tau, [0.0, 0.0, -k_eff], rtol=1e-5, atol=1e-12)
+    # m = (k/|B|) (w x b): along +y for w along z, b along x
+    assert m[1] > 0 and abs(m[0]) < 1e-9 and abs(m[2]) < 1e-9
+
+
+def test_projection_gain_falls_with_the_momentum_along_the_field():
+    """h at 45 deg to B: k = k1 exp(-k2 cos 45); h along B: no torque at all."""
+    J = [2e-3, 2e-3, 2e-3]
+    det = Detumbler(J, 1e3, mode="projection")
+    w = 0.1
+    ok, m = _cmd(det, [w / math.sqrt(2), 0.0, w / math.sqrt(2)], [30.0, 0.0, 0.0])
+    tau = np.cross(m, [30e-6, 0.0, 0.0])
+    h_perp = 2e-3 * w / math.sqrt(2)              # the z part of h
+    k = PROJ_K1 * math.exp(-PROJ_K2 / math.sqrt(2))
+    np.testing.assert_allclose(tau, [0.0, 0.0, -k * h_perp], rtol=1e-4, atol=1e-14)
+    ok, m = _cmd(det, [0.0, w, 0.0], [0.0, 30.0, 0.0])
+    assert ok and np.max(np.abs(m)) < 1e-9
+
+
+def test_projection_saturates_per_axis_with_the_sign_of_h_cross_b():
+    det = Detumbler([2.48e-3, 2.45e-3, 2.17e-3], [0.07, 0.05, 0.02], mode="projection")
+    w = np.array([1.5, 1.0, -2.0])
+    B = np.array([20.0, -10.0, 30.0])
+    ok, m = _cmd(det, w.tolist(), B.tolist())
+    assert ok and det.saturated and det.saturation == "clip"
+    raw = np.cross(np.diag([2.48e-3, 2.45e-3, 2.17e-3]) @ w, B / np.linalg.norm(B))
+    np.testing.assert_allclose(np.abs(m), [0.07, 0.05, 0.02], rtol=1e-6)
+    assert np.all(np.sign(m) == np.sign(raw))
+    assert np.dot(np.cross(m, B), w) < 0          # still dissipative
+
+
+@pytest.mark.parametrize("mode", ["bcross", "bdot", "projection"])
+def test_zero_field_gives_no_command(mode):
+    det = Detumbler([2e-3, 2e-3, 2e-3], 0.07, mode=mode)
+    ok, m = _cmd(det, [0.1, 0.0, 0.0], [0.0, 0.0, 0.0], dt=1.0)
+    assert not ok and np.all(m == 0.0)
+    ok, m = _cmd(det, [0.1, 0.0, 0.0], [0.3, 0.2, 0.0], dt=1.0)     # below min_field_uT
+    assert not ok and np.all(m == 0.0)
+
+
+def _spin_field(w_body, b0, t):
+    """Unit field in the body after t s of a constant body rate w_body in a fixed inertial field
+    (b_B(t) = R(t)^T b_N, R(t) = exp([w] t)): Rodrigues about w by -|w| t."""
+    w_body = np.asarray(w_body, float)
+    wn = np.linalg.norm(w_body)
+    if wn == 0:
+        return np.asarray(b0, float)
+    k = w_body / wn
+    th = -wn * t
+    v = np.asarray(b0, float)
+    return v * math.cos(th) + np.cross(k, v) * math.sin(th) + k * np.dot(k, v) * (1 - math.cos(th))
+
+
+def test_bdot_filter_keeps_the_dissipative_direction_and_removes_magnetometer_noise():
+    """A slow pure spin (1 deg/s about z, field along x): the filtered B-dot dipole lies within a
+    few degrees of the B-cross one (fixed lag angle) and its torque opposes the rate; with the
+    craft at rest and 0.3 uT noise on 25 uT, the filtered field rate is several times below the
+    raw one-sample difference (~1 deg/s)."""
+    rng = np.random.default_rng(5)
+    det = Detumbler([2e-3, 2e-3, 2e-3], 1e3, mode="bdot", gain=1e-5)
+    w = np.array([0.0, 0.0, math.radians(1.0)])
+    b0 = np.array([1.0, 0.0, 0.0])
+    for k in range(200):
+        b = _spin_field(w, b0, float(k))
+        ok, m = _cmd(det, None, (25.0 * b).tolist(), dt=1.0)
+    b = _spin_field(w, b0, 199.0)
+    m_bx = 1e-5 / 25e-6 * np.cross(w, b)
+    cosang = np.dot(m, m_bx) / np.linalg.norm(m) / np.linalg.norm(m_bx)
+    assert cosang > math.cos(math.radians(0.3 * 180 / math.pi + 3)), math.degrees(math.acos(cosang))
+    assert np.dot(np.cross(m, 25e-6 * b), w) < 0
+    assert np.linalg.norm(m) == pytest.approx(np.linalg.norm(m_bx), rel=0.05)
+    det2 = Detumbler([2e-3, 2e-3, 2e-3], 1e3, mode="bdot", gain=1e-5)
+    rates = []
+    for k in range(600):
+        B = 25.0 * b0 + 0.3 * rng.standard_normal(3)
+        _cmd(det2, None, B.tolist(), dt=1.0)
+        if k > 100:
+            rates.append(det2.bdot_rate())
+    raw = math.sqrt(2) * 0.3 / 25.0 * math.sqrt(2)       # ~ |difference of two noisy unit vectors|, rad/s
+    assert np.mean(rates) < raw / 4, (np.mean(rates), raw)
+
+
+def _feed_tracker(tr, w, beta, b0, n, dt=1.0, rng=None, noise=0.0):
+    for k in range(n):
+        b = _spin_field(w, b0, k * dt)
+        B = 30.0 * b + (noise * rng.standard_normal(3) if noise else 0.0)
+        g = np.asarray(w) + np.asarray(beta)
+        tr.add(unp.array(B.tolist()), unp.array(g.tolist()), int(k * dt * 1e9))
+
+
+def test_bias_tracker_recovers_the_bias_of_a_fast_oblique_spin():
+    """Gyro = w + beta with a 9 deg/s bias, 20 deg/s spin 60 deg off the field: after 200 s at 1 Hz
+    the fading-memory estimate gives the bias to 0.1 deg/s and the true rate (about B too)."""
+    rng = np.random.default_rng(2)
+    w = math.radians(20.0) * np.array([math.sin(math.radians(60)), 0.0, math.cos(math.radians(60))])
+    beta = np.radians([5.0, -6.0, 4.5])
+    tr = BiasTracker(300.0)
+    _feed_tracker(tr, w, beta, [0.0, 0.0, 1.0], 200, rng=rng, noise=0.05)
+    assert tr.valid
+    np.testing.assert_allclose(np.degrees(tr.beta), np.degrees(beta), atol=0.1)
+    assert tr.rate_deg_s == pytest.approx(20.0, abs=0.1)
+
+
+def test_bias_tracker_gives_nothing_for_a_spin_about_the_field_line():
+    """Spin about B: the field does not move in the body, so the rate about B (and the bias
+    along B) is unobservable: no estimate, hence no DETUMBLE exit from it."""
+    tr = BiasTracker(300.0)
+    _feed_tracker(tr, [0.0, 0.0, math.radians(20.0)], np.radians([1.0, 2.0, 3.0]), [0.0, 0.0, 1.0], 200)
+    assert not tr.valid and tr.rate_deg_s < 0

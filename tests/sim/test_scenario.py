@@ -130,3 +130,24 @@ def test_tle_scenario_and_truth_command(tmp_path):
     assert np.allclose(np.linalg.norm(d["q_body_to_eci"], axis=1), 1.0)
     assert str(d["quaternion_convention"]).startswith("scalar-first")
     assert cli.main(["truth", "--scenario", "pycubed_1u", "--out", str(out), "--set", "orbit.i_deg_mean=500"]) == 2
+
+
+def test_dispersed_initial_rate_magnitude_and_axis():
+    """attitude.initial = 'dispersed': |w0| uniform in [min, max] deg/s about a uniform random axis,
+    seeded; min > max refused naming both keys."""
+    mags, axes = [], []
+    for seed in range(40):
+        sc = load_scenario("pycubed_1u", {"attitude.initial": "dispersed", "attitude.omega0_min_deg_s": 10.0,
+                                          "attitude.omega0_max_deg_s": 30.0, "sensors.sun.albedo": False})
+        w = Simulator(sc, seed=seed).truth().omega_rad_s
+        mags.append(np.degrees(np.linalg.norm(w)))
+        axes.append(w / np.linalg.norm(w))
+    mags = np.array(mags)
+    assert mags.min() >= 10.0 - 1e-9 and mags.max() <= 30.0 + 1e-9 and mags.std() > 3.0
+    assert np.linalg.norm(np.mean(axes, axis=0)) < 0.4          # no preferred direction
+    sc = load_scenario("pycubed_1u", {"attitude.initial": "dispersed", "sensors.sun.albedo": False})
+    w1 = Simulator(sc, seed=3).truth().omega_rad_s
+    assert np.degrees(np.linalg.norm(w1)) == pytest.approx(30.0, abs=1e-9)   # default: exactly 30 deg/s
+    np.testing.assert_array_equal(w1, Simulator(sc, seed=3).truth().omega_rad_s)
+    with pytest.raises(ScenarioError, match="omega0_min_deg_s = 40 must not exceed attitude.omega0_max_deg_s = 30"):
+        load_scenario("pycubed_1u", {"attitude.initial": "dispersed", "attitude.omega0_min_deg_s": 40.0})

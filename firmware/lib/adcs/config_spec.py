@@ -15,6 +15,9 @@ SPEC = {
     # tau_1: leave DETUMBLE when the bias-corrected rate |g - beta^| (beta^ estimated in DETUMBLE from the field
     # direction rate, adcs.detumble.BiasTracker) and the field-direction rate are both below this
     "detumble_exit_deg_s": (15.0, float, 0.01, 360.0),
+    # relative error allowed for |g - beta^| before MAG_CAL (uncalibrated magnetometer, Table 5.2 scale sigma 0.2):
+    # the exit needs |g - beta^| < tau_1 / (1 + this)
+    "detumble_rate_err_frac": (0.2, float, 0.0, 1.0),
     "detumble_hold_s": (30, int, 0, 86400),  # the rate must stay below the threshold this long
     "detumble_max_s": (21600, int, 10, 10000000),  # time cap of DETUMBLE (then MAG_CAL anyway, logged)
     # DETUMBLE law: 'bdot' (filtered field-direction rate, no gyro), 'bcross' (thesis Eq. 5.1) or 'projection'

@@ -60,12 +60,16 @@ def _detumbled(mm):
     # rate, about B too), below tau_1, and the field-direction rate |db^/dt| (a gyro-free lower
     # bound of the rate perpendicular to B; ~1 deg/s of magnetometer noise at 1 Hz allowed) also,
     # held for detumble_hold_s.  No bias estimate yet (the field has not swept the body enough):
-    # not detumbled.  The raw gyro alone is never trusted (its bias can reach tau_1).
+    # not detumbled.  The raw gyro alone is never trusted (its bias can reach tau_1).  Before
+    # MAG_CAL the field is uncalibrated, and its scale/non-orthogonality errors (thesis Table 5.2,
+    # sigma 0.2) enter beta^ in proportion to the rate: the estimate must be below
+    # tau_1 / (1 + detumble_rate_err_frac).
     cfg = mm.cfg
     m = mm.meas
     tau1 = float(cfg.detumble_exit_deg_s)
     w = mm.ctl.det_rate_deg_s
-    slow = m.ok_gyro and m.ok_mag and 0.0 <= w < tau1 and m.mag_rate_deg_s < tau1 + _FIELD_RATE_NOISE_DEG_S
+    slow = (m.ok_gyro and m.ok_mag and 0.0 <= w < tau1 / (1.0 + float(cfg.detumble_rate_err_frac))
+            and m.mag_rate_deg_s < tau1 + _FIELD_RATE_NOISE_DEG_S)
     if mm.held(slow, cfg.detumble_hold_s):
         return "|w~ - b^| = %.2f deg/s, |db/dt| = %.2f deg/s < tau_1" % (w, m.mag_rate_deg_s)
     return None
