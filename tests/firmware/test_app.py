@@ -295,7 +295,7 @@ def test_calibration_store_round_trip_skips_finished_phases(tmp_path):
         cal.C_est[j] = 0.9 + 0.02 * j
     cal.save(adcs.clock.t_ns)
     assert not os.path.exists(path + ".tmp")
-    b2 = ScriptedBoard(rate_deg_s=5.0)
+    b2 = SpinBoard(_w_oblique(5.0, 60.0), [0.0, 0.0, 0.0])     # consistent gyro and field: the exit can fire
     a2 = make(b2, cal_path=path, detumble_exit_deg_s=10.0, detumble_hold_s=0)
     assert a2.cal.magcal_done and a2.cal.diodecal_done
     assert a2.mag_params == pytest.approx(adcs.mag_params)
@@ -303,6 +303,7 @@ def test_calibration_store_round_trip_skips_finished_phases(tmp_path):
     # the restored magnetometer calibration is applied: x = (B~x - x0) / a
     a2.run(max_cycles=2)
     assert float(a2.meas.mag_body[0]) == pytest.approx((float(a2.meas.mag_raw[0]) - 1.5) / 1.1, rel=1e-5)
+    a2.run(max_cycles=60)                               # the DETUMBLE bias estimate needs ~30 samples
     assert a2.mode == A.FINE_DETUMBLE                   # MAG_CAL and DIODE_CAL skipped
 
 
