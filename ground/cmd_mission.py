@@ -94,6 +94,19 @@ def print_report(s, out=print):
     pe = s.get("pointing_err_deg")
     if pe:
         rows.append(("pointing error (axis to Sun, true)", _fmt(s.get("pointing_err_deg_true"), " deg mean")))
+    sp = s.get("sun_pointing")
+    if sp:
+        rows.append(("Sun pointing: time to acquire", "-" if sp["acquire_s"] is None else "%.0f s after POINTING entry "
+                     "(< %g deg for %g s, sunlit)" % (sp["acquire_s"], sp["acquired_deg"], sp["settle_s"])))
+        w = sp["lit_after_1orbit"]
+        rows.append(("Sun-axis error, sunlit, entry + 1 orbit",
+                     "mean %.2f, p95 %.2f, max %.2f deg (n=%d)" % (w["mean"], w["p95"], w["max"], w["n"])
+                     if w["n"] else "- (POINTING shorter than 1 orbit)"))
+        if sp["reacquire_s"]:
+            rows.append(("re-acquired after eclipse exit", ", ".join("-" if x is None else "%.0f s" % x
+                                                                     for x in sp["reacquire_s"])))
+        rows.append(("coils in POINTING", "%.3f W h per orbit, on in %.0f %% of cycles" % (
+            sp["coil_Wh_per_orbit"], 100.0 * sp["duty"])))
     mk = s.get("mekf")
     if mk:
         rej = ", ".join("%s %d" % (k, v) for k, v in sorted(mk["rejected"].items()) if v)

@@ -461,4 +461,62 @@ def summarize(a, adcs, sim, cfg):
         ax = ax / np.linalg.norm(ax)
         s["pointing_err_deg_true"] = _mean(vec_angle_deg(np.broadcast_to(ax, a["sun_body_true"][pm].shape),
                                                          a["sun_body_true"][pm]))
+        s["sun_pointing"] = sun_pointing_metrics(a, ax, float(sim.orbit_period_s), sim.coils, cfg)
     return s
+
+
+def sun_pointing_metrics(a, axis_B, orbit_s, coils, cfg, settle_s=600.0, acquired_deg=5.0):
+    """Sun pointing against truth (issue 14): the configured body axis vs the true Sun direction.
+
+    * ``acquire_s``: from the first POINTING entry until the error first stays below
+      ``acquired_deg`` for ``settle_s`` in sunlight (None if never);
+    * ``lit_after_1orbit``: mean / p95 / max of the error in sunlight (true lit fraction > 0.5)
+      while in POINTING, from entry + 1 orbit (the issue's window; n = 0 when the run is shorter);
+    * ``reacquire_s``: per eclipse exit in that window, the time until the error is back below
+      ``acquired_deg`` (None if not before the next eclipse or the end);
+    * ``coil_Wh_per_orbit`` and ``duty``: electrical energy of the coils while in POINTING, from
+      the true per-axis dipole (V = |m| R / (N A), P = V^2 / R) energised for cycle - settle of
+      each cycle, per orbit; duty = fraction of POINTING cycles with any coil on."""
+    t = a["t_s"]
+    mode = a["mode"].astype(int)
+    pm = mode == 6
+    if not pm.any():
+        return None
+    err = vec_angle_deg(np.broadcast_to(axis_B, a["sun_body_true"].shape), a["sun_body_true"])
+    lit = a["lit_true"] > 0.5
+    i0 = int(np.nonzero(pm)[0][0])
+    t0 = float(t[i0])
+    out = {"entry_s": t0, "acquired_deg": acquired_deg, "settle_s": settle_s}
+    ok = pm & lit & (err < acquired_deg)
+    acq = None
+    run0 = None
+    for i in range(i0, len(t)):
+        if ok[i]:
+            if run0 is None:
+                run0 = i
+            if t[i] - t[run0] >= settle_s:
+                acq = float(t[run0] - t0)
+                break
+        elif lit[i] or not pm[i]:
+            run0 = None
+    out["acquire_s"] = acq
+    win = pm & lit & (t >= t0 + orbit_s)
+    e = err[win]
+    out["lit_after_1orbit"] = ({"mean": float(np.mean(e)), "p95": float(np.percentile(e, 95)),
+                                "max": float(np.max(e)), "n": int(len(e))} if len(e) else {"n": 0})
+    re = []
+    after = t >= t0 + orbit_s
+    for i in np.nonzero(after[1:] & lit[1:] & ~lit[:-1])[0] + 1:
+        j = i
+        while j < len(t) and lit[j] and not (err[j] < acquired_deg):
+            j += 1
+        re.append(float(t[j] - t[i]) if j < len(t) and lit[j] else None)
+    out["reacquire_s"] = re
+    dt_on = (cfg.cycle_ms - cfg.settle_ms) / 1000.0
+    V = np.abs(a["dipole_true"][pm]) / np.asarray(coils.m_per_volt)[None, :]
+    P = np.sum(V * V / np.asarray(coils.r)[None, :], axis=1)
+    dur = float(np.sum(pm)) * cfg.cycle_ms / 1000.0
+    out["coil_Wh_per_orbit"] = float(np.sum(P) * dt_on / 3600.0 / (dur / orbit_s)) if dur > 0 else None
+    out["duty"] = float(np.mean(np.any(a["dipole_true"][pm] != 0.0, axis=1)))
+    out["pointing_s"] = dur
+    return out

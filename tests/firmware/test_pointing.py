@@ -5,7 +5,8 @@ estimator is not in the loop).  Results, stated honestly:
   attitude to < 1 deg within ~5 orbits when nothing but gravity gradient disturbs it, but it is very
   fragile: an uncompensated residual dipole of 3e-5 A m^2 leaves 15-20 deg, 1e-4 A m^2 prevents
   convergence (exploratory runs, not asserted here);
-* spin-stabilised Sun pointing (SpinPointing) holds a 2e-3 A m^2 residual dipole to ~3 deg."""
+* spin-stabilised Sun pointing (SpinPointing): closed forms of its two stages, saturation, the
+  dead-band modulator, and a closed loop with the DRV8830 chain and a 2e-3 A m^2 residual dipole."""
 import math
 
 import numpy as np
@@ -173,31 +174,162 @@ def test_nadir_pd_converges_in_ideal_conditions():
     assert med[-1] < 3.0 and p90[-1] < 6.0, (med, p90)
 
 
-def test_spin_sun_pointing_with_residual_dipole():
-    """Sun pointing by a 5.7 deg/s major-axis spin; a 2e-3 A m^2 body-fixed residual dipole
-    (uncompensated); random attitude and 1 deg/s to start; dt = 2 s; two orbits."""
-    rng = np.random.default_rng(1)
-    ctl = SpinPointing(J1U.tolist(), 0.1, spin_rate_rad_s=0.1)
+# -- SpinPointing (spin-stabilised Sun pointing, hybrid Lyapunov after Fisch & Manchester) --------
+
+JZ = [2.48e-3, 2.45e-3, 2.17e-3]
+
+
+def _spin(**kw):
+    args = dict(spin_axis=[0.0, 0.0, 1.0], spin_rate_rad_s=0.1, k_sun=0.02, k_nut=0.05, k_spin=0.05)
+    args.update(kw)
+    return SpinPointing(JZ, 0.07, **args)
+
+
+def _cmd(ctl, w, B, s):
+    out = unp.zeros(3)
+    ok = ctl.command(_u(w), _u(B), None if s is None else _u(s), out)
+    return ok, np.array(out.tolist(), dtype=float)
+
+
+def test_pure_spin_at_the_sun_needs_no_dipole():
+    """Closed form: spinning at w_s about a = s, no products of inertia: h = h_s, e_s = 0, no
+    nutation, omega x h = 0 -> zero dipole, and the law is in its Sun stage."""
+    ctl = _spin()
+    ok, m = _cmd(ctl, [0.0, 0.0, 0.1], [20.0, -5.0, 30.0], [0.0, 0.0, 1.0])
+    assert ok and ctl.stage == 2
+    assert np.max(np.abs(m)) < 1e-12
+    assert ctl.error_rad == pytest.approx(0.0, abs=1e-6) and ctl.nutation_rad == pytest.approx(0.0, abs=1e-9)
+
+
+def test_sun_stage_torque_is_the_projected_steering_torque():
+    """Known field: for a pure spin about a with the Sun 20 deg off, the realised torque m x B equals
+    (I - b b^T) tau_des with tau_des = k_sun |h| (u - (u.h^) h^), u = J s / |J s| (computed here
+    independently), so it turns h toward the Sun."""
+    ctl = _spin()
+    Jm = np.diag(JZ)
+    w = np.array([0.0, 0.0, 0.1])
+    th = math.radians(20.0)
+    s = np.array([math.sin(th) * math.cos(0.4), math.sin(th) * math.sin(0.4), math.cos(th)])
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        B = 35.0 * rng.standard_normal(3)
+        ok, m = _cmd(ctl, w, B, s)
+        assert ok and ctl.stage == 2
+        h = Jm @ w
+        u = Jm @ s / np.linalg.norm(Jm @ s)
+        hh = h / np.linalg.norm(h)
+        tau_des = 0.02 * np.linalg.norm(h) * (u - (u @ hh) * hh)
+        b = B / np.linalg.norm(B)
+        np.testing.assert_allclose(np.cross(m, B * 1e-6), tau_des - b * (b @ tau_des), rtol=2e-4,
+                                   atol=1e-6 * np.linalg.norm(tau_des))
+        assert math.degrees(ctl.error_rad) == pytest.approx(20.0, abs=1e-3)
+
+
+def test_spin_up_stage_and_hysteresis():
+    """From rest: stage 1, tau_des = -k_spin (J omega - w_s J a), realised across B; it stays in
+    stage 1 until |h - h_s| < 0.15 |h_s|, and is sent back past 0.3."""
+    ctl = _spin(k_spin=0.005)                                  # unsaturated here
+    B = np.array([30.0, 10.0, -20.0])
+    ok, m = _cmd(ctl, [0.0, 0.0, 0.0], B, [0.0, 0.0, 1.0])
+    assert ok and ctl.stage == 1 and not ctl.saturated
+    tau_des = -0.005 * (0.0 - 0.1 * np.array([0.0, 0.0, JZ[2]]))
+    b = B / np.linalg.norm(B)
+    np.testing.assert_allclose(np.cross(m, B * 1e-6), tau_des - b * (b @ tau_des), rtol=1e-4)
+    _cmd(ctl, [0.0, 0.0, 0.08], B, [0.0, 0.0, 1.0])          # 20 % slow: still stage 1
+    assert ctl.stage == 1
+    _cmd(ctl, [0.0, 0.0, 0.09], B, [0.0, 0.0, 1.0])          # 10 %: Sun stage
+    assert ctl.stage == 2
+    _cmd(ctl, [0.0, 0.0, 0.08], B, [0.0, 0.0, 1.0])          # 20 %: hysteresis keeps stage 2
+    assert ctl.stage == 2
+    _cmd(ctl, [0.0, 0.0, 0.06], B, [0.0, 0.0, 1.0])          # 40 %: back to stage 1
+    assert ctl.stage == 1
+    ctl.reset()
+    assert ctl.stage == 1
+    # no attitude (eclipse, sigma too large): the spin law alone, whatever the stage
+    ok, m = _cmd(ctl, [0.0, 0.0, 0.1], B, None)
+    assert ok and math.isnan(ctl.error_rad) and np.max(np.abs(m)) < 1e-6        # float32 rounding only
+
+
+def test_saturation_keeps_the_direction_within_per_axis_limits():
+    ctl = SpinPointing(JZ, [0.05, 0.02, 0.05], spin_axis=[0, 0, 1], spin_rate_rad_s=0.5, k_spin=1.0)
+    free = SpinPointing(JZ, [1e3, 1e3, 1e3], spin_axis=[0, 0, 1], spin_rate_rad_s=0.5, k_spin=1.0)
+    B = [3.0, -12.0, 25.0]
+    ok, m = _cmd(ctl, [0.0, 0.0, 0.0], B, [0.0, 0.0, 1.0])
+    _, m_free = _cmd(free, [0.0, 0.0, 0.0], B, [0.0, 0.0, 1.0])
+    assert ok and ctl.saturated and not free.saturated
+    assert np.all(np.abs(m) <= np.array([0.05, 0.02, 0.05]) * (1 + 1e-6))
+    assert np.max(np.abs(m) / np.array([0.05, 0.02, 0.05])) == pytest.approx(1.0, rel=1e-6)
+    np.testing.assert_allclose(m / np.linalg.norm(m), m_free / np.linalg.norm(m_free), atol=1e-6)
+
+
+def test_dead_band_modulator_delivers_the_mean_dipole():
+    """DRV8830 dead band 0.0068 A m^2: a steady command below it still arrives on average (sigma-
+    delta), each pulse at or above the dead band; without the modulator nothing would."""
+    ctl = _spin(deadband_Am2=0.0068, leak=1.0)
+    ref = _spin()
+    w, B, s = [0.0, 0.0, 0.1], [0.0, 30.0, 0.0], [math.sin(0.02), 0.0, math.cos(0.02)]
+    _, m_cont = _cmd(ref, w, B, s)
+    assert 0.0 < np.max(np.abs(m_cont)) < 0.0068          # the continuous command is inside the band
+    outs = np.array([_cmd(ctl, w, B, s)[1] for _ in range(300)])
+    nz = outs[np.abs(outs) > 0]
+    assert len(nz) and np.all(np.abs(nz) >= 0.0068 - 1e-9)
+    np.testing.assert_allclose(outs.mean(axis=0), m_cont, atol=0.0068 / 300 * 2)
+
+
+def test_spin_bad_input():
+    ctl = _spin()
+    assert not _cmd(ctl, [float("nan"), 0, 0], [20, 0, 0], [0, 0, 1])[0]
+    assert not _cmd(ctl, [0, 0, 0.1], [0.1, 0, 0], [0, 0, 1])[0]          # field too weak
+    assert not _cmd(ctl, [0, 0, 0.1], [20, 0, 0], [0, 0, 0])[0]
+    with pytest.raises(ValueError, match="products"):
+        SpinPointing(JZ, 0.07, products=[0.0, 2e-3, 0.0])
+    with pytest.raises(ValueError, match="dead"):
+        SpinPointing(JZ, 0.07, deadband_Am2=0.1)
+
+
+def test_spin_sun_pointing_closed_loop_with_residual_dipole():
+    """Closed loop (float64 rigid body with products of inertia, tilted-dipole field, gravity
+    gradient, DRV8830 steps and dead band, 0.1 s coils-off window, 1 Hz control with gyro noise):
+    from 40 deg off and at rest, a 2e-3 A m^2 uncompensated residual dipole; the body +Z axis
+    ends within a few degrees of the Sun in 1.2 orbits."""
+    from sim.sensors import CoilSet
+    rng = np.random.default_rng(4)
+    Jm = np.array([[2.48e-3, 2.0e-5, -1.5e-5], [2.0e-5, 2.45e-3, 3.0e-5], [-1.5e-5, 3.0e-5, 2.17e-3]])
+    Ji = np.linalg.inv(Jm)
+    ctl = SpinPointing(JZ, 0.07, spin_axis=[0, 0, 1], spin_rate_rad_s=0.1, k_sun=0.02, k_nut=0.05,
+                       k_spin=0.05, deadband_Am2=0.0068, products=[2.0e-5, -1.5e-5, 3.0e-5])
+    coils = CoilSet({"turns": [100.0] * 3, "area_m2": [0.0064] * 3, "resistance_ohm": [45.0] * 3,
+                     "driver": "drv8830", "leak_uT_per_Am2": [0.0] * 3})
     sN = np.array([0.3, 0.9, 0.3])
     sN /= np.linalg.norm(sN)
+    # start with +Z 40 deg from the Sun
+    ax = np.cross([0.0, 0.0, 1.0], sN)
+    ax /= np.linalg.norm(ax)
+    ang = math.acos(sN[2]) - math.radians(40.0)
+    q = np.array([math.cos(ang / 2), *(math.sin(ang / 2) * ax)])
+    w = np.zeros(3)
+    rdip = 2e-3 * np.array([0.6, -0.48, 0.64])
     wb, Bb, sb, m = (unp.zeros(3) for _ in range(4))
-    over = {"m": 0.0}
-
-    def step(t, q, w, B_T, r, v, R):
-        s_B = R.T @ sN
+    n = int(1.2 * ORBIT_S)
+    err = np.empty(n)
+    for k in range(n):
+        t = float(k)
+        R = dcm(q)
+        BN = dipole_field_N_T(t)
+        r, _v = orbit_rv(t)
+        sB = R.T @ sN
+        wm = w + 2.73e-4 * rng.standard_normal(3)
+        Bm = (R.T @ BN) * 1e6 + 0.3 * rng.standard_normal(3)
         for i in range(3):
-            wb[i], Bb[i], sb[i] = w[i], B_T[i] * 1e6, s_B[i]
+            wb[i], Bb[i], sb[i] = float(wm[i]), float(Bm[i]), float(sB[i])
         ctl.command(wb, Bb, sb, m)
-        mv = np.array(m.tolist(), dtype=float)
-        over["m"] = max(over["m"], np.max(np.abs(mv)) / 0.1)
-        return mv, math.degrees(ctl.error_rad)
-
-    q0 = rng.standard_normal(4)
-    q0 /= np.linalg.norm(q0)
-    err, w = _fly(step, q0, np.radians(1.0) * rng.standard_normal(3), 2, 2.0,
-                  rdip_B=2e-3 * np.array([0.6, -0.8, 0.0]))
-    med = np.median(err, axis=1)
-    p90 = np.percentile(err, 90, axis=1)
-    assert med[-1] < 4.0 and p90[-1] < 5.0, (med, p90)
-    assert np.degrees(np.linalg.norm(w)) == pytest.approx(5.73, rel=0.05)
-    assert over["m"] <= 1.0 + 1e-6
+        mt = coils.command(np.array(m.tolist(), dtype=float))
+        err[k] = math.degrees(math.acos(np.clip((R @ [0.0, 0.0, 1.0]) @ sN, -1.0, 1.0)))
+        for h, on in ((0.1, False), (0.45, True), (0.45, True)):
+            Rj = dcm(q)
+            tau = np.cross(rdip + (mt if on else 0.0), Rj.T @ BN) + _gg(Rj, r, Jm)
+            q, w = rk4_rigid(q, w, Jm, Ji, tau, h)
+    assert err[0] == pytest.approx(40.0, abs=0.1)
+    last = err[int(0.6 * ORBIT_S):]
+    assert np.mean(last) < 3.0 and np.percentile(last, 95) < 6.0, (np.mean(last), np.percentile(last, 95))
+    assert 4.0 < math.degrees(np.linalg.norm(w)) < 7.0          # spinning at about w_s (5.7 deg/s)

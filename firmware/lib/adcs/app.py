@@ -351,9 +351,8 @@ class ADCS:
             if est.sigma_att_deg <= float(self.cfg.pointing_max_sigma_deg):
                 ctl.point(self.env.sun_in_body(est.q_est), m.omega_est, m.mag_body, dip)
             elif m.ok_gyro and m.ok_mag:
-                # attitude too uncertain to point (eclipse): damp the rate instead
-                ctl.damp(m.omega_est, m.mag_body, dip)
-                ctl.pointing_err_deg = float("nan")
+                # attitude too uncertain to point (eclipse): hold the spin / damp the rate
+                ctl.hold(m.omega_est, m.mag_body, dip)
         self._switch(modes.check(EXIT))
 
     def _switch(self, decision):

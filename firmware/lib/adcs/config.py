@@ -271,6 +271,14 @@ def cross_check(cfg):
         cfg.errors.append("config: key 'detumble_law' must be 'bdot', 'bcross' or 'projection', got %r; default used"
                           % cfg.detumble_law)
         cfg.detumble_law = SPEC["detumble_law"][0]
+    if cfg.pointing_law not in ("spin", "pd"):
+        cfg.errors.append("config: key 'pointing_law' must be 'spin' or 'pd', got %r; default used" % cfg.pointing_law)
+        cfg.pointing_law = SPEC["pointing_law"][0]
+    if cfg.pointing_law == "spin" and not cfg.pointing_max_rate_deg_s > cfg.pointing_spin_deg_s:
+        cfg.errors.append("config: key 'pointing_max_rate_deg_s' (%g) must exceed pointing_spin_deg_s (%g); "
+                          "defaults used" % (cfg.pointing_max_rate_deg_s, cfg.pointing_spin_deg_s))
+        cfg.pointing_max_rate_deg_s = SPEC["pointing_max_rate_deg_s"][0]
+        cfg.pointing_spin_deg_s = SPEC["pointing_spin_deg_s"][0]
     if cfg.pointing_target not in ("sun",):
         cfg.errors.append("config: key 'pointing_target' must be 'sun', got %r; default used" % cfg.pointing_target)
         cfg.pointing_target = "sun"

@@ -100,12 +100,24 @@ SPEC = {
     "pointing_enable": (True, bool, None, None),  # enter POINTING when pointing.py exists and MEKF converged
     "pointing_target": ("sun", str, None, None),  # pointing target: 'sun' (point pointing_axis at the Sun)
     "pointing_axis": ([0.0, 0.0, 1.0], list, -1.0, 1.0),  # body axis to point (unit vector, body frame)
-    # above this attitude sigma POINTING only damps the rate (B-cross), e.g. in eclipse
+    # above this attitude sigma POINTING only holds the spin (law 'spin') or damps the rate (law 'pd')
     "pointing_max_sigma_deg": (5.0, float, 0.01, 180.0),
-    # POINTING falls back to FINE_DETUMBLE above this |w - b^|
-    "pointing_max_rate_deg_s": (3.0, float, 0.01, 360.0),
+    # POINTING falls back to FINE_DETUMBLE above this |w - b^| (must exceed pointing_spin_deg_s)
+    "pointing_max_rate_deg_s": (15.0, float, 0.01, 360.0),
     "pointing_max_aborts": (3, int, 1, 1000),  # after this many rate fall-backs POINTING is disabled (MEKF hold)
-    # pointing PD natural frequency (rad/s); 0.004 gives dipoles below the DRV8830 dead band
+    # 'spin': spin-stabilised Sun pointing (adcs.pointing.SpinPointing, the pointing axis is the spin axis);
+    # 'pd': three-axis PD through the field projection (MagPointing; degrees to tens of degrees, see pointing.py)
+    "pointing_law": ("spin", str, None, None),
+    "pointing_spin_deg_s": (5.73, float, 0.5, 30.0),  # spin rate about pointing_axis (law 'spin')
+    "pointing_k_sun": (0.02, float, 1e-4, 1.0),  # 1/s: the momentum turns to the Sun at k_sun sin(error) rad/s
+    "pointing_k_nut": (0.05, float, 0.0, 1.0),  # 1/s: nutation damping (rate across the spin axis)
+    "pointing_k_spin": (0.05, float, 1e-4, 1.0),  # 1/s: spin-up / spin-rate loop
+    # products of inertia Jxy, Jxz, Jyz (kg m^2, body) for the spin law's gyroscopic feed-forward (CAD values)
+    "inertia_products_kg_m2": ([2.0e-5, -1.5e-5, 3.0e-5], list, -1.0, 1.0),
+    # per-axis dipole below which the coil driver drives nothing (DRV8830 VSET < 6: 6 x 80.3 mV x N A / R,
+    # 0.0068 A m^2 for the PyCubed coils); the spin law sigma-delta modulates across it; 0 = none
+    "coil_deadband_Am2": (0.0068, float, 0.0, 1.0),
+    # pointing PD natural frequency (rad/s, law 'pd'); 0.004 gives dipoles below the DRV8830 dead band
     "pointing_wn_rad_s": (0.05, float, 1e-5, 1.0),
     # --- models -------------------------------------------------------------
     "igrf_degree": (10, int, 1, 13),  # IGRF degree evaluated on board

@@ -10,6 +10,7 @@
 #     ctl.detumble(meas, dt_s, out)                 # DETUMBLE's law
 #     ctl.damp(omega, B, out)                       # B-cross on a rate (fine detumble, eclipse)
 #     ctl.start_pointing(health); ctl.point(env.sun_in_body(q_est), omega, B, out)
+#     ctl.hold(omega, B, out)                       # POINTING without a trusted attitude
 #
 # CircuitPython + ulab 6.5.3 only.
 import math
@@ -132,22 +133,48 @@ class Control:
 
     # -- pointing ------------------------------------------------------------------------
     def start_pointing(self, health):
+        # POINTING entry: the configured law (made once), restarted from its first stage.
         pm = self.pointing_mod
         if pm is not None and self.pointer is None:
             self.pointer = health.call(lambda: self._make_pointer(pm), "pointing init")
+        p = self.pointer
+        if p is not None and self.cfg.pointing_law == "spin":
+            p.reset()
 
     def stop_pointing(self):
         self.pointer = None
 
     def _make_pointer(self, pm):
+        cfg = self.cfg
+        if cfg.pointing_law == "spin":
+            cls = getattr(pm, "SpinPointing", None)
+            if cls is None:
+                return None
+            return cls(cfg.inertia_kg_m2, self.dipole_limits(), spin_axis=self._axis_B,
+                       spin_rate_rad_s=float(cfg.pointing_spin_deg_s) / R2D, k_sun=float(cfg.pointing_k_sun),
+                       k_nut=float(cfg.pointing_k_nut), k_spin=float(cfg.pointing_k_spin),
+                       deadband_Am2=float(cfg.coil_deadband_Am2), products=cfg.inertia_products_kg_m2)
         cls = getattr(pm, "MagPointing", None)
         if cls is None:
             return None
-        cfg = self.cfg
         return cls(cfg.inertia_kg_m2, float(cfg.dipole_max_Am2), omega_n_rad_s=float(cfg.pointing_wn_rad_s))
 
     def point(self, sun_B, omega, B, out):
         # Point the configured body axis at the Sun direction sun_B (body frame: the on-board
         # Sun model at the estimated attitude, so it also works in eclipse).
-        self.pointer.command_direction(omega, B, self._axis_B, sun_B, out)
-        self.pointing_err_deg = self.pointer.error_rad * R2D
+        p = self.pointer
+        if self.cfg.pointing_law == "spin":
+            p.command(omega, B, sun_B, out)
+        else:
+            p.command_direction(omega, B, self._axis_B, sun_B, out)
+        self.pointing_err_deg = p.error_rad * R2D
+
+    def hold(self, omega, B, out):
+        # POINTING without a trusted attitude (eclipse, sigma above pointing_max_sigma_deg): the
+        # spin law keeps the spin and damps nutation (the momentum stays put in inertial space);
+        # the PD law damps the rate.
+        if self.cfg.pointing_law == "spin":
+            self.pointer.command(omega, B, None, out)
+        else:
+            self.damp(omega, B, out)
+        self.pointing_err_deg = float("nan")

@@ -217,26 +217,63 @@ class MagPointing:
 
 
 class SpinPointing:
-    # Spin-stabilised direction pointing (e.g. a Sun-pointing, power-positive safe attitude) with
-    # magnetorquers only.  The body spins about the axis `spin_axis` (default: the major principal
-    # axis, which is passively stable) at `spin_rate_rad_s`, and the angular momentum is steered to the
-    # target direction (inertially fixed, given in the body frame each call, e.g. the estimated Sun
-    # vector):
+    # Spin-stabilised Sun pointing with magnetorquers only: a hybrid Lyapunov law after Fisch &
+    # Manchester (RoboticExplorationLab/Sun_Pointing_Lyapunov; anchors.md).  The body spins about
+    # its pointing axis a (unit, body) at w_s, and the angular momentum h = J omega is turned so
+    # that a goes to the Sun s.  Two stages, each decreasing its own Lyapunov function, with
+    # hysteresis between them (h_s = w_s J a, the momentum of the pure spin about a):
     #
-    #     h = J omega,  h_d = J_a w_s d_B  (body),
-    #     tau_des = -k_h (h - h_d) - k_nut J (omega - (omega . a) a)     (momentum error + nutation damping)
-    #     m = (B x tau_des) / |B|^2,  scaled to the coil limits.
+    #   stage 1 (spin-up, V1 = |h - h_s| / |h_s|):   tau = -k_spin (h - h_s) + omega x h
+    #     entered when V1 > enter (0.3), left when V1 < leave (0.15); needs no attitude;
+    #   stage 2 (Sun, V2 = angle(h, J s)):
+    #     tau = k_sun |h| e_s - k_nut J (omega - (omega.a) a) + omega x h
+    #     e_s = u - (u.h^) h^ with u = J s / |J s| (|e_s| = sin V2; unit length beyond 90 deg) turns
+    #     h toward the momentum of a spin about a = s at k_sun sin V2 rad/s; the nutation damping
+    #     makes the body axis a follow h.  No spin-rate term here: realised only across B, a torque
+    #     along a leaks -(b.a) b across it, which pushes h off the Sun without averaging out (b and a
+    #     are both nearly fixed in inertial space; measured: 8 deg mean error with it, 1.3 without).
+    #     The spin rate drifts slowly instead, and stage 1 restores it past ``enter``.
+    # omega x h cancels the gyroscopic torque (J omega' = tau - omega x J omega), so that a spin
+    # about an axis that is not quite principal (the 1U's products of inertia tilt its minor axis
+    # ~6 deg from +Z) stays about a; the full inertia (products too) comes from the config.
+    # Stage 1 fixes the sign of the spin before the Sun stage turns h (the single linear law
+    # h -> |h_s| s has a second equilibrium, spinning backwards with a away from the Sun).
+    # Without attitude (sun_B None: eclipse with a large attitude sigma) stage 1's law alone
+    # holds the spin; the momentum then stays where it is in inertial space.  The spin averages
+    # body-fixed disturbances (a residual dipole's component across a); what is left,
+    # m_res,a (a x B), is held off by k_sun.
     #
-    # The momentum loop is an integrator in the inertial frame whose torque is only lost along B (which
-    # rotates over the orbit); the spin gives gyroscopic stiffness and averages body-fixed disturbances
-    # such as a residual dipole.  command(omega, B_uT, dir_B, out) -> bool; error_rad = angle(a, d).
+    # Dipole: m = (B x tau) / |B|^2 (tau = m x B = tau perpendicular to B), scaled so every axis
+    # is within its limit (direction kept).  The DRV8830 drives nothing below its dead band
+    # (VSET < 6, ~0.0068 A m^2 for the PyCubed coils): with deadband_Am2 > 0 each axis is a
+    # first-order sigma-delta modulator, so that the dipole averaged over a few cycles is the
+    # commanded one (a steady 2e-3 A m^2 becomes one 6.8e-3 pulse every ~3 cycles) instead of
+    # nothing; its accumulator leaks (factor ``leak`` a cycle) because the body turns under it.
+    #
+    # SpinPointing(inertia_diag, m_max_Am2, spin_axis, spin_rate_rad_s, ..., products=(Jxy, Jxz, Jyz))
+    # command(omega, B_uT, sun_B, out) -> bool (sun_B None: spin only).  Records: error_rad
+    # (angle(a, s), NaN without sun_B), nutation_rad (angle(a, omega)), stage (1, 2), saturated.
+    # Allocation-free (floats and preallocated lists).
 
-    def __init__(self, inertia_diag, m_max_Am2, spin_axis=None, spin_rate_rad_s=0.1, k_h=0.01,
-                 k_nut=0.01, min_field_uT=1.0, residual_dipole_Am2=None):
+    def __init__(self, inertia_diag, m_max_Am2, spin_axis=None, spin_rate_rad_s=0.1, k_sun=0.05,
+                 k_nut=0.05, k_spin=0.05, deadband_Am2=0.0, leak=0.7, min_field_uT=1.0, enter=0.3,
+                 leave=0.15, products=None):
         J = [float(inertia_diag[i]) for i in range(3)]
         for v in J:
             if not (v > 0.0) or not math.isfinite(v):
                 raise ValueError("SpinPointing: inertia_diag must be 3 positive values (kg m^2)")
+        P = [0.0, 0.0, 0.0] if products is None else [float(products[i]) for i in range(3)]
+        for v in P:
+            if not math.isfinite(v) or abs(v) * 2.0 > min(J):
+                raise ValueError("SpinPointing: products of inertia must be finite and below half the smallest "
+                                 "principal value (kg m^2)")
+        try:
+            mm = [float(m_max_Am2[i]) for i in range(3)]
+        except TypeError:
+            mm = [float(m_max_Am2)] * 3
+        for v in mm:
+            if not (v > 0.0) or not math.isfinite(v):
+                raise ValueError("SpinPointing: m_max_Am2 must be positive (A m^2)")
         if spin_axis is None:
             i = 0
             for k in (1, 2):
@@ -247,39 +284,135 @@ class SpinPointing:
         else:
             a = [float(spin_axis[i]) for i in range(3)]
             an = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-            if not an > 0.0:
+            if not (an > 0.0) or not math.isfinite(an):
                 raise ValueError("SpinPointing: spin_axis must be a non-zero 3-vector")
             a = [a[0] / an, a[1] / an, a[2] / an]
-        if not (k_h > 0.0 and k_nut >= 0.0 and spin_rate_rad_s > 0.0):
-            raise ValueError("SpinPointing: k_h, spin_rate_rad_s must be positive and k_nut >= 0")
+        if not (spin_rate_rad_s > 0.0 and k_sun > 0.0 and k_nut >= 0.0 and k_spin > 0.0):
+            raise ValueError("SpinPointing: spin_rate_rad_s, k_sun, k_spin must be positive and k_nut >= 0")
+        if not (0.0 <= deadband_Am2 < min(mm)) or not (0.0 <= leak <= 1.0) or not (0.0 < leave < enter):
+            raise ValueError("SpinPointing: need 0 <= deadband_Am2 < m_max, 0 <= leak <= 1, 0 < leave < enter")
         self.J = J
+        self.P = P
         self.axis = a
-        self.h0 = (J[0] * a[0] * a[0] + J[1] * a[1] * a[1] + J[2] * a[2] * a[2]) * spin_rate_rad_s
-        self.k_h = k_h
-        self.k_nut = k_nut
-        self._pd = MagPointing(J, m_max_Am2, min_field_uT=min_field_uT,
-                               residual_dipole_Am2=residual_dipole_Am2)
-        self.error_rad = 0.0
+        self.m_max = mm
+        self.w_s = float(spin_rate_rad_s)
+        ja = self._Jv(a[0], a[1], a[2])
+        self.Ja = ja                                            # J a (kg m^2)
+        self.h0 = self.w_s * math.sqrt(ja[0] * ja[0] + ja[1] * ja[1] + ja[2] * ja[2])
+        self.k_sun = float(k_sun)
+        self.k_nut = float(k_nut)
+        self.k_spin = float(k_spin)
+        self.db = float(deadband_Am2)
+        self.leak = float(leak)
+        self.min_b2 = min_field_uT * min_field_uT
+        self.enter = float(enter)
+        self.leave = float(leave)
+        self.stage = 1
+        self.error_rad = float("nan")
+        self.nutation_rad = 0.0
         self.saturated = False
         self.n_invalid = 0
+        self._acc = [0.0, 0.0, 0.0]       # sigma-delta accumulators (A m^2)
+        self._m = [0.0, 0.0, 0.0]         # the continuous dipole of this cycle
 
-    def command(self, omega_rad_s, B_uT, dir_B, out):
-        d0, d1, d2 = dir_B[0], dir_B[1], dir_B[2]
-        dn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    def _Jv(self, x, y, z):
+        # J v with J = [[Jxx, Jxy, Jxz], [Jxy, Jyy, Jyz], [Jxz, Jyz, Jzz]]
+        J, P = self.J, self.P
+        return (J[0] * x + P[0] * y + P[1] * z, P[0] * x + J[1] * y + P[2] * z, P[1] * x + P[2] * y + J[2] * z)
+
+    def reset(self):
+        # A fresh start (POINTING entry): stage 1, empty modulators.
+        self.stage = 1
+        self.error_rad = float("nan")
+        for i in range(3):
+            self._acc[i] = 0.0
+
+    def _zero(self, out):
+        for i in range(3):
+            out[i] = 0.0
+        self.saturated = False
+        self.n_invalid += 1
+        return False
+
+    def command(self, omega_rad_s, B_uT, sun_B, out):
         w0, w1, w2 = omega_rad_s[0], omega_rad_s[1], omega_rad_s[2]
-        if not (dn > 0.0) or not (math.isfinite(dn) and math.isfinite(w0) and math.isfinite(w1)
-                                  and math.isfinite(w2)):
-            self.n_invalid += 1
-            return self._pd._zero(out)
-        d0, d1, d2 = d0 / dn, d1 / dn, d2 / dn
-        a, J, h0 = self.axis, self.J, self.h0
-        c = a[0] * d0 + a[1] * d1 + a[2] * d2
-        self.error_rad = math.acos(max(-1.0, min(1.0, c)))
+        bx, by, bz = B_uT[0], B_uT[1], B_uT[2]
+        b2 = bx * bx + by * by + bz * bz
+        if not (math.isfinite(w0) and math.isfinite(w1) and math.isfinite(w2) and math.isfinite(b2)) \
+                or b2 < self.min_b2:
+            return self._zero(out)
+        a, ja, ws = self.axis, self.Ja, self.w_s
+        hx, hy, hz = self._Jv(w0, w1, w2)
         wa = w0 * a[0] + w1 * a[1] + w2 * a[2]
-        kh, kn = self.k_h, self.k_nut
-        tx = -kh * (J[0] * w0 - h0 * d0) - kn * J[0] * (w0 - wa * a[0])
-        ty = -kh * (J[1] * w1 - h0 * d1) - kn * J[1] * (w1 - wa * a[1])
-        tz = -kh * (J[2] * w2 - h0 * d2) - kn * J[2] * (w2 - wa * a[2])
-        ok = self._pd._dipole(tx, ty, tz, B_uT, out)
-        self.saturated = self._pd.saturated
-        return ok
+        px, py, pz = w0 - wa * a[0], w1 - wa * a[1], w2 - wa * a[2]     # omega across a
+        self.nutation_rad = math.atan2(math.sqrt(px * px + py * py + pz * pz), wa)
+        ex, ey, ez = hx - ws * ja[0], hy - ws * ja[1], hz - ws * ja[2]    # h - h_s
+        v1 = math.sqrt(ex * ex + ey * ey + ez * ez) / self.h0
+        if self.stage == 2 and v1 > self.enter:
+            self.stage = 1
+        elif self.stage == 1 and v1 < self.leave:
+            self.stage = 2
+        ks = self.k_spin
+        sx = None
+        if sun_B is not None:
+            sx, sy, sz = sun_B[0], sun_B[1], sun_B[2]
+            sn = math.sqrt(sx * sx + sy * sy + sz * sz)
+            if not (sn > 0.0) or not math.isfinite(sn):
+                return self._zero(out)
+            sx, sy, sz = sx / sn, sy / sn, sz / sn
+            c = a[0] * sx + a[1] * sy + a[2] * sz
+            self.error_rad = math.acos(max(-1.0, min(1.0, c)))
+        else:
+            self.error_rad = float("nan")
+        # gyroscopic feed-forward omega x h
+        gx, gy, gz = w1 * hz - w2 * hy, w2 * hx - w0 * hz, w0 * hy - w1 * hx
+        hn = math.sqrt(hx * hx + hy * hy + hz * hz)
+        if self.stage == 1 or sx is None or not hn > 0.0:
+            tx, ty, tz = gx - ks * ex, gy - ks * ey, gz - ks * ez
+        else:
+            # turn h toward J s, the momentum of the pure spin about a = s
+            ux, uy, uz = self._Jv(sx, sy, sz)
+            un = math.sqrt(ux * ux + uy * uy + uz * uz)
+            ux, uy, uz = ux / un, uy / un, uz / un
+            vx, vy, vz = hx / hn, hy / hn, hz / hn
+            c2 = ux * vx + uy * vy + uz * vz
+            qx, qy, qz = ux - c2 * vx, uy - c2 * vy, uz - c2 * vz
+            if c2 < 0.0:
+                qn = math.sqrt(qx * qx + qy * qy + qz * qz)
+                if qn > 0.0:
+                    qx, qy, qz = qx / qn, qy / qn, qz / qn
+            g = self.k_sun * hn
+            nx, ny, nz = self._Jv(px, py, pz)                              # J omega_perp
+            kn = self.k_nut
+            tx = gx + g * qx - kn * nx
+            ty = gy + g * qy - kn * ny
+            tz = gz + g * qz - kn * nz
+        # m = (B x tau) / |B|^2, uT -> T
+        f = 1.0 / (b2 * _UT_TO_T)
+        m = self._m
+        m[0] = f * (by * tz - bz * ty)
+        m[1] = f * (bz * tx - bx * tz)
+        m[2] = f * (bx * ty - by * tx)
+        s = 1.0
+        mm = self.m_max
+        for i in range(3):
+            v = abs(m[i])
+            if v * s > mm[i]:
+                s = mm[i] / v
+        self.saturated = s < 1.0
+        db = self.db
+        acc = self._acc
+        for i in range(3):
+            v = m[i] * s
+            if db > 0.0:
+                # sigma-delta across the dead band: fire once the accumulated demand reaches it
+                v += acc[i] * self.leak
+                if abs(v) >= db:
+                    o = max(-mm[i], min(mm[i], v))
+                    acc[i] = v - o
+                else:
+                    o = 0.0
+                    acc[i] = v
+                v = o
+            out[i] = v
+        return True
