@@ -261,7 +261,7 @@ def test_field_rate_measures_rotation():
 
 def test_pointing_rate_envelope_falls_back_then_disables():
     b = ScriptedBoard(rate_deg_s=10.0)
-    adcs = make(b, start_mode="POINTING", pointing_max_rate_deg_s=3.0, pointing_max_aborts=2)
+    adcs = make(b, start_mode="POINTING", pointing_max_rate_deg_s=8.0, pointing_max_aborts=2)  # > the 5.73 spin
     adcs.run(max_cycles=1)
     assert adcs.mode == A.FINE_DETUMBLE and adcs.modes.pointing_aborts == 1 and not adcs.modes.pointing_failed
     adcs.modes.set_mode(A.POINTING, "test")

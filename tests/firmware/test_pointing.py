@@ -333,3 +333,12 @@ def test_spin_sun_pointing_closed_loop_with_residual_dipole():
     last = err[int(0.6 * ORBIT_S):]
     assert np.mean(last) < 3.0 and np.percentile(last, 95) < 6.0, (np.mean(last), np.percentile(last, 95))
     assert 4.0 < math.degrees(np.linalg.norm(w)) < 7.0          # spinning at about w_s (5.7 deg/s)
+
+
+def test_config_rejects_a_rate_guard_below_the_spin():
+    from adcs import config
+    c = config.Config({"pointing_max_rate_deg_s": 3.0, "cal_path": ""})
+    assert any("pointing_max_rate_deg_s" in e for e in c.errors), c.errors
+    assert c.pointing_max_rate_deg_s > c.pointing_spin_deg_s
+    c = config.Config({"pointing_law": "wobble", "cal_path": ""})
+    assert any("pointing_law" in e for e in c.errors) and c.pointing_law == "spin"
