@@ -17,18 +17,30 @@ KEYS = (
     ("status_every", 60, 0, 1000000),  # print a one-line status every N cycles (0 = never)
     ("beacon_every", 10, 0, 1000000),  # pack a telemetry beacon every N cycles (0 = never)
     # --- detumble (thesis tau_1) --------------------------------------------
-    ("detumble_exit_deg_s", 15.0, 0.01, 360.0),  # tau_1: leave DETUMBLE when |raw gyro| is below this
+    # tau_1: leave DETUMBLE when the bias-corrected rate |g - beta^| (beta^ estimated in DETUMBLE from the field
+    # direction rate, adcs.detumble.BiasTracker) and the field-direction rate are both below this
+    ("detumble_exit_deg_s", 15.0, 0.01, 360.0),
+    # relative error allowed for |g - beta^| before MAG_CAL (uncalibrated magnetometer, Table 5.2 scale sigma 0.2):
+    # the exit needs |g - beta^| < tau_1 / (1 + this)
+    ("detumble_rate_err_frac", 0.2, 0.0, 1.0),
     ("detumble_hold_s", 30, 0, 86400),  # the rate must stay below the threshold this long
     ("detumble_max_s", 21600, 10, 10000000),  # time cap of DETUMBLE (then MAG_CAL anyway, logged)
-    # rough DETUMBLE law: 'bdot' (magnetometer only, immune to the gyro bias) or 'bcross' (raw gyro, thesis)
-    ("detumble_law", "bdot", None, None),
-    # B-cross/B-dot gain k in N m s; 0 = Avanzini-Giulietti from inertia and orbit (too weak for the DRV8830 dead
-    # band below VSET 6)
+    # DETUMBLE law: 'bdot' (filtered field-direction rate, no gyro), 'bcross' (thesis Eq. 5.1) or 'projection'
+    # (Willis et al. 2024) on the bias-corrected gyro (filtered B-dot until the DETUMBLE bias estimate exists)
+    ("detumble_law", "projection", None, None),
+    # DETUMBLE's B-cross/B-dot gain k (N m s); 0 = Avanzini-Giulietti k = 2 n (1 + sin xi_m) J_min
+    ("detumble_gain", 0.0, 0.0, 1.0),
+    # fading-memory time constant (s) of the DETUMBLE gyro-bias estimate (adcs.detumble.BiasTracker)
+    ("detumble_bias_tau_s", 300.0, 10.0, 86400.0),
+    # B-cross gain k in N m s for FINE_DETUMBLE and the POINTING fallback damping; 0 = Avanzini-Giulietti from
+    # inertia and orbit (too weak for the DRV8830 dead band below VSET 6)
     ("bcross_gain", 4.0e-5, 0.0, 1.0),
     # principal inertias (kg m^2) for the controllers
     ("inertia_kg_m2", (2.48e-3, 2.45e-3, 2.17e-3), 1e-6, 100.0),
     ("orbit_alt_km", 420.0, 150.0, 2000.0),  # nominal altitude for the detumble gain (mean motion)
     ("dipole_max_Am2", 0.07, 0.0, 10.0),  # per-axis dipole saturation used by the controllers
+    # per-axis limits x, y, z (A m^2) when the coils differ (e.g. a 3U's short z coil); 0 = dipole_max_Am2
+    ("dipole_max_xyz_Am2", (0.0, 0.0, 0.0), 0.0, 10.0),
     # --- magnetometer calibration -------------------------------------------
     ("magcal_sample_s", 60, 1, 3600),  # one magnetometer sample every this many seconds (coils off)
     ("magcal_samples", 186, 12, 2000),  # samples per attempt (186 at 60 s is 2 orbits)
@@ -93,12 +105,24 @@ KEYS = (
     ("pointing_enable", True, None, None),  # enter POINTING when pointing.py exists and MEKF converged
     ("pointing_target", "sun", None, None),  # pointing target: 'sun' (point pointing_axis at the Sun)
     ("pointing_axis", (0.0, 0.0, 1.0), -1, 1.0),  # body axis to point (unit vector, body frame)
-    # above this attitude sigma POINTING only damps the rate (B-cross), e.g. in eclipse
+    # above this attitude sigma POINTING only holds the spin (law 'spin') or damps the rate (law 'pd')
     ("pointing_max_sigma_deg", 5.0, 0.01, 180.0),
-    # POINTING falls back to FINE_DETUMBLE above this |w - b^|
-    ("pointing_max_rate_deg_s", 3.0, 0.01, 360.0),
+    # POINTING falls back to FINE_DETUMBLE above this |w - b^| (must exceed pointing_spin_deg_s)
+    ("pointing_max_rate_deg_s", 15.0, 0.01, 360.0),
     ("pointing_max_aborts", 3, 1, 1000),  # after this many rate fall-backs POINTING is disabled (MEKF hold)
-    # pointing PD natural frequency (rad/s); 0.004 gives dipoles below the DRV8830 dead band
+    # 'spin': spin-stabilised Sun pointing (adcs.pointing.SpinPointing, the pointing axis is the spin axis);
+    # 'pd': three-axis PD through the field projection (MagPointing; degrees to tens of degrees, see pointing.py)
+    ("pointing_law", "spin", None, None),
+    ("pointing_spin_deg_s", 5.73, 0.5, 30.0),  # spin rate about pointing_axis (law 'spin')
+    ("pointing_k_sun", 0.02, 1e-4, 1.0),  # 1/s: the momentum turns to the Sun at k_sun sin(error) rad/s
+    ("pointing_k_nut", 0.05, 0.0, 1.0),  # 1/s: nutation damping (rate across the spin axis)
+    ("pointing_k_spin", 0.05, 1e-4, 1.0),  # 1/s: spin-up / spin-rate loop
+    # products of inertia Jxy, Jxz, Jyz (kg m^2, body) for the spin law's gyroscopic feed-forward (CAD values)
+    ("inertia_products_kg_m2", (2.0e-5, -1.5e-5, 3.0e-5), -1, 1.0),
+    # per-axis dipole below which the coil driver drives nothing (DRV8830 VSET < 6: 6 x 80.3 mV x N A / R,
+    # 0.0068 A m^2 for the PyCubed coils); the spin law sigma-delta modulates across it; 0 = none
+    ("coil_deadband_Am2", 0.0068, 0.0, 1.0),
+    # pointing PD natural frequency (rad/s, law 'pd'); 0.004 gives dipoles below the DRV8830 dead band
     ("pointing_wn_rad_s", 0.05, 1e-5, 1.0),
     # --- models -------------------------------------------------------------
     ("igrf_degree", 10, 1, 13),  # IGRF degree evaluated on board

@@ -1,12 +1,16 @@
 # Control: the magnetorquer laws, each returning a dipole m_B (A m^2) into the caller's array:
-# detumbling (B-dot or B-cross, adcs.detumble, thesis Eq. 5.1, with the Avanzini-Giulietti gain
-# when none is configured), rate damping with the bias-corrected gyro, and pointing of a body
-# axis at the Sun (adcs.pointing).
+# detumbling (adcs.detumble: filtered B-dot, B-cross (thesis Eq. 5.1) or the projection-based law of
+# Willis et al. 2024, with the Avanzini-Giulietti gain when none is configured), rate damping with
+# the bias-corrected gyro, and pointing of a body axis at the Sun (adcs.pointing).
+# In DETUMBLE the gyro bias is tracked from the field-direction rate (adcs.detumble.BiasTracker):
+# the gyro laws act on g - beta^ once that estimate exists (filtered B-dot until then), and the
+# record ``det_rate_deg_s`` (|g - beta^|, -1 without an estimate) is what the DETUMBLE exit reads.
 #
 #     ctl = Control(cfg, detumble_mod, pointing_mod, health)
 #     ctl.detumble(meas, dt_s, out)                 # DETUMBLE's law
 #     ctl.damp(omega, B, out)                       # B-cross on a rate (fine detumble, eclipse)
 #     ctl.start_pointing(health); ctl.point(env.sun_in_body(q_est), omega, B, out)
+#     ctl.hold(omega, B, out)                       # POINTING without a trusted attitude
 #
 # CircuitPython + ulab 6.5.3 only.
 import math
@@ -25,38 +29,79 @@ class Control:
         self.cfg = cfg
         self.pointing_mod = pointing_mod
         self.detumbler = None            # B-cross with the bias-corrected gyro (FINE_DETUMBLE)
-        self.detumbler_rough = None      # the DETUMBLE law (B-dot by default)
+        self.detumbler_rough = None      # the DETUMBLE law
+        self.detumbler_bdot = None       # DETUMBLE's gyro-free fallback (filtered B-dot)
+        self.bias_tracker = None         # DETUMBLE's gyro-bias estimate
+        self.det_rate_deg_s = -1.0       # |g - beta^| in DETUMBLE (-1: no bias estimate yet)
+        self._w = np.zeros(3)            # g - beta^ (rad/s)
+        self._m2 = np.zeros(3)           # scratch dipole
         if detumble_mod:
             self.detumbler = health.call(lambda: self._make_detumbler(detumble_mod), "detumble init")
-            if cfg.detumble_law == "bdot":
-                self.detumbler_rough = health.call(lambda: self._make_detumbler(detumble_mod, "bdot"),
-                                                   "detumble init")
+            law = cfg.detumble_law
+            self.detumbler_bdot = health.call(lambda: self._make_detumbler(detumble_mod, "bdot", True),
+                                              "detumble init")
+            if law == "bdot":
+                self.detumbler_rough = self.detumbler_bdot
             else:
-                self.detumbler_rough = self.detumbler
+                self.detumbler_rough = health.call(lambda: self._make_detumbler(detumble_mod, law, True),
+                                                   "detumble init")
+            tr = getattr(detumble_mod, "BiasTracker", None)
+            if tr is not None:
+                self.bias_tracker = health.call(lambda: tr(float(cfg.detumble_bias_tau_s)), "detumble init")
         self.pointer = None
         self.pointing_err_deg = 0.0
         ax = cfg.pointing_axis
         an = norm3(ax) or 1.0
         self._axis_B = np.array([ax[0] / an, ax[1] / an, ax[2] / an])
 
-    def _make_detumbler(self, mod, law="bcross"):
-        # B-cross (thesis Eq. 5.1) or B-dot, with the configured gain, or the
-        # Avanzini-Giulietti gain when bcross_gain is 0.
+    def dipole_limits(self):
+        # Per-axis coil limits (A m^2): dipole_max_xyz_Am2 where set, else dipole_max_Am2.
         cfg = self.cfg
-        k = float(cfg.bcross_gain)
-        return mod.Detumbler(cfg.inertia_kg_m2, float(cfg.dipole_max_Am2), mode=law,
+        m = float(cfg.dipole_max_Am2)
+        xyz = cfg.dipole_max_xyz_Am2
+        return [float(xyz[i]) if float(xyz[i]) > 0.0 else m for i in range(3)]
+
+    def _make_detumbler(self, mod, law="bcross", rough=False):
+        # B-cross (thesis Eq. 5.1), B-dot or projection, with the configured gain (detumble_gain in
+        # DETUMBLE, bcross_gain for damping), or the Avanzini-Giulietti gain when it is 0.
+        cfg = self.cfg
+        k = float(cfg.detumble_gain if rough else cfg.bcross_gain)
+        return mod.Detumbler(cfg.inertia_kg_m2, self.dipole_limits(), mode=law,
                              gain=k if k > 0.0 else None, altitude_km=float(cfg.orbit_alt_km))
 
     # -- detumbling ----------------------------------------------------------------------
+    def start_detumble(self):
+        # DETUMBLE entry: a fresh bias estimate and fresh field-rate filters.
+        self.det_rate_deg_s = -1.0
+        for d in (self.bias_tracker, self.detumbler_bdot, self.detumbler_rough):
+            if d is not None:
+                d.reset()
+
     def detumble(self, meas, dt_s, out):
-        # DETUMBLE: B-dot on successive magnetometer readings (needs no gyro), or B-cross on
-        # the raw gyro.
-        if meas.ok_mag:
-            dr = self.detumbler_rough
-            if dr is not None and dr.mode == "bdot":
-                dr.command(meas.gyro, meas.mag_body, out, dt_s)
-            elif meas.ok_gyro:
-                self.damp(meas.gyro, meas.mag_body, out)
+        # DETUMBLE: track the gyro bias from the field-direction rate; the configured law on
+        # g - beta^ once the estimate exists, else filtered B-dot (needs no gyro).
+        if not meas.ok_mag:
+            self.det_rate_deg_s = -1.0
+            return
+        bt = self.bias_tracker
+        have_w = False
+        if bt is not None and meas.ok_gyro and bt.add(meas.mag_body, meas.gyro, meas.t_ns):
+            be = bt.beta
+            w = self._w
+            g = meas.gyro
+            for i in range(3):
+                w[i] = g[i] - be[i]
+            self.det_rate_deg_s = bt.rate_deg_s
+            have_w = True
+        else:
+            self.det_rate_deg_s = -1.0
+        fb = self.detumbler_bdot
+        dr = self.detumbler_rough
+        if fb is not None:
+            # the fallback's filter runs every cycle, so it is warm when needed
+            fb.command(None, meas.mag_body, out if (dr is fb or not have_w) else self._m2, dt_s)
+        if dr is not None and dr is not fb and have_w:
+            dr.command(self._w, meas.mag_body, out, dt_s)
 
     def damp(self, omega, B, out):
         # Thesis Eq. 5.1 as a dipole: m = (k/|B|) (w x b^), so that tau = m x B =
@@ -88,22 +133,48 @@ class Control:
 
     # -- pointing ------------------------------------------------------------------------
     def start_pointing(self, health):
+        # POINTING entry: the configured law (made once), restarted from its first stage.
         pm = self.pointing_mod
         if pm is not None and self.pointer is None:
             self.pointer = health.call(lambda: self._make_pointer(pm), "pointing init")
+        p = self.pointer
+        if p is not None and self.cfg.pointing_law == "spin":
+            p.reset()
 
     def stop_pointing(self):
         self.pointer = None
 
     def _make_pointer(self, pm):
+        cfg = self.cfg
+        if cfg.pointing_law == "spin":
+            cls = getattr(pm, "SpinPointing", None)
+            if cls is None:
+                return None
+            return cls(cfg.inertia_kg_m2, self.dipole_limits(), spin_axis=self._axis_B,
+                       spin_rate_rad_s=float(cfg.pointing_spin_deg_s) / R2D, k_sun=float(cfg.pointing_k_sun),
+                       k_nut=float(cfg.pointing_k_nut), k_spin=float(cfg.pointing_k_spin),
+                       deadband_Am2=float(cfg.coil_deadband_Am2), products=cfg.inertia_products_kg_m2)
         cls = getattr(pm, "MagPointing", None)
         if cls is None:
             return None
-        cfg = self.cfg
         return cls(cfg.inertia_kg_m2, float(cfg.dipole_max_Am2), omega_n_rad_s=float(cfg.pointing_wn_rad_s))
 
     def point(self, sun_B, omega, B, out):
         # Point the configured body axis at the Sun direction sun_B (body frame: the on-board
         # Sun model at the estimated attitude, so it also works in eclipse).
-        self.pointer.command_direction(omega, B, self._axis_B, sun_B, out)
-        self.pointing_err_deg = self.pointer.error_rad * R2D
+        p = self.pointer
+        if self.cfg.pointing_law == "spin":
+            p.command(omega, B, sun_B, out)
+        else:
+            p.command_direction(omega, B, self._axis_B, sun_B, out)
+        self.pointing_err_deg = p.error_rad * R2D
+
+    def hold(self, omega, B, out):
+        # POINTING without a trusted attitude (eclipse, sigma above pointing_max_sigma_deg): the
+        # spin law keeps the spin and damps nutation (the momentum stays put in inertial space);
+        # the PD law damps the rate.
+        if self.cfg.pointing_law == "spin":
+            self.pointer.command(omega, B, None, out)
+        else:
+            self.damp(omega, B, out)
+        self.pointing_err_deg = float("nan")
