@@ -262,10 +262,11 @@ class DriverBoard:
     def wait_until(self, t_ns):
         return self.pycubed.wait_until(t_ns)
 
-    def feed_watchdog(self):
-        self.pycubed.feed_watchdog()
-
     # -- twin extras ----------------------------------------------------------------------
+    def finish(self):
+        """Called by run_mission at the end: the buses are released for whoever comes next."""
+        self.close()
+
     def mem_free(self):
         return self.twin.mem_free()
 

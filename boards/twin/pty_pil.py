@@ -17,9 +17,25 @@ import argparse
 import json
 import os
 import sys
+import time
 
 FORMS = ("py", "mpy", "frozen")
 HEAP_KIB = {"py": 320, "mpy": 280, "frozen": 192}     # the desktop needs no board-sized heap for .py
+
+
+class Paced:
+    """The link stream with a wall-clock pause before each host answer, so that a mission on the
+    device interpreter unfolds at a watchable pace (a real board's 1 Hz loop is slower still)."""
+
+    def __init__(self, stream, pause_s):
+        self.stream, self.pause_s = stream, float(pause_s)
+
+    def readinto(self, mv):
+        return self.stream.readinto(mv)
+
+    def write(self, b):
+        time.sleep(self.pause_s)
+        return self.stream.write(b)
 
 
 def drive_config(drive):
@@ -44,6 +60,8 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--duration", type=float, default=1200.0, help="simulated seconds")
     ap.add_argument("--scenario", default="pycubed_1u")
+    ap.add_argument("--pace", type=float, default=0.0,
+                    help="wall seconds per link exchange (about 2 per flight cycle; 0: as fast as it runs)")
     ns = ap.parse_args(argv)
     from ground.pil_host import run_pil
 
@@ -51,7 +69,8 @@ def main(argv=None):
     heap = 1024 * (ns.heap_kib or HEAP_KIB[ns.form])
     try:
         run_pil(scenario=ns.scenario, seed=ns.seed, duration_s=ns.duration, config=drive_config(ns.drive),
-                form=ns.form, heap=heap, repl_live=sys.stdout.buffer, data_fd=int(fd) if fd else None)
+                form=ns.form, heap=heap, repl_live=sys.stdout.buffer, data_fd=int(fd) if fd else None,
+                stream_wrapper=(lambda st: Paced(st, ns.pace)) if ns.pace > 0 else None)
     except KeyboardInterrupt:
         return 0                        # the device printed its own traceback on the REPL
     return 0

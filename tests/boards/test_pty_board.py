@@ -38,8 +38,11 @@ def ptyboard(tmp_path, request):
         interp = ["--device", "frozen"]
     else:
         interp = []
+    # the device interpreter flies far faster than the twin: paced, so that the monitor's script
+    # (noise, then a reset mid-stream) happens while the mission runs, however loaded the machine
+    pace = ["--pace", "0.004"] if request.param == "device" else []
     proc = subprocess.Popen([sys.executable, "-m", "boards.twin.pty_board", "--dir", str(root), "--reset-gap", "0.5"]
-                            + interp + ["--", "--duration", "5000"], cwd=REPO)
+                            + interp + ["--", "--duration", "5000"] + pace, cwd=REPO)
     t_end = time.monotonic() + 30
     while not (root / "board.json").exists():
         assert proc.poll() is None and time.monotonic() < t_end, "pty board did not start"
@@ -167,6 +170,7 @@ def test_adcs_repl_is_a_raw_passthrough(ptyboard):
         os.close(master)
 
 
+@pytest.mark.parametrize("ptyboard", ["twin"], indirect=True)   # on the device the data port is the PIL link
 def test_adcs_command_over_the_data_pty_is_executed_by_the_flight(ptyboard, tmp_path):
     """A key provisioned to the drive, a soft reboot (the ADCS loads it at start), then `adcs
     command set-mode SAFE --port DATA-PTY`: the flight on the twin board verifies the frame read

@@ -10,7 +10,13 @@ from ulab import numpy as np
 from adcs import albedo as A
 from boards.twin import heap
 
-RNG = numpy.random.default_rng(77)
+RNG = numpy.random.default_rng(77)     # tests that need a fixed draw reseed it (_reseed)
+
+
+def _reseed(seed=77):
+    # the same geometries whatever ran before in this process (pytest-xdist spreads the tests)
+    global RNG
+    RNG = numpy.random.default_rng(seed)
 AZ = numpy.array([0, math.pi, math.pi / 2, -math.pi / 2, 0, math.pi])
 EL = numpy.array([-1, 1, 0, 0, 1, -1]) * math.pi / 4
 NB = numpy.stack([numpy.cos(EL) * numpy.cos(AZ), numpy.cos(EL) * numpy.sin(AZ), numpy.sin(EL)], 1)
@@ -125,18 +131,21 @@ def test_against_simulator_toms_model():
         pytest.skip("sim.albedo has no TOMS grid here (fallback only)")
     uni = A.Albedo()
     zon = A.Albedo(zonal=True)
+    _reseed()
     eu = []
     ez = []
-    for _ in range(40):
+    for _ in range(200):
         r, u, s, nrm = _geometry()
         ref = m.diode_irradiance(u * r * 1e3, s * 1.496e11, nrm)      # ECEF; pole = +z
         eu.append(_call(uni, nrm, u, s, r) - ref)
         ez.append(_call(zon, nrm, u, s, r, (0.0, 0.0, 1.0)) - ref)
     eu = numpy.abs(numpy.array(eu))
     ez = numpy.abs(numpy.array(ez))
-    # a uniform sphere cannot know clouds and ice: mean ~0.01 AM0, max ~0.2 AM0
-    assert eu.mean() < 0.02
-    assert ez.mean() < eu.mean()               # the zonal table helps
+    # a uniform sphere cannot know clouds and ice: mean error 0.019-0.024 AM0 over 200 geometries
+    # (seeds 1, 2, 3, 77); the zonal table 0.0063-0.0067.  (40 geometries against 0.02 was a coin
+    # toss: 0.020-0.027 by seed.)
+    assert eu.mean() < 0.03
+    assert ez.mean() < 0.01 and ez.mean() < eu.mean()     # the zonal table helps
 
 
 def test_call_memory_is_small():
