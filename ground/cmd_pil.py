@@ -19,8 +19,8 @@ def add_arguments(p):
     p.set_defaults(out="out/pil")
     p.add_argument("--form", default="py", choices=FORMS,
                    help="flight code on the device interpreter as .py, .mpy or frozen (default py)")
-    p.add_argument("--heap-kib", type=float, default=300.0,
-                   help="device interpreter heap, KiB (-X heapsize; default 300)")
+    p.add_argument("--heap-kib", type=float, default=400.0,
+                   help="device interpreter heap, KiB (-X heapsize; default 400: the .py form compiles in it)")
     p.add_argument("--port", default=None,
                    help="a PyCubed's USB data port (e.g. /dev/ttyACM1) instead of the device interpreter")
     p.add_argument("--timeout-s", type=float, default=10.0, help="link read timeout, s (default 10)")

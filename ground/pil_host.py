@@ -2,7 +2,7 @@
 (boards/link/README.md) to the flight code running on the device interpreter or a real PyCubed.
 
     from ground.pil_host import run_pil
-    res = run_pil(duration_s=1200, config={...}, form="py", heap=300 * 1024)   # device interpreter
+    res = run_pil(duration_s=1200, config={...}, form="py", heap=400 * 1024)   # device interpreter
     res = run_pil(..., port="/dev/ttyACM1")                                     # a PyCubed's data port
 
 The host side of every exchange: a REQ frame from the flight (the actuator state and the
@@ -91,7 +91,7 @@ class Device:
     board's REPL) when given; ``data_fd``: a pipe end that becomes the flight's ``usb_cdc.data``
     (its beacons), else the flight has no data channel."""
 
-    def __init__(self, cfg_dict, form="py", heap=300 * 1024, timeout_s=10.0, flight_timeout_s=30.0,
+    def __init__(self, cfg_dict, form="py", heap=400 * 1024, timeout_s=10.0, flight_timeout_s=30.0,
                  repl_live=None, data_fd=None):
         from boards.micropython import interp
 
@@ -315,7 +315,7 @@ def repl_events(text, t_boot_ns):
 
 
 def run_pil(scenario="pycubed_1u", seed=1, duration_s=None, config=None, sim_overrides=None, form="py",
-            heap=300 * 1024, port=None, timeout_s=10.0, orbits=3.0, flight_timeout_s=30.0, stream_wrapper=None,
+            heap=400 * 1024, port=None, timeout_s=10.0, orbits=3.0, flight_timeout_s=30.0, stream_wrapper=None,
             repl_live=None, data_fd=None):
     """A closed-loop PIL mission -> dict(summary=..., arrays=..., repl=...).  ``flight_timeout_s``:
     the device side's link timeout; ``stream_wrapper``: ``f(stream) -> stream`` between the host

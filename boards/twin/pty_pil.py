@@ -20,7 +20,7 @@ import sys
 import time
 
 FORMS = ("py", "mpy", "frozen")
-HEAP_KIB = {"py": 320, "mpy": 280, "frozen": 192}     # the desktop needs no board-sized heap for .py
+HEAP_KIB = {"py": 400, "mpy": 360, "frozen": 192}     # the desktop needs no board-sized heap for .py
 
 
 class Paced:

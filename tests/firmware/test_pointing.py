@@ -338,7 +338,9 @@ def test_spin_sun_pointing_closed_loop_with_residual_dipole():
 def test_config_rejects_a_rate_guard_below_the_spin():
     from adcs import config
     c = config.Config({"pointing_max_rate_deg_s": 3.0, "cal_path": ""})
+    config.cross_check(c)                      # as config.load() does on the board
     assert any("pointing_max_rate_deg_s" in e for e in c.errors), c.errors
     assert c.pointing_max_rate_deg_s > c.pointing_spin_deg_s
     c = config.Config({"pointing_law": "wobble", "cal_path": ""})
+    config.cross_check(c)
     assert any("pointing_law" in e for e in c.errors) and c.pointing_law == "spin"
