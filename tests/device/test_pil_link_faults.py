@@ -53,9 +53,9 @@ def test_pil_mission_over_a_corrupting_link():
     c = holder["c"]
     assert s["device"]["status"] == "end", (s["device"], res["repl"][-3000:])
     assert s["faults"] == 0 and s["mem_errors"] == 0, res["repl"][-3000:]
-    # (the mission starts in DETUMBLE; with the bias-tolerant DETUMBLE exit of issue 14 it no
-    # longer reaches MAG_CAL over this link within 120 s, nor 240 s: not yet understood, open)
-    assert [e["mode"] for e in s["timeline"]][:1] == ["DETUMBLE"]
+    # the DETUMBLE exit's 30 s hold survives the failed reads (a cycle without a reading neither
+    # confirms nor breaks it): the mission leaves DETUMBLE as on a clean link
+    assert [e["mode"] for e in s["timeline"]][:2] == ["DETUMBLE", "MAG_CAL"], (s["timeline"], res["repl"][-2000:])
     fe = s["link"]["flight_errors"]
     assert all(v > 0 for v in c.done.values()), c.done
     # a flipped bit: crc; a cut frame: truncated (then the next frame is found again); a repeat: seq;

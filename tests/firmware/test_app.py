@@ -277,6 +277,59 @@ def test_detumble_exit_holds_for_a_biased_gyro():
     assert ev and "|w~ - b^| = 5.0" in ev[0], ev
 
 
+class FlakyMagSpinBoard(SpinBoard):
+    """SpinBoard whose magnetometer read fails (returns False) on every ``every``-th call, or
+    for every call in [t_from_s, t_to_s) after T0."""
+
+    def __init__(self, *a, every=0, gap_s=None, **k):
+        super().__init__(*a, **k)
+        self.every = every
+        self.gap_s = gap_s
+        self.n_mag = 0
+
+    def read_mag(self, out):
+        self.n_mag += 1
+        t = (self.t - T0) / NS
+        if (self.every and self.n_mag % self.every == 0) or (
+                self.gap_s is not None and self.gap_s[0] <= t < self.gap_s[1]):
+            return False
+        return super().read_mag(out)
+
+
+def test_detumble_exit_hold_survives_occasional_failed_reads():
+    """One magnetometer read in four fails: a cycle without a reading neither confirms nor breaks
+    the DETUMBLE exit's hold, so the exit still fires (it was pinned in DETUMBLE for good by
+    read errors more frequent than the hold, as on a PIL link corrupting one frame in 25)."""
+    w, bias = _w_oblique(5.0, 60.0), np.array(_w_oblique(12.0, 60.0))
+    clean = make(SpinBoard(w, bias), detumble_exit_deg_s=10.0, detumble_hold_s=20)
+    clean.run(max_cycles=200)
+    flaky_b = FlakyMagSpinBoard(w, bias, every=4)
+    flaky = make(flaky_b, detumble_exit_deg_s=10.0, detumble_hold_s=20)
+    flaky.run(max_cycles=200)
+    assert clean.mode == A.MAG_CAL and flaky.mode == A.MAG_CAL, flaky.events
+    assert flaky.read_errors > 0
+
+
+def test_a_hold_is_broken_by_a_false_reading_or_a_long_outage():
+    """ModeManager.held: True after hold_s of True readings; a False reading restarts it; missing
+    readings (None) never complete it and restart it when they last more than 5 s."""
+    adcs = make(ScriptedBoard())
+    mm, clock = adcs.modes, adcs.clock
+    t0 = clock.t_ns
+
+    def at(s, cond):
+        clock.t_ns = t0 + int(s * NS)
+        return mm.held(cond, 10)
+
+    assert not at(0, True) and not at(9, True) and at(10, True)
+    assert not at(11, False) and not at(12, True) and not at(21, True) and at(22, True)
+    assert not at(23, False)
+    assert not at(30, True) and not at(34, None) and not at(40, None)   # 10 s, but 6 s unseen
+    assert not at(41, True) and at(51, True)
+    assert not at(52, False)
+    assert not at(60, True) and not at(63, None) and not at(65, None) and not at(66, True) and at(70, True)
+
+
 def test_detumble_exit_stays_while_the_true_rate_is_high():
     """Two cases that the previous exit (raw gyro OR field-direction rate below tau_1) let out:
     20 deg/s exactly about the field line (|db/dt| = 0: the rate about B is unobservable, no

@@ -43,6 +43,7 @@ FINISH_DIODECAL = const(-2)   # the application ends the diode calibration (it m
 
 R2D = 180.0 / math.pi
 _FIELD_RATE_NOISE_DEG_S = 1.0   # allowance for magnetometer noise in the 1-cycle field-direction rate
+_HOLD_GAP_NS = const(5000000000)  # a hold survives missing readings (cond None) for at most 5 s
 
 # outcomes of Calibration.magcal_step (adcs/calibration.py MAGCAL_*)
 _SOLVED = const(1)
@@ -70,8 +71,12 @@ def _detumbled(mm):
     m = mm.meas
     tau1 = float(cfg.detumble_exit_deg_s)
     w = mm.ctl.det_rate_deg_s
-    slow = (m.ok_gyro and m.ok_mag and 0.0 <= w < tau1 / (1.0 + float(cfg.detumble_rate_err_frac))
-            and m.mag_rate_deg_s < tau1 + _FIELD_RATE_NOISE_DEG_S)
+    # A cycle whose gyro or magnetometer read failed says nothing either way (None): it neither
+    # counts toward the hold nor breaks it, so occasional read errors cannot pin DETUMBLE.
+    slow = None
+    if m.ok_gyro and m.ok_mag:
+        slow = (0.0 <= w < tau1 / (1.0 + float(cfg.detumble_rate_err_frac))
+                and m.mag_rate_deg_s < tau1 + _FIELD_RATE_NOISE_DEG_S)
     if mm.held(slow, cfg.detumble_hold_s):
         return "|w~ - b^| = %.2f deg/s, |db/dt| = %.2f deg/s < tau_1" % (w, m.mag_rate_deg_s)
     return None
@@ -152,7 +157,7 @@ def _diodecal_time_cap(mm):
 def _rate_settled(mm):
     # |w~ - b^| below tau_2, held for fine_hold_s.
     m = mm.meas
-    if mm.held(m.ok_gyro and m.rate_deg_s < float(mm.cfg.fine_exit_deg_s), mm.cfg.fine_hold_s):
+    if mm.held(m.rate_deg_s < float(mm.cfg.fine_exit_deg_s) if m.ok_gyro else None, mm.cfg.fine_hold_s):
         return "|w~ - b^| = %.3f deg/s < tau_2" % m.rate_deg_s
     return None
 
@@ -250,6 +255,7 @@ class ModeManager:
         self.pointing_failed = False
         self.bad_cycles = 0              # consecutive faulted cycles
         self._hold_t0 = None
+        self._hold_seen = 0              # clock of the hold's last confirming reading
 
     @property
     def mode_name(self):
@@ -259,13 +265,20 @@ class ModeManager:
         return (self.clock.t_ns - self.mode_t0_ns) // NS
 
     def held(self, cond, hold_s):
-        # True once cond has been True continuously for hold_s seconds.
+        # True once cond has been True for hold_s seconds with no False reading between.  cond
+        # None (no reading this cycle, e.g. a failed sensor read) keeps a running hold for up to
+        # _HOLD_GAP_NS since its last True reading, and never completes it.
         t = self.clock.t_ns
+        if cond is None:
+            if self._hold_t0 is not None and t - self._hold_seen > _HOLD_GAP_NS:
+                self._hold_t0 = None
+            return False
         if not cond:
             self._hold_t0 = None
             return False
         if self._hold_t0 is None:
             self._hold_t0 = t
+        self._hold_seen = t
         return (t - self._hold_t0) >= int(hold_s) * NS
 
     def next_phase(self):
