@@ -42,7 +42,8 @@ NAME = "faults"
 HELP = "fault campaign on the twin: each fault class injected, detected, survived, state lost, recovery"
 
 STARTS = ("pointing", "diodecal")
-DETECT_WORDS = ("reset cause", "store:", "(nvm)", "recovered from safe mode", "not saved", "entering SAFE", "MemoryError")
+DETECT_WORDS = ("reset cause", "store:", "(nvm)", "recovered from safe mode", "not saved", "entering SAFE", "MemoryError",
+                "diodes saturated", "position fix lost", "coil axis")
 
 
 def add_arguments(p):

@@ -13,6 +13,7 @@
 #     Control      adcs/control.py      detumble, damping and pointing laws -> dipole
 #     ModeManager  adcs/modes.py        the transition table; SAFE entry and re-entry
 #     EventLog, Health, Clock  adcs/events.py;  Beacon  adcs/beacon.py (telemetry, status line)
+#     CoilCheck    adcs/coilcheck.py    each coil axis's torque from the gyro response (a dead driver)
 #
 # One cycle (period ``cycle_ms``, integer-ns tick arithmetic), in one direction:
 #   1. sense: coils off, wait ``settle_ms`` (the coils leak into the magnetometer), read every
@@ -42,7 +43,8 @@ from adcs.checkpoint import F_BIAS, F_POINTING_FAILED, Checkpoint, Watchdog
 from adcs.control import Control
 from adcs.environment import Environment
 from adcs.estimation import Estimation
-from adcs.events import EV_BOOT, EV_CONFIG, EV_MISSING, Clock, EventLog, Health
+from adcs.coilcheck import CoilCheck
+from adcs.events import EV_BOOT, EV_CONFIG, EV_MISSING, EV_SENSOR, Clock, EventLog, Health
 from adcs.modes import (  # noqa: F401 - the mode numbers and MODE_NAMES are this module's API too
     BOOT, DETUMBLE, DIODE_CAL, EXIT, FINE_DETUMBLE, FINISH_DIODECAL, GUARD, MAG_CAL, MEKF, MODE_NAMES,
     POINTING, SAFE, ModeManager)
@@ -123,6 +125,8 @@ class ADCS:
         self.dipole = np.zeros(3)        # the cycle's command, A m^2 (body)
         self.sense = Sensing(board, cfg)
         self.meas = self.sense.m
+        self._sun_clip = 0                # the diodes' saturation mask last logged
+        self.coilcheck = CoilCheck(cfg, self.log)
         mods = {}
         for name in _MODULES:
             m, err = _import(name)
@@ -274,6 +278,10 @@ class ADCS:
             faulted = self._on_memory_error("read")
         except Exception as e:  # noqa: BLE001
             faulted = h.fault("read", e)
+        try:
+            self.coilcheck.sample(self.meas, dip, dt_s)     # dip: still the last cycle's command
+        except Exception as e:  # noqa: BLE001
+            faulted = h.fault("coilcheck", e)
         # 2-4. estimate, calibrate, control, with the mode table's checks
         dip[0] = dip[1] = dip[2] = 0.0
         mode_before = self.modes.mode
@@ -321,6 +329,10 @@ class ADCS:
         cal = self.cal
         env = self.env
         m = self.sense.read(t, cal.magcal, self.est.bias_est)
+        if m.ok_sun and m.sun_clip != self._sun_clip:
+            self.log.event(EV_SENSOR, ("diodes saturated (mask 0x%02x): no Sun vector" % m.sun_clip) if m.sun_clip
+                           else "diodes out of saturation")
+            self._sun_clip = m.sun_clip
         ss = self.mods["sunsensor"]
         if not self.sense.sun_flag(ss is not None, cal.C_est):
             return

@@ -15,7 +15,7 @@
 # CircuitPython + ulab 6.5.3 only.
 from ulab import numpy as np
 
-from adcs.events import EV_CONFIG, EV_INIT, EV_TIMEOUT
+from adcs.events import EV_CONFIG, EV_INIT, EV_SENSOR, EV_TIMEOUT
 from adcs.linalg import norm3
 
 
@@ -48,6 +48,8 @@ class Environment:
         self.pos = None                  # meas.pos when the board has a fix, else the propagator's
         self._pos_prop = np.zeros(3) if self.orbit is not None else None
         self.pos_valid = False
+        self._had_fix = False            # the board has given a position fix since start-up
+        self._fix_lost = False           # ... and has none now (logged once per loss)
         self.B_eci = np.zeros(3)
         self.s_earth = np.zeros(3)
         self.s_eci = np.zeros(3)
@@ -113,9 +115,18 @@ class Environment:
 
     def _position(self, meas):
         if meas.ok_pos:
+            if self._fix_lost:
+                self._fix_lost = False
+                self.log.event(EV_SENSOR, "position fix regained")
+            self._had_fix = True
             self.pos = meas.pos
             self.pos_valid = True
             return True
+        if self._had_fix and not self._fix_lost:
+            # a board that had a fix (GPS) lost it: said once, until it comes back
+            self._fix_lost = True
+            self.log.event(EV_SENSOR, "position fix lost: %s" % (
+                "flying the on-board orbit" if self.orbit is not None else "no position (no orbit uplinked)"))
         if self.orbit is not None:
             self.pos = self._pos_prop
             self.pos_valid = bool(self.orbit.position(meas.t_ns, self.pos))

@@ -29,6 +29,7 @@ EV_DIODE = tlm.event_id("DIODECAL_DONE")
 EV_TIMEOUT = tlm.event_id("TIMEOUT")
 EV_MISSING = tlm.event_id("MODULE_MISSING")
 EV_INIT = tlm.event_id("INIT")
+EV_SENSOR = tlm.event_id("SENSOR")
 
 MAX_EVENTS = 64
 

@@ -28,6 +28,8 @@ class Measurement:
     #   mag_body (3, uT)          calibrated magnetometer (raw until calibrated)
     #   mag_rate_deg_s            |d b^/dt| of the calibrated field direction (bias-free rate bound)
     #   sun_raw (6)               diode signals;                   ok_sun
+    #   sun_clip                  bit j: diode j at its clip level (the board's optional
+    #                             ``sun_saturated``); a clipped reading gives no Sun vector
     #   pos (3, km)               r_N from the board (GPS / uplink); ok_pos
     #   omega_est (3, rad/s)      gyro - the current bias estimate; rate_deg_s = |omega_est|
     #   in_sun                    the thesis hysteresis flag on |I / C|
@@ -44,6 +46,7 @@ class Measurement:
         self.sun_body = np.zeros(3)
         self.sun_albedo = np.zeros(6)
         self.ok_gyro = self.ok_mag = self.ok_sun = self.ok_pos = False
+        self.sun_clip = 0
         self.rate_deg_s = 0.0
         self.mag_rate_deg_s = 360.0
         self.in_sun = False
@@ -89,6 +92,7 @@ class Sensing:
         m.ok_gyro = b.read_gyro(m.gyro)
         m.ok_mag = b.read_mag(m.mag_raw)
         m.ok_sun = b.read_sun(m.sun_raw)
+        m.sun_clip = getattr(b, "sun_saturated", 0) if m.ok_sun else 0
         m.ok_pos = b.read_position(m.pos)
         if not m.ok_gyro:
             self.read_errors += 1
@@ -155,6 +159,11 @@ class Sensing:
         # Diode Sun vector (adcs.sunsensor.sun_vector) with the diode calibration (C, normals)
         # and, when given, the on-board Earth albedo removed (I~_j / C_j - a_j).
         m = self.m
+        if m.sun_clip:
+            # a saturated diode reads a lower bound, not the Sun: no vector (nor a diode update)
+            m.sun_valid = False
+            m.sun_body[0] = m.sun_body[1] = m.sun_body[2] = 0.0
+            return
         if albedo is not None:
             sa = m.sun_albedo
             for j in range(6):

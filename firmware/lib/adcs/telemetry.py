@@ -20,7 +20,7 @@
 # version or hash differs from its own dictionary.
 import struct
 
-DICT_VERSION = 2                # 2: CRC trailer, telecommand channels and events
+DICT_VERSION = 3                # 2: CRC trailer, telecommand channels and events; 3: SENSOR event
 
 SYNC = b"AB"
 HEADER_FMT = "<2sBIH"
@@ -86,6 +86,7 @@ EVENTS = (
     (0x000C, "INIT", "ACTIVITY_LO", "%s"),
     (0x000D, "TC_ACCEPTED", "ACTIVITY_HI", "telecommand %s #%d accepted"),
     (0x000E, "TC_REJECTED", "WARNING_HI", "telecommand rejected (%s): %s"),
+    (0x000F, "SENSOR", "WARNING_LO", "%s"),
 )
 
 # channel ids in one beacon
