@@ -95,5 +95,17 @@ class CoilSet:
         self.m = m
         return m
 
+    def drive(self, m_B):
+        """Fly ``m_B`` (A m^2, body) as the coils' dipole, as is: for a board that has already put
+        the command through its own driver model (boards/twin/driver_board.py: the DRV8830
+        register fakes, two coils per panel axis, the panels 45 deg from the body axes), where
+        ``command``'s per-body-axis quantisation would apply the DRV8830 steps a second time, on
+        the wrong axes."""
+        m = np.asarray(m_B, dtype=float).reshape(3)
+        if not np.all(np.isfinite(m)):
+            raise ValueError("dipole must be finite, got %r" % (m,))
+        self.m = m.copy()
+        return self.m
+
     def leak_field_uT(self):
         return self.leak @ self.m

@@ -295,13 +295,14 @@ class Simulator:
             left -= n
         return recs
 
-    def step(self, dt_s, dipole_Am2=(0.0, 0.0, 0.0)):
+    def step(self, dt_s, dipole_Am2=(0.0, 0.0, 0.0), exact=False):
         """Advance dt_s (a multiple of attitude.dt_s) holding the commanded dipole (body, A m^2).
 
-        The dipole goes through the coil/driver model (saturation, DRV8830 steps);
+        The dipole goes through the coil/driver model (saturation, DRV8830 steps), or with
+        ``exact`` is flown as given (a board that models its own driver chain, CoilSet.drive);
         the achieved dipole is returned."""
         n = self._nsteps(dt_s)
-        m_act = self.coils.command(dipole_Am2)
+        m_act = self.coils.drive(dipole_Am2) if exact else self.coils.command(dipole_Am2)
         self._advance(n, self._dipole_total(m_act))
         return m_act.copy()
 

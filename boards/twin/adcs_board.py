@@ -41,6 +41,7 @@ class Board:
         self.position_available = position_available
         self.on_cycle = on_cycle
         self._dipole = [0.0, 0.0, 0.0]
+        self._exact = False                   # _dipole is a driver chain's output (drive_coils)
         self.dipole_cmd = [0.0, 0.0, 0.0]     # last set_dipole (what the flight asked for)
         self.coils_energised = False
         self._cache_t = None
@@ -119,12 +120,33 @@ class Board:
             self._dipole[i] = v
             self.dipole_cmd[i] = v
         self.coils_energised = any(v != 0.0 for v in self._dipole)
+        self._exact = False
         self._apply_dipole()
+        return True
+
+    def drive_coils(self, m_B):
+        """The coils' dipole as produced by a board's own driver chain (boards/twin/driver_board.py),
+        flown as is (sim CoilSet.drive), not quantised again."""
+        for i in range(3):
+            v = float(m_B[i])
+            self._dipole[i] = v
+            self.dipole_cmd[i] = v
+        self.coils_energised = any(v != 0.0 for v in self._dipole)
+        self._exact = self.coils_energised
+        sim = self.sim
+        if not self.coils_energised and hasattr(sim, "coils_off"):
+            sim.coils_off()
+        elif hasattr(getattr(sim, "coils", None), "drive"):
+            sim.coils.drive(list(self._dipole))
+        elif hasattr(sim, "coils"):
+            sim.coils.command(list(self._dipole))
+        self._meas = None
         return True
 
     def coils_off(self):
         self._dipole[0] = self._dipole[1] = self._dipole[2] = 0.0
         self.coils_energised = False
+        self._exact = False
         self._apply_dipole()
         return True
 
@@ -151,7 +173,10 @@ class Board:
             n = (target - now + h_ns - 1) // h_ns
             if n > max_n:
                 n = max_n
-            self.sim.step(n * h_ns / 1e9, list(self._dipole))
+            if self._exact:
+                self.sim.step(n * h_ns / 1e9, list(self._dipole), exact=True)
+            else:
+                self.sim.step(n * h_ns / 1e9, list(self._dipole))
             self.steps += 1
             now = self._sim_t_ns()
             self._meas = None

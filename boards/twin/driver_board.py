@@ -20,8 +20,9 @@ registers hold what the simulator says at that instant, in the chip's own encodi
 * DRV8830: the CONTROL register's VSET and IN bits become the coil voltage (datasheet: 4 x 1.285
   V x VSET / 64, IN1 forward, IN2 reverse, coast and brake 0 V); each axis's dipole is the sum of
   its two coils (each half of ``COIL_DIPOLE_MAX_AM2`` at ``COIL_VMAX``), rotated into the body
-  frame, and that is the dipole the simulator flies.  So the flight's dipole reaches the
-  simulator through the driver's 64-step quantisation and dead band.
+  frame, and that is the dipole the simulator flies, as is (``sim`` ``CoilSet.drive``: the
+  simulator's own per-body-axis DRV8830 model is not applied a second time).  So the flight's
+  dipole reaches the simulator through the driver's 64-step quantisation and dead band, once.
 
 Time is the simulator's: the board's ``monotonic_ns`` is the twin's clock and its ``sleep``
 steps the simulator (the drivers' start-up waits included).  Position: the PyCubed build has no
@@ -225,7 +226,7 @@ class DriverBoard:
         m_B = _mat_vec(D.DCM_BP, m_P)
         self.dipole_B[:] = m_B
         if any(abs(v) > 0.0 for v in m_B):
-            self.twin.set_dipole(m_B)
+            self.twin.drive_coils(m_B)          # already through the DRV8830 steps: not again
         else:
             self.twin.coils_off()
 

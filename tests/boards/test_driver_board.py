@@ -59,6 +59,10 @@ def test_dipole_reaches_the_simulator_through_the_drv8830_steps(boards):
     drv.set_dipole(m)
     flown = list(twin._dipole)                    # the dipole the twin board steps the simulator with
     assert flown == pytest.approx(drv.dipole_B, abs=0)
+    # and the simulator flies it as the driver chain made it: its own per-body-axis DRV8830 model
+    # (other steps, and the panels are 45 deg from the body axes) does not quantise it again
+    twin.wait_until(int(twin.time_ns()) + 10 ** 8)
+    assert list(twin.sim.coils.m) == pytest.approx(drv.dipole_B, abs=1e-12)
     # per panel axis: two coils of half the axis's dipole each, 64 voltage steps of 1.285*4/64 V
     step_P = [0.5 * D.COIL_DIPOLE_MAX_AM2[a] * (4 * 1.285 / 64.0) / D.COIL_VMAX for a in range(3)]
     m_P = [sum(D.DCM_PB[i][k] * m[k] for k in range(3)) for i in range(3)]
