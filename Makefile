@@ -15,9 +15,12 @@ FILE   ?=
 all: test
 
 $(STAMP): pyproject.toml
-	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
-	touch $(STAMP)
+	@echo "set-up: the project's virtual environment in $(VENV) (once; again when pyproject.toml changes)"
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@echo "set-up: installing the project and its dependencies (pyproject.toml [test]) from the package index, 1-3 min"
+	@$(PY) -m pip install --quiet --disable-pip-version-check -e '.[test]'
+	@touch $(STAMP)
+	@echo "set-up: done"
 
 venv: $(STAMP)
 
