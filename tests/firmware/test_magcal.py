@@ -183,6 +183,27 @@ def test_degenerate_planar_field(case_noisy):
     assert _all_finite(res)
 
 
+def test_samples_that_do_not_observe_the_scale_are_refused():
+    """A slow tumble sampled over a short arc: the fit's residual is at the noise (it passes the
+    residual gate) but its own normal equations say the scale factors are unknown: refused, and
+    its sigmas are honest (the true errors are of their size).  Without the check (max_sigma 0)
+    the same samples give a calibration several times worse than the limit."""
+    case = synth_orbit_case(5, n=60, dt_s=10.0, noise_uT=0.3, rate_deg_s=1.0)
+    cal = _filled(case["meas"], case["pred_N"])
+    res = cal.solve()
+    assert not res.converged and res.reason == magcal.REASON_UNOBSERVED, (res.reason, res.params_sigma.tolist())
+    assert res.residual_rms_uT < 1.0
+    cal.max_sigma = 0.0
+    res = cal.solve()
+    assert res.converged
+    sig = np.array(res.params_sigma.tolist(), dtype=float)
+    err = _params(res) - case["params"]
+    assert sig[:6].max() > 0.05 and np.abs(err[:6]).max() > 0.05, (sig, err)
+    # the full 186-sample set of the same kind of orbit is observed and accepted
+    res = run_flight(case_noisy_like := synth_orbit_case(5, noise_uT=0.3)).solve()
+    assert res.converged and np.array(res.params_sigma.tolist())[:6].max() < 0.01, case_noisy_like["params"]
+
+
 def test_too_few_samples(case_noisy):
     res = _filled(case_noisy["meas"][:3], case_noisy["pred_N"][:3]).solve()
     assert not res.converged and res.reason == magcal.REASON_FEW and res.n_samples == 3

@@ -39,7 +39,8 @@ class Calibration:
             n_max = int(cfg.magcal_samples) + int(cfg.magcal_extend_samples) * (int(cfg.magcal_max_tries) - 1)
             if n_max > 600:
                 n_max = 600
-            self.magcal = health.call(lambda: magcal_mod.MagCal(n_max=n_max), "magcal init")
+            ms = float(cfg.magcal_max_sigma)
+            self.magcal = health.call(lambda: magcal_mod.MagCal(n_max=n_max, max_sigma=ms), "magcal init")
         self.magcal_target = int(cfg.magcal_samples)
         self.magcal_tries = 0
         self.magcal_done = False

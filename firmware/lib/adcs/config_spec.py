@@ -46,6 +46,8 @@ KEYS = (
     ("magcal_samples", 186, 12, 2000),  # samples per attempt (186 at 60 s is 2 orbits)
     ("magcal_extend_samples", 60, 0, 2000),  # extra samples collected after a failed solve
     ("magcal_max_tries", 3, 1, 20),  # attempts before giving up (raw magnetometer kept, logged)
+    # largest accepted 1-sigma of the fitted scale factors and axis angles (rad); 0 = no check
+    ("magcal_max_sigma", 0.05, 0.0, 1.0),
     # --- diode calibration (calibrating MEKF) -------------------------------
     ("diodecal_sigma_C", 0.01, 0.0, 10.0),  # exit when every diode scale-factor sigma is below this
     ("diodecal_sigma_ang_deg", 1.0, 0.0, 90.0),  # ... and every azimuth/elevation sigma is below this

@@ -45,7 +45,7 @@ from ulab import numpy as np
 from adcs import magcal_solve as _solve
 from adcs.magcal_model import (  # noqa: F401 - the REASON_* strings are part of this module's API
     REASON_DIVERGED, REASON_EMPTY, REASON_FEW, REASON_IMPLAUSIBLE, REASON_MAXITER, REASON_NONFINITE,
-    REASON_OK, REASON_RESIDUAL, REASON_VARIATION, _NP, _finite, _lower_inv, _t_from_params, cost_pass, n_eff)
+    REASON_OK, REASON_RESIDUAL, REASON_UNOBSERVED, REASON_VARIATION, _NP, _finite, _lower_inv, _t_from_params, cost_pass, n_eff)
 
 
 class MagCalResult:
@@ -111,11 +111,14 @@ class MagCal:
     # squared_cost (Eq. 2.13 literally), max_iter, max_residual_uT, max_bias_uT, chunk (samples per
     # normal-equation block; bounds the transient heap), outlier_k / outlier_floor_uT (after
     # convergence, samples with |residual| > max(outlier_k * 1.4826 * median|residual|, floor) get
-    # weight 0 and the fit is refined; at most three rounds; outlier_k = 0 disables).
+    # weight 0 and the fit is refined; at most three rounds; outlier_k = 0 disables), max_sigma (the
+    # largest accepted 1-sigma of the three scale factors and the three axis angles (rad), from the
+    # fit's own normal equations: samples that do not observe them -- too few field directions,
+    # e.g. a slow tumble -- fail with REASON_UNOBSERVED however small the residual; 0 disables).
 
     def __init__(self, n_max=200, min_samples=20, min_spread=0.1, first_guess="ellipsoid",
                  squared_cost=False, max_iter=50, max_residual_uT=3.0, max_bias_uT=200.0, chunk=32,
-                 outlier_k=5.0, outlier_floor_uT=1.0):
+                 outlier_k=5.0, outlier_floor_uT=1.0, max_sigma=0.05):
         if n_max < 10 or chunk < 1:
             raise ValueError("MagCal: n_max must be >= 10 and chunk >= 1")
         if first_guess not in ("ellipsoid", "body", "identity"):
@@ -131,6 +134,7 @@ class MagCal:
         self.chunk = chunk
         self.outlier_k = outlier_k
         self.outlier_floor_uT = outlier_floor_uT
+        self.max_sigma = float(max_sigma)
         # sample storage: measured B~ (uT), predicted B (uT) and |predicted B| (uT), one array per axis
         self._mx = np.zeros(n_max)
         self._my = np.zeros(n_max)

@@ -18,6 +18,7 @@ REASON_MAXITER = "not converged in max iterations"
 REASON_IMPLAUSIBLE = "implausible parameters"
 REASON_RESIDUAL = "residual too large"
 REASON_EMPTY = "not solved"
+REASON_UNOBSERVED = "scale or axes not observed (parameter sigma too large)"
 
 _NP = 9
 _INF = float("inf")

@@ -8,7 +8,7 @@ from ulab import scipy as spy
 
 from adcs.magcal_model import (
     REASON_DIVERGED, REASON_FEW, REASON_IMPLAUSIBLE, REASON_MAXITER, REASON_NONFINITE, REASON_OK,
-    REASON_RESIDUAL, REASON_VARIATION, _ANGLE_MAX, _NP, _SCALE_MAX, _SCALE_MIN, _finite, _lower_inv,
+    REASON_RESIDUAL, REASON_UNOBSERVED, REASON_VARIATION, _ANGLE_MAX, _NP, _SCALE_MAX, _SCALE_MIN, _finite, _lower_inv,
     _spd_solve, _t_from_params, cost_pass, guess_body, guess_ellipsoid, n_eff, scatter_ok)
 
 
@@ -179,7 +179,14 @@ def solve(cal, res, apply=True):
     if rms > cal.max_residual_uT:
         res.reason = REASON_RESIDUAL
         return res
-    sigma(cal, res, s, rms / s)
+    if not sigma(cal, res, s, rms / s) and cal.max_sigma > 0.0:
+        res.reason = REASON_UNOBSERVED
+        return res
+    if cal.max_sigma > 0.0:
+        for i in range(6):
+            if not (res.params_sigma[i] <= cal.max_sigma):
+                res.reason = REASON_UNOBSERVED
+                return res
     res._set(p, s)
     res.converged = True
     res.reason = REASON_OK
@@ -196,9 +203,10 @@ def rms_uT(cal, p, s, squared, cost):
 
 def sigma(cal, res, s, rms_scaled):
     # 1-sigma parameter uncertainty: rms * sqrt(diag((J^T J)^-1)) (cal._N2 from the last pass).
+    # -> False when the normal matrix is singular (nothing is known about the parameters).
     sol, aux = _spd_solve(cal._N2, cal._g2, _NP, 0.0, 1e-9)
     if sol is None:
-        return
+        return False
     low, d = aux
     e = np.zeros(_NP)
     for i in range(_NP):
@@ -207,3 +215,4 @@ def sigma(cal, res, s, rms_scaled):
         col = spy.linalg.solve_triangular(low, e, lower=True)
         v = math.sqrt(float(np.dot(col, col))) * d[i] * rms_scaled
         res.params_sigma[i] = v * s if i >= 6 else v
+    return True
