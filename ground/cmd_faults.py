@@ -43,7 +43,7 @@ HELP = "fault campaign on the twin: each fault class injected, detected, survive
 
 STARTS = ("pointing", "diodecal")
 DETECT_WORDS = ("reset cause", "store:", "(nvm)", "recovered from safe mode", "not saved", "entering SAFE", "MemoryError",
-                "diodes saturated", "position fix lost", "coil axis")
+                "diodes saturated", "position fix lost", "coil axis", "dark in sunlight")
 
 
 def add_arguments(p):

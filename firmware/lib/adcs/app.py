@@ -14,6 +14,7 @@
 #     ModeManager  adcs/modes.py        the transition table; SAFE entry and re-entry
 #     EventLog, Health, Clock  adcs/events.py;  Beacon  adcs/beacon.py (telemetry, status line)
 #     CoilCheck    adcs/coilcheck.py    each coil axis's torque from the gyro response (a dead driver)
+#     DiodeCheck   adcs/diodecheck.py   a diode dark where the estimate puts the Sun on its face
 #
 # One cycle (period ``cycle_ms``, integer-ns tick arithmetic), in one direction:
 #   1. sense: coils off, wait ``settle_ms`` (the coils leak into the magnetometer), read every
@@ -44,6 +45,7 @@ from adcs.control import Control
 from adcs.environment import Environment
 from adcs.estimation import Estimation
 from adcs.coilcheck import CoilCheck
+from adcs.diodecheck import DiodeCheck
 from adcs.events import EV_BOOT, EV_CONFIG, EV_MISSING, EV_SENSOR, Clock, EventLog, Health
 from adcs.modes import (  # noqa: F401 - the mode numbers and MODE_NAMES are this module's API too
     BOOT, DETUMBLE, DIODE_CAL, EXIT, FINE_DETUMBLE, FINISH_DIODECAL, GUARD, MAG_CAL, MEKF, MODE_NAMES,
@@ -127,6 +129,7 @@ class ADCS:
         self.meas = self.sense.m
         self._sun_clip = 0                # the diodes' saturation mask last logged
         self.coilcheck = CoilCheck(cfg, self.log)
+        self.diodecheck = DiodeCheck(self.log)
         mods = {}
         for name in _MODULES:
             m, err = _import(name)
@@ -356,6 +359,9 @@ class ADCS:
             exported = est.step(dt_s, m, self.env, cal.magcal_done)
             if exported and mode == DIODE_CAL:
                 cal.take_diodes(est.filter)
+            env = self.env
+            if exported and env.pos_valid and env.lit_model and m.ok_sun and not m.sun_clip and cal.normals is not None:
+                self.diodecheck.check(m.sun_raw, env.sun_in_body(est.q_est), cal.C_est, cal.normals)
         if self._switch(modes.check(GUARD)):
             return
         # 3. calibrate
