@@ -61,15 +61,11 @@ class Albedo:
         self._PT = np.zeros((k, 3))      # surface normals at the hit points, local frame
         self._w = 0.0                    # solid angle per point (equal weights)
         self._r = -1.0e9
-        self._E = np.zeros((3, 3))       # rows: local axes in the caller's frame
-        self._ET = np.zeros((3, 3))
-        self._s = np.zeros((3, 1))
         self.n_max = n_max
         self.zonal = zonal
         nb = len(TOMS_ZONAL_REFLECTIVITY)
         self._zx = np.array([math.sin(math.radians(-85.0 + 10.0 * i)) for i in range(nb)])
         self._zf = np.array(TOMS_ZONAL_REFLECTIVITY)
-        self._p = np.zeros((3, 1))
 
     def _build(self, r_km):
         # View-direction quadrature for radius r (only when r moved by > rebuild_km).
@@ -134,37 +130,24 @@ class Albedo:
         xx /= nx
         xy /= nx
         xz /= nx
-        E = self._ET               # columns = local axes, so normals . ET = local components
-        E[0, 0] = xx
-        E[1, 0] = xy
-        E[2, 0] = xz
-        E[0, 1] = zy * xz - zz * xy      # y = z x x
-        E[1, 1] = zz * xx - zx * xz
-        E[2, 1] = zx * xy - zy * xx
-        E[0, 2] = zx
-        E[1, 2] = zy
-        E[2, 2] = zz
-        s = self._s
-        for i in range(3):
-            s[i, 0] = sun[0] * E[0, i] + sun[1] * E[1, i] + sun[2] * E[2, i]
-        cs = np.dot(self._PT, s)                 # (K, 1) cos of solar incidence
+        # E: columns = local axes (x, y = z x x, z), so v . E = v's local components.  Built
+        # from one tuple (a ulab element write allocates ~200 B; this is one small array).
+        E = np.array((xx, zy * xz - zz * xy, zx,
+                      xy, zz * xx - zx * xz, zy,
+                      xz, zx * xy - zy * xx, zz)).reshape((3, 3))
+        cs = np.dot(self._PT, np.dot(sun, E))    # (K,) cos of solar incidence
         cs = np.clip(cs, 0.0, 1.0)
         if self.zonal:
             if pole is None:
                 raise ValueError("albedo: zonal=True needs the pole direction")
-            p = self._p
-            for i in range(3):
-                p[i, 0] = pole[0] * E[0, i] + pole[1] * E[1, i] + pole[2] * E[2, i]
-            sl = np.dot(self._PT, p).flatten()   # (K,) sin(latitude) of the surface points
-            rho = np.interp(sl, self._zx, self._zf)
-            rho.shape = (self.k, 1)
-            cs *= rho
+            sl = np.dot(self._PT, np.dot(pole, E))   # (K,) sin(latitude) of the surface points
+            cs *= np.interp(sl, self._zx, self._zf)
+            sl = None
         rf = 1.0 if self.zonal else self.reflectivity
-        nl = np.dot(normals, E)                  # (n, 3) normals in the local frame
-        cd = np.dot(nl, self._G)                 # (n, K) cos between diode normal and view direction
+        cd = np.dot(np.dot(normals, E), self._G)  # (n, K) cos between diode normal and view direction
         cd = np.clip(cd, 0.0, 1.0)
-        e = np.dot(cd, cs)                       # (n, 1)
-        f = rf / math.pi * self._w
-        for i in range(n):
-            out[i] = f * e[i, 0]
+        e = np.dot(cd, cs)                       # (n,)
+        cd = None
+        e *= rf / math.pi * self._w
+        out[0:n] = e
         return out

@@ -58,6 +58,7 @@
 # * ~570 ulab entry points per field_eci at degree 13 (260 at degree 5),
 #   element reads/writes included: roughly 10-25 ms on a SAMD51 (estimate, not
 #   a hardware timing).
+import array
 import math
 
 from ulab import numpy as np
@@ -72,6 +73,11 @@ FALLBACK_DIPOLE = ("EPOCHS 2020.0 2025.0 2030.0\n1 0 -29403.41 0 -29350.00 0 -29
                    "1 1 -1451.37 4653.35 -1410.30 4545.50 -1360.30 4438.00")
 _NS_PER_YEAR = 365.25 * 86400.0e9
 RECOMPUTE_NS = 3600 * 1000000000   # coefficients re-interpolated when t moves by more (<= 0.002 nT)
+
+
+def _f32(k):
+    # k float32 zeros in an array.array (element access allocation-free)
+    return array.array("f", [0.0] * k)
 
 
 def _default_path(module_file=None):
@@ -103,13 +109,19 @@ class IGRF:
         self.degree = degree
         k = (degree + 1) * (degree + 2) // 2
         self.n_terms = k
-        # recursion factors and per-term constants (flat index k(n, m) = n(n+1)/2 + m)
-        self._A = np.zeros(k)
-        self._B = np.zeros(k)
+        # recursion factors and per-term constants (flat index k(n, m) = n(n+1)/2 + m).  The
+        # Legendre recursion runs in Python floats over float32 array.array buffers (an element
+        # of an array.array is read and written without touching the heap, where a ulab element
+        # write allocates ~200 B and a slice view ~84 B); P and dP are ulab views of the same
+        # memory (np.frombuffer), for the vectorised synthesis.
+        self._A = _f32(k)
+        self._B = _f32(k)
         self._n1 = np.zeros(k)       # n + 1
         self._n2 = np.zeros(k)       # n + 2
         self._m = np.zeros(k)        # m
         self._D = [0.0, 1.0]
+        A = self._A
+        B = self._B
         for n in range(0, degree + 1):
             r = n * (n + 1) // 2
             for m in range(0, n + 1):
@@ -118,19 +130,20 @@ class IGRF:
                 self._m[r + m] = m
                 if m < n:
                     s = math.sqrt(n * n - m * m)
-                    self._A[r + m] = (2 * n - 1) / s
-                    self._B[r + m] = math.sqrt((n - 1) * (n - 1) - m * m) / s if m < n - 1 else 0.0
+                    A[r + m] = (2 * n - 1) / s
+                    B[r + m] = math.sqrt((n - 1) * (n - 1) - m * m) / s if m < n - 1 else 0.0
             if n >= 2:
                 self._D.append(math.sqrt((2.0 * n - 1.0) / (2.0 * n)))
         # work arrays
         self.g = np.zeros(k)
         self.h = np.zeros(k)
-        self.P = np.zeros(k)
-        self.dP = np.zeros(k)
+        self._Pa = _f32(k)
+        self._dPa = _f32(k)
+        self.P = np.frombuffer(memoryview(self._Pa), dtype=np.float)
+        self.dP = np.frombuffer(memoryview(self._dPa), dtype=np.float)
         self._cm = np.zeros(k)
         self._sm = np.zeros(k)
         self._w = np.zeros(k)
-        self._ones = np.ones(k)           # sums as dot(x, ones): ulab's float sum is mean*n and loses bits
         self._sph = np.zeros(3)
         self._r = np.zeros(3)
         self._b = np.zeros(3)
@@ -252,9 +265,11 @@ class IGRF:
 
     # -- synthesis ----------------------------------------------------------
     def _legendre(self, ct, st):
-        # Fill P, dP (Schmidt semi-normalised, d/dtheta) for cos/sin theta.
-        P = self.P
-        dP = self.dP
+        # Fill P, dP (Schmidt semi-normalised, d/dtheta) for cos/sin theta: the recursion of the
+        # file's header, term by term in Python floats (allocation-free; ~0.2 M instructions
+        # at degree 10 on a Cortex-M4F).
+        P = self._Pa
+        dP = self._dPa
         A = self._A
         B = self._B
         P[0] = 1.0
@@ -266,20 +281,15 @@ class IGRF:
         for n in range(2, self.degree + 1):
             rn = n * (n + 1) // 2
             r1 = rn - n
-            r2 = r1 - n + 1
+            d2 = r1 - n + 1 - rn            # row n-2 relative to row n
+            d1 = r1 - rn
             # m = 0..n-1 (B = 0 at m = n-1, so row n-2 may be read one past its end)
-            t = P[r1:r1 + n] * A[rn:rn + n]
-            t *= ct
-            u = P[r2:r2 + n] * B[rn:rn + n]
-            t -= u
-            dt = dP[r1:r1 + n] * ct
-            v = P[r1:r1 + n] * st
-            dt -= v
-            dt *= A[rn:rn + n]
-            u = dP[r2:r2 + n] * B[rn:rn + n]
-            dt -= u
-            P[rn:rn + n] = t
-            dP[rn:rn + n] = dt
+            for k in range(rn, rn + n):
+                a = A[k]
+                b = B[k]
+                p1 = P[k + d1]
+                P[k] = p1 * a * ct - P[k + d2] * b
+                dP[k] = (dP[k + d1] * ct - p1 * st) * a - dP[k + d2] * b
             # m = n
             d = self._D[n]
             p = P[r1 + n - 1]
@@ -287,31 +297,35 @@ class IGRF:
             dP[rn + n] = d * (st * dP[r1 + n - 1] + ct * p)
 
     def _synth(self, r_km, ct, st, phi, out):
-        # out = [B_r, B_theta, B_phi] in nT at geocentric (r, theta, phi).
+        # out = [B_r, B_theta, B_phi] in nT at geocentric (r, theta, phi):
+        #   X = (g cos m phi + h sin m phi) w,  Y = (g sin m phi - h cos m phi) w,  w = (a/r)^(n+2)
+        #   B_r = X . ((n+1) P),  B_theta = -X . dP,  B_phi = (Y P) . m / sin theta
         if st < 1e-7:
             st = 1e-7          # at the pole: P_n^m ~ st^m keeps P/st exact
         self._legendre(ct, st)
+        cm = self._cm
+        sm = self._sm
+        w = self._w
         t = self._m * phi
-        self._cm[:] = np.cos(t)
-        self._sm[:] = np.sin(t)
+        np.cos(t, out=cm)
+        np.sin(t, out=sm)
         t = self._n2 * math.log(A_KM / r_km)
-        self._w[:] = np.exp(t)                       # (a/r)^(n+2)
-        gc = self.g * self._cm
-        u = self.h * self._sm
-        gc += u
-        gc *= self._w
-        u = gc * self.dP
-        bt = -np.dot(u, self._ones)
-        gc *= self.P
-        gc *= self._n1
-        br = np.dot(gc, self._ones)
-        gs = self.g * self._sm
-        u = self.h * self._cm
-        gs -= u
-        gs *= self._w
-        gs *= self._m
-        gs *= self.P
-        bp = np.dot(gs, self._ones) / st
+        np.exp(t, out=w)                             # (a/r)^(n+2)
+        t = None
+        X = self.g * cm
+        u = self.h * sm
+        X += u
+        X *= w
+        bt = -np.dot(X, self.dP)
+        X *= self.P
+        br = np.dot(X, self._n1)
+        Y = self.g * sm
+        u = self.h * cm
+        Y -= u
+        u = None
+        Y *= w
+        Y *= self.P
+        bp = np.dot(Y, self._m) / st
         out[0] = br
         out[1] = bt
         out[2] = bp

@@ -35,3 +35,9 @@ def zeros(shape, dtype=None):
 
 def ones(shape, dtype=None):
     return _A(shape, 1.0)
+
+
+def frombuffer(buf, dtype=float):
+    # construction only (adcs.igrf views its float32 array.array buffers): a 1-D array of the
+    # buffer's length; this stand-in does not share the memory
+    return _A(len(buf) // 4 if isinstance(buf, (bytes, bytearray)) else len(buf), 0.0)
