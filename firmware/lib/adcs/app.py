@@ -25,7 +25,8 @@
 #   6. telemeter: beacon every ``beacon_every``, status line; then telecommands (adcs/telecommand.py:
 #      a non-blocking read, verified frames executed, so the next cycle flies a commanded mode);
 #      the board's on_cycle hook;
-#   7. gc.collect() (fixed point), mem_free recorded; 8. board.wait_until(next tick).
+#   7. gc.collect() (fixed point, every gc_every cycles), mem_free recorded every mem_free_every;
+#   8. board.wait_until(next tick).
 # Exceptions and MemoryError are caught per stage, counted and logged; ``fault_limit``
 # consecutive faulted cycles, or a MemoryError, drop to SAFE.  The loop itself never stops.
 #
@@ -139,9 +140,12 @@ class ADCS:
         self.est = Estimation(cfg, mods["mekf"], self.log, h, self.env.albedo is not None)
         self.beacon = Beacon(cfg, self.log)
         mf = getattr(board, "mem_free", None)
+        self._mem_free_every = 1                 # a board's own estimate: cheap, every cycle
         if mf is None:
             mf = getattr(gc, "mem_free", None)
+            self._mem_free_every = int(cfg.mem_free_every)
         self._mem_free_fn = mf
+        self._gc_every = int(cfg.gc_every)
         if mf is not None:
             gc.collect()
             self.mem_free = mf()
@@ -309,9 +313,12 @@ class ADCS:
         self.cycle += 1
         if self._hook is not None:
             self._hook(self)
-        # 7. garbage collection at a fixed point of the cycle
-        gc.collect()
-        if self._mem_free_fn is not None:
+        # 7. garbage collection at a fixed point of the cycle (every gc_every cycles); the free
+        # heap after it every mem_free_every cycles (gc.mem_free() walks the allocation table)
+        c = self.cycle
+        if c % self._gc_every == 0:
+            gc.collect()
+        if self._mem_free_fn is not None and c % self._mem_free_every == 0:
             self.mem_free = self._mem_free_fn()
         self.cycle_ms = (time.monotonic_ns() - c0) // 1000000
 

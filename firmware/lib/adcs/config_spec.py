@@ -16,6 +16,13 @@ KEYS = (
     ("settle_ms", 100, 0, 5000),  # coils-off settle time before the magnetometer is read
     ("status_every", 60, 0, 1000000),  # print a one-line status every N cycles (0 = never)
     ("beacon_every", 10, 0, 1000000),  # pack a telemetry beacon every N cycles (0 = never)
+    # the loop's fixed-point gc.collect() every N cycles (1: every cycle).  A collection costs ~0.6 M
+    # Cortex-M4F instructions at a 192 KiB heap; the cycle must then allocate < (free heap) / N
+    ("gc_every", 1, 1, 60),
+    # telemetry mem_free: gc.mem_free() after the collection every N cycles.  It walks the whole
+    # allocation table (0.43 M instructions at 192 KiB, more than a third of a collection); a board
+    # with its own mem_free() (the twin's accountant) is read every cycle
+    ("mem_free_every", 10, 1, 3600),
     # --- detumble (thesis tau_1) --------------------------------------------
     # tau_1: leave DETUMBLE when the bias-corrected rate |g - beta^| (beta^ estimated in DETUMBLE from the field
     # direction rate, adcs.detumble.BiasTracker) and the field-direction rate are both below this
