@@ -72,11 +72,12 @@
 # its I + R R^T); only the accepted blocks enter the update.
 #
 # Memory: every array is allocated once, in MEKF() (Estimation makes it at ADCS
-# start-up for the largest state set the configuration uses): an n x 2n work
-# area [spare | U] (the factor, its spare for update results, [G | U] of the W2
-# step), the Jacobian rows, small vectors. set_mode and reset() take views.
-# A step's transients are its np.dot / cholesky results (largest n x n, 4.4 KB at
-# 33 states, two at once in the update). Cortex-M4F instructions (adcs bench --only
+# start-up for the largest state set the configuration uses): an n x (n + 6) work
+# area [G | U] (the factor and, left of it, the W2 step's noise columns), the n x n
+# I + R^T R of the update, the Jacobian rows, small vectors. set_mode and reset()
+# take views. A step's one large transient is the update's cholesky result (n x n,
+# 4.4 KB at 33 states); everything else it allocates is <= ~1.2 KB (the FCt rows),
+# so a fragmented heap needs one free 4.4 KB block, not two at once. Cortex-M4F instructions (adcs bench --only
 # cycles): 33 states predict 0.45 M + update 2.6 M (was 4.8 + 6.9 M with the
 # Householder/Joseph QR of adcs.sqrkf, which the filter no longer uses).
 #
@@ -141,6 +142,19 @@ def _parse(config):
     return cfg
 
 
+def _row_sq(U, r0, r1):
+    # squared norms of rows r0..r1-1 of U (new array), in blocks of <= 8 rows: U * U at 33
+    # states would be a 4.4 KB transient, a block is <= 1 KB
+    out = np.zeros(r1 - r0)
+    r = r0
+    while r < r1:
+        e = r + 8 if r + 8 < r1 else r1
+        B = U[r:e, :]
+        out[r - r0:e - r0] = np.sum(B * B, axis=1)
+        r = e
+    return out
+
+
 class MEKF:
     # Square-root MEKF; see the comments at the top of this file for states, units and numerics.
     #
@@ -177,6 +191,7 @@ class MEKF:
         self._Zf = np.zeros(nm * (nm + 6))
         self._Hf = np.zeros(mm * nm)     # Jacobian rows (physical, then whitened in place)
         self._dxf = np.zeros(nm)
+        self._Gf = np.zeros(nm * nm)     # I + R^T R of the update (mekf_update._apply)
         self._Bf = np.zeros(72)          # 6 x 12 [attitude/bias block | sqrt W1] of predict
         self._B = self._Bf.reshape((6, 12))
         self._Bd = self._Bf[6:72:13]     # its sqrt(W1) diagonal
@@ -368,6 +383,7 @@ class MEKF:
         self.F = self._U.T
         self._H = self._Hf[0:(3 + self.N) * n].reshape((3 + self.N, n))
         self._dx = self._dxf[0:n]
+        self._G = self._Gf[0:n * n].reshape((n, n))
 
     def _diag(self):
         # U's diagonal, as a (strided) view of the work area
@@ -492,8 +508,8 @@ class MEKF:
     def sigma(self):
         # 1-sigma of every state in physical units (n,): ``D_j |U[j, :]|`` (P = U U^T)
         # (rad, rad/s, -, rad, rad, -, rad, uT in state order).
-        U = self._U
-        out = np.sqrt(np.sum(U * U, axis=1))
+        out = _row_sq(self._U, 0, self.n)
+        out = np.sqrt(out)
         out *= self.D[0:self.n]
         return out
 
@@ -527,8 +543,7 @@ class MEKF:
         # (no calibration states) it is taken over attitude and bias.
         n = self.n
         j0 = 6 if n > 6 else 0
-        R = self._U[j0:n, :]
-        return math.sqrt(np.sum(R * R) / (n - j0))
+        return math.sqrt(np.sum(_row_sq(self._U, j0, n)) / (n - j0))
 
     def rejected_total(self):
         t = 0

@@ -351,11 +351,19 @@ def _apply(flt, a, b):
     qc = quat.qmul(flt.q, dq, flt._qc)
     quat.normalize(qc)
     # the new factor, row by row in place (row j of U+ needs only row j of U)
-    L = np.dot(R.T, R)
-    d = L.reshape((n * n,))[0:n * n:n + 1]
+    # I + R^T R into the preallocated n x n G, in blocks of <= 8 rows (<= 1 KB transients:
+    # two n x n arrays at once, this product and cholesky's result, need two free 4.4 KB
+    # blocks, which a fragmented heap may not have)
+    G = flt._G
+    r = 0
+    while r < n:
+        e = r + 8 if r + 8 < n else n
+        G[r:e, :] = np.dot(R[:, r:e].T, R)
+        r = e
+    d = flt._Gf[0:n * n:n + 1]
     d += 1.0
     d = None
-    L = np.linalg.cholesky(L)
+    L = np.linalg.cholesky(G)
     for j in range(n):
         U[j, :] = spla.solve_triangular(L, U[j, :], lower=True)
     L = None
