@@ -313,7 +313,8 @@ def _apply(flt, a, b):
     # units, P = U U^T, R = FCt[a:b] = C~ U:
     #   dx = P C~^T S~^-1 z~ = U R^T (S~^-1 z~),  S~ = R R^T + I                (lines 9, 11)
     #   P+ = P - P C~^T S~^-1 C~ P = U (I + R^T R)^-1 U^T                       (Woodbury)
-    #      = U+ U+^T with U+ = U L^-T, L L^T = I + R^T R (Cholesky; I + R^T R >= I, so no
+    #      = U+ U+^T with U+ = U L^-T, L L^T = I + R^T R (Cholesky in place, _cholesky_lower;
+    #        I + R^T R >= I, so no
     #        cancellation and every pivot >= 1); U+ is upper (U upper, L^-T upper): row j of U+
     #        solves L x = U[j, :] (Eq. 5.28's factor without the (n + m) x n Joseph QR).
     # dx and its checks come first; then the factor is replaced in place.
@@ -363,10 +364,9 @@ def _apply(flt, a, b):
     d = flt._Gf[0:n * n:n + 1]
     d += 1.0
     d = None
-    L = np.linalg.cholesky(G)
+    _cholesky_lower(G, n)
     for j in range(n):
-        U[j, :] = spla.solve_triangular(L, U[j, :], lower=True)
-    L = None
+        U[j, :] = spla.solve_triangular(G, U[j, :], lower=True)
     if not _finite(np.sum(U)):                          # (never with finite rows: L >= I)
         flt.reset_covariance("all")
         flt.rejected["nonfinite_result"] += 1
@@ -385,6 +385,22 @@ def _apply(flt, a, b):
     m = b - a
     flt.last_rows = m
     return 1
+
+
+def _cholesky_lower(G, n):
+    # In place: the lower triangle of the symmetric n x n G becomes L with L L^T = G
+    # (left-looking, column by column: L[j:, j] = (G[j:, j] - L[j:, :j] L[j, :j]) / sqrt(.)),
+    # the upper triangle is left as it was (solve_triangular(lower=True) reads only the
+    # lower).  ulab's cholesky would allocate an n x n result (4.4 KB at 33 states); this
+    # allocates <= n floats at a time.  G = I + R^T R here, so every pivot is >= 1.
+    for j in range(n):
+        c = G[j:n, j]
+        if j > 0:
+            c -= np.dot(G[j:n, 0:j], G[j, 0:j])
+        p = c[0]
+        if not (p > 0.0):
+            raise ValueError("cholesky: matrix is not positive definite")
+        c *= 1.0 / math.sqrt(p)
 
 
 def _add(x, dx, D, i, k):
