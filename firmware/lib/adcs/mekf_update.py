@@ -388,19 +388,27 @@ def _apply(flt, a, b):
 
 
 def _cholesky_lower(G, n):
-    # In place: the lower triangle of the symmetric n x n G becomes L with L L^T = G
-    # (left-looking, column by column: L[j:, j] = (G[j:, j] - L[j:, :j] L[j, :j]) / sqrt(.)),
-    # the upper triangle is left as it was (solve_triangular(lower=True) reads only the
-    # lower).  ulab's cholesky would allocate an n x n result (4.4 KB at 33 states); this
-    # allocates <= n floats at a time.  G = I + R^T R here, so every pivot is >= 1.
-    for j in range(n):
-        c = G[j:n, j]
-        if j > 0:
-            c -= np.dot(G[j:n, 0:j], G[j, 0:j])
-        p = c[0]
-        if not (p > 0.0):
-            raise ValueError("cholesky: matrix is not positive definite")
-        c *= 1.0 / math.sqrt(p)
+    # In place: the lower triangle of the symmetric n x n G becomes L with L L^T = G (the upper
+    # triangle is left as it was, solve_triangular(lower=True) reads only the lower one).
+    # Right-looking, in diagonal blocks of <= 16: L11 = chol(G11) (ulab), L21 = G21 L11^-T (row
+    # solves), G22 -= L21 L21^T, then the same on G22.  ulab's cholesky of the whole G would
+    # allocate an n x n result (4.4 KB at 33 states); here no transient exceeds 16 x 16 or
+    # (n - 16)^2 floats (1.2 KB).  G = I + R^T R, so every pivot is >= 1; G22 stays exactly
+    # symmetric (L21 L21^T is), as ulab's symmetry check wants.
+    k0 = 0
+    while k0 < n:
+        k1 = k0 + 16 if k0 + 16 < n else n
+        L11 = np.linalg.cholesky(G[k0:k1, k0:k1])
+        G[k0:k1, k0:k1] = L11
+        if k1 < n:
+            for i in range(k1, n):
+                G[i, k0:k1] = spla.solve_triangular(L11, G[i, k0:k1], lower=True)
+            L21 = G[k1:n, k0:k1]
+            G22 = G[k1:n, k1:n]
+            G22 -= np.dot(L21, L21.T)
+            L21 = G22 = None
+        L11 = None
+        k0 = k1
 
 
 def _add(x, dx, D, i, k):
