@@ -203,7 +203,7 @@ def _breakdown(r):
     print("   where the %s cycle goes (%d cycles with timing wrappers: %s per cycle, vs %s without;" % (
         r["scenario"], k, _m(wc), _m(_median(r["cycles"]))))
     print("   inclusive instructions and bytes allocated per cycle, callees indented under their caller;")
-    print("   an automatic collection (~1 M, about four per 33-state cycle) counts in whichever part was")
+    print("   an automatic collection (~0.6 M, about one per filter cycle at this heap) counts in whichever part was")
     print("   allocating when the heap filled, so a part can read ~1 M high; compare runs or parts' KiB):")
     top = _tree(r["parts"], k, wc)
     rest = wc - top
