@@ -49,7 +49,22 @@ def test_flight_cycle_runs_and_count_scales_with_work():
         assert any(p.endswith("estimator: update") for p in r["parts"]), sorted(r["parts"])
     ms = sorted(small["cycles"])[1]
     mb = sorted(big["cycles"])[1]
-    assert mb > 1.25 * ms, (small["cycles"], big["cycles"])   # 9.1-9.9 M vs 6.3-6.9 M (bench)
+    assert mb > 1.25 * ms, (small["cycles"], big["cycles"])   # 7.3-7.6 M vs 4.5 M (bench)
+
+
+# Bytes the flight allocates per cycle (micropython.mem_total around ADCS.step, the synthetic
+# board's own share taken out), a ratchet like the frozen-import one: measured + ~8 %.  Garbage is
+# what forces automatic collections (~0.6 M instructions each) and cuts up the heap; the
+# allocation-free IGRF recursion took the 33-state cycle from 180 to 161 KiB.
+ALLOC_RATCHET_KIB = {"DETUMBLE": 19, "DIODE_CAL_33": 174}   # measured 15.8-17.0 and 160.5
+
+
+def test_cycle_allocation_within_its_ratchet():
+    for name, kib in ALLOC_RATCHET_KIB.items():
+        r = host.call("cycle", name, n=3, n_wrapped=1)
+        assert r["faults"] == 0 and r["mem_errors"] == 0, r["events"]
+        got = max(r["alloc_bytes"]) / 1024.0
+        assert 0 < got <= kib, "%s cycle allocates %.1f KiB > %d" % (name, got, kib)
 
 
 def test_counts_are_deterministic():
