@@ -156,9 +156,9 @@ class Environment:
         # body).  Valid after update() returned True.  -> a reused array.
         qm = self.quat
         n = self._nadir_N
+        px, py, pz = self.pos
         rn = norm3(self.pos)
-        for i in range(3):
-            n[i] = -self.pos[i] / rn
+        n[0:3] = (-px / rn, -py / rn, -pz / rn)
         qm.rotate_inv(q, n, self._nadir_B)
         qm.rotate_inv(q, self.s_earth, self._sun_B)
         pole = None

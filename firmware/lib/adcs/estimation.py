@@ -232,11 +232,8 @@ class Estimation:
 
     def _export(self):
         flt = self.filter
-        q = flt.q
-        for i in range(4):
-            self.q_est[i] = q[i]
-        for i in range(3):
-            self.bias_est[i] = flt.bias_rad_s[i]
+        self.q_est[:] = flt.q
+        self.bias_est[:] = flt.bias_rad_s
         g = flt.sigma_groups()
         self.sigma_att_deg = g["att_deg"]
         self.sigma_bias_deg_s = g["bias_deg_s"]

@@ -9,8 +9,10 @@ from ulab import numpy as np
 
 
 def norm3(v):
-    # |v| of a 3-vector, in Python floats (no array allocated).
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    # |v| of a 3-vector, in Python floats (nothing allocated: an ndarray unpacks without the heap,
+    # where each index read allocates ~50 B).
+    x, y, z = v
+    return math.sqrt(x * x + y * y + z * z)
 
 
 def shape_of(a, name):

@@ -142,19 +142,6 @@ def _parse(config):
     return cfg
 
 
-def _row_sq(U, r0, r1):
-    # squared norms of rows r0..r1-1 of U (new array), in blocks of <= 8 rows: U * U at 33
-    # states would be a 4.4 KB transient, a block is <= 1 KB
-    out = np.zeros(r1 - r0)
-    r = r0
-    while r < r1:
-        e = r + 8 if r + 8 < r1 else r1
-        B = U[r:e, :]
-        out[r - r0:e - r0] = np.sum(B * B, axis=1)
-        r = e
-    return out
-
-
 class MEKF:
     # Square-root MEKF; see the comments at the top of this file for states, units and numerics.
     #
@@ -470,22 +457,18 @@ class MEKF:
         # Corrected body field ``T^-1 (B~ - beta_B)`` (uT) from the raw reading.
         if out is None:
             out = np.zeros(3)
-        a = self.mag_s[0]
-        b = self.mag_s[1]
-        c = self.mag_s[2]
-        rho = self.mag_zeta[0]
-        lam = self.mag_zeta[1]
-        phi = self.mag_zeta[2]
-        r0 = raw_uT[0] - self.mag_bias_uT[0]
-        r1 = raw_uT[1] - self.mag_bias_uT[1]
-        r2 = raw_uT[2] - self.mag_bias_uT[2]
+        a, b, c = self.mag_s             # (ndarrays unpack without allocating)
+        rho, lam, phi = self.mag_zeta
+        r0, r1, r2 = raw_uT
+        b0, b1, b2 = self.mag_bias_uT
+        r0 -= b0
+        r1 -= b1
+        r2 -= b2
         x = r0 / a
         y = (r1 - b * math.sin(rho) * x) / (b * math.cos(rho))
         cl = math.cos(lam)
         z = (r2 - c * math.sin(lam) * x - c * math.sin(phi) * cl * y) / (c * math.cos(phi) * cl)
-        out[0] = x
-        out[1] = y
-        out[2] = z
+        out[0:3] = (x, y, z)
         return out
 
     # ----------------------------------------------------------- initialisation
@@ -508,8 +491,9 @@ class MEKF:
     def sigma(self):
         # 1-sigma of every state in physical units (n,): ``D_j |U[j, :]|`` (P = U U^T)
         # (rad, rad/s, -, rad, rad, -, rad, uT in state order).
-        out = _row_sq(self._U, 0, self.n)
-        out = np.sqrt(out)
+        # (ulab's norm along an axis allocates only the result; U * U would be an n x n
+        # transient, 4.4 KB at 33 states)
+        out = np.linalg.norm(self._U, axis=1)
         out *= self.D[0:self.n]
         return out
 
@@ -543,7 +527,7 @@ class MEKF:
         # (no calibration states) it is taken over attitude and bias.
         n = self.n
         j0 = 6 if n > 6 else 0
-        return math.sqrt(np.sum(_row_sq(self._U, j0, n)) / (n - j0))
+        return np.linalg.norm(self._U[j0:n, :]) / math.sqrt(n - j0)
 
     def rejected_total(self):
         t = 0

@@ -63,13 +63,14 @@ def predict(flt, gyro_rad_s, dt_s):
         return False
     g = flt._tmp3
     rmax = float(flt.cfg["max_rate_rad_s"])
-    for i in range(3):
-        g[i] = gyro_rad_s[i] - flt.bias_rad_s[i]
-        if abs(g[i]) > rmax:
-            flt.rejected["nonfinite_input"] += 1
-            return False
-    for i in range(3):
-        g[i] = g[i] * dt
+    gx, gy, gz = gyro_rad_s
+    bx, by, bz = flt.bias_rad_s
+    g[0:3] = (gx - bx, gy - by, gz - bz)        # stored as float32, as the rate is used below
+    gx, gy, gz = g
+    if abs(gx) > rmax or abs(gy) > rmax or abs(gz) > rmax:
+        flt.rejected["nonfinite_input"] += 1
+        return False
+    g[0:3] = (gx * dt, gy * dt, gz * dt)
     dq = quat.exp_rv(g, flt._dq)                 # Eqs. 5.7-5.9
     qc = quat.qmul(flt.q, dq, flt._qc)
     try:
@@ -88,8 +89,7 @@ def predict(flt, gyro_rad_s, dt_s):
         ok = False
     if not ok:
         _check_factor(flt)
-    for i in range(4):
-        flt.q[i] = qc[i]
+    flt.q[:] = qc
     flt.n_predict += 1
     return ok
 
@@ -225,30 +225,30 @@ def mag_rows(flt, mag_uT, B_eci_uT):
     # Fills flt._y, flt._h (uT), flt._H rows 0..2 (physical). Returns |B_N|.
     H = flt._H
     n = flt.n
-    b = quat.rotate_inv(flt.q, B_eci_uT, flt._tmp3)      # B_B = Q(q)^T B_N
-    bx = b[0]
-    by = b[1]
-    bz = b[2]
-    for r in range(3):
-        H[r, :] = 0.0
+    # (ndarrays are read by unpacking and written a row at a time: an element access allocates)
+    bx, by, bz = quat.rotate_inv(flt.q, B_eci_uT, flt._tmp3)      # B_B = Q(q)^T B_N
+    H[0:3, :] = 0.0
     if flt.mode == "simultaneous":
-        a = flt.mag_s[0]
-        bs = flt.mag_s[1]
-        c = flt.mag_s[2]
-        sr = math.sin(flt.mag_zeta[0])
-        cr = math.cos(flt.mag_zeta[0])
-        sl = math.sin(flt.mag_zeta[1])
-        cl = math.cos(flt.mag_zeta[1])
-        sp = math.sin(flt.mag_zeta[2])
-        cp = math.cos(flt.mag_zeta[2])
+        a, bs, c = flt.mag_s
+        z0, z1, z2 = flt.mag_zeta
+        sr = math.sin(z0)
+        cr = math.cos(z0)
+        sl = math.sin(z1)
+        cl = math.cos(z1)
+        sp = math.sin(z2)
+        cp = math.cos(z2)
         T = ((a, 0.0, 0.0), (bs * sr, bs * cr, 0.0), (c * sl, c * sp * cl, c * cp * cl))
-        for r in range(3):
-            flt._h[r] = T[r][0] * bx + T[r][1] * by + T[r][2] * bz + flt.mag_bias_uT[r]
-            flt._y[r] = mag_uT[r]
+        mb = flt.mag_bias_uT
+        h = [0.0, 0.0, 0.0]
+        r = 0
+        for t0, t1, t2 in T:
+            h[r] = t0 * bx + t1 * by + t2 * bz
             # d/d dphi = T [B_B]x
-            H[r, 0] = T[r][1] * bz - T[r][2] * by
-            H[r, 1] = -T[r][0] * bz + T[r][2] * bx
-            H[r, 2] = T[r][0] * by - T[r][1] * bx
+            H[r, 0:3] = (t1 * bz - t2 * by, -t0 * bz + t2 * bx, t0 * by - t1 * bx)
+            r += 1
+        b0, b1, b2 = mb
+        flt._h[0:3] = (h[0] + b0, h[1] + b1, h[2] + b2)
+        flt._y[0:3] = mag_uT
         i = flt.i_s                                          # Eq. 5.34
         H[0, i] = bx
         H[1, i + 1] = bx * sr + by * cr
@@ -262,22 +262,14 @@ def mag_rows(flt, mag_uT, B_eci_uT):
         H[1, i + 1] = 1.0
         H[2, i + 2] = 1.0
     else:
-        yc = flt.correct_mag(mag_uT, flt._tmp3b)
-        for r in range(3):
-            flt._y[r] = yc[r]
-        flt._h[0] = bx
-        flt._h[1] = by
-        flt._h[2] = bz
+        flt._y[0:3] = flt.correct_mag(mag_uT, flt._tmp3b)
+        flt._h[0:3] = (bx, by, bz)
         # d/d dphi = [B_B]x (Eq. 5.14)
-        H[0, 1] = -bz
-        H[0, 2] = by
-        H[1, 0] = bz
-        H[1, 2] = -bx
-        H[2, 0] = -by
-        H[2, 1] = bx
-    Bn = math.sqrt(B_eci_uT[0] * B_eci_uT[0] + B_eci_uT[1] * B_eci_uT[1]
-                   + B_eci_uT[2] * B_eci_uT[2])
-    return Bn
+        H[0, 0:3] = (0.0, -bz, by)
+        H[1, 0:3] = (bz, 0.0, -bx)
+        H[2, 0:3] = (-by, bx, 0.0)
+    x, y, z = B_eci_uT
+    return math.sqrt(x * x + y * y + z * z)
 
 
 def sun_rows(flt, sun, s_eci_unit, lit, albedo, r0=0):
@@ -288,14 +280,14 @@ def sun_rows(flt, sun, s_eci_unit, lit, albedo, r0=0):
     n = flt.n
     N = flt.N
     nrm = flt.normals
-    sn = math.sqrt(s_eci_unit[0] * s_eci_unit[0] + s_eci_unit[1] * s_eci_unit[1]
-                   + s_eci_unit[2] * s_eci_unit[2])
+    sx, sy, sz = s_eci_unit
+    sn = math.sqrt(sx * sx + sy * sy + sz * sz)
     if not (sn > 0.5):
         return 0
-    s = quat.rotate_inv(flt.q, s_eci_unit, flt._tmp3)    # s_B = Q(q)^T s_N
-    sx = s[0] / sn
-    sy = s[1] / sn
-    sz = s[2] / sn
+    sx, sy, sz = quat.rotate_inv(flt.q, s_eci_unit, flt._tmp3)    # s_B = Q(q)^T s_N
+    sx /= sn
+    sy /= sn
+    sz /= sn
     margin = float(flt.cfg["dark_margin"])
     sd2 = float(flt.cfg["sigma_diode"])
     sd2 = sd2 * sd2
@@ -303,9 +295,7 @@ def sun_rows(flt, sun, s_eci_unit, lit, albedo, r0=0):
     cal = n > 6
     m = r0
     for j in range(N):
-        nx = nrm[j, 0]
-        ny = nrm[j, 1]
-        nz = nrm[j, 2]
+        nx, ny, nz = nrm[j]
         cos_j = nx * sx + ny * sy + nz * sz
         if cos_j <= margin:
             continue
@@ -318,9 +308,7 @@ def sun_rows(flt, sun, s_eci_unit, lit, albedo, r0=0):
         flt._h[m] = Cj * (lit * cos_j + aj)                   # Eq. 5.15 (clipped)
         k = Cj * lit
         # d/d dphi = C n^T [s_B]x = C (n x s_B)^T   (Eq. 5.17)
-        H[m, 0] = k * (ny * sz - nz * sy)
-        H[m, 1] = k * (nz * sx - nx * sz)
-        H[m, 2] = k * (nx * sy - ny * sx)
+        H[m, 0:3] = (k * (ny * sz - nz * sy), k * (nz * sx - nx * sz), k * (nx * sy - ny * sx))
         if cal:
             H[m, flt.i_C + j] = lit * cos_j + aj              # Eq. 5.19 (+ albedo)
             a = flt.alpha[j]

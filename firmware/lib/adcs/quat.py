@@ -103,20 +103,14 @@ def qmul(p, q, out=None):
     _check_len(p, 4, "p")
     _check_len(q, 4, "q")
     out = _vec(out, 4)
-    a = p[0]
-    b = p[1]
-    c = p[2]
-    d = p[3]
-    e = q[0]
-    f = q[1]
-    g = q[2]
-    h = q[3]
+    a, b, c, d = p
+    e, f, g, h = q
     _check_finite4(a, b, c, d, "qmul (p)")
     _check_finite4(e, f, g, h, "qmul (q)")
-    out[0] = a * e - b * f - c * g - d * h
-    out[1] = b * e + a * f - d * g + c * h
-    out[2] = c * e + d * f + a * g - b * h
-    out[3] = d * e - c * f + b * g + a * h
+    out[0:4] = (a * e - b * f - c * g - d * h,
+                b * e + a * f - d * g + c * h,
+                c * e + d * f + a * g - b * h,
+                d * e - c * f + b * g + a * h)
     return out
 
 
@@ -135,18 +129,12 @@ def conj(q, out=None):
 def normalize(q):
     # Scale ``q`` to unit norm **in place** and return it; ValueError if zero or non-finite.
     _check_len(q, 4, "q")
-    s = q[0]
-    x = q[1]
-    y = q[2]
-    z = q[3]
+    s, x, y, z = q
     n2 = s * s + x * x + y * y + z * z
     if not (n2 > 0.0) or n2 == _INF:      # also catches NaN
         raise ValueError("normalize: quaternion norm is zero or non-finite")
     k = 1.0 / math.sqrt(n2)
-    q[0] = s * k
-    q[1] = x * k
-    q[2] = y * k
-    q[3] = z * k
+    q[0:4] = (s * k, x * k, y * k, z * k)
     return q
 
 
@@ -155,14 +143,9 @@ def rotate(q, v, out=None):
     _check_len(q, 4, "q")
     _check_len(v, 3, "v")
     out = _vec(out, 3)
-    s = q[0]
-    x = q[1]
-    y = q[2]
-    z = q[3]
+    s, x, y, z = q
     _check_q(s, x, y, z, "rotate")
-    a = v[0]
-    b = v[1]
-    c = v[2]
+    a, b, c = v
     ss = s * s
     xx = x * x
     yy = y * y
@@ -173,9 +156,9 @@ def rotate(q, v, out=None):
     sx = s * x
     sy = s * y
     sz = s * z
-    out[0] = (ss + xx - yy - zz) * a + 2.0 * ((xy - sz) * b + (xz + sy) * c)
-    out[1] = 2.0 * ((xy + sz) * a + (yz - sx) * c) + (ss - xx + yy - zz) * b
-    out[2] = 2.0 * ((xz - sy) * a + (yz + sx) * b) + (ss - xx - yy + zz) * c
+    out[0:3] = ((ss + xx - yy - zz) * a + 2.0 * ((xy - sz) * b + (xz + sy) * c),
+                2.0 * ((xy + sz) * a + (yz - sx) * c) + (ss - xx + yy - zz) * b,
+                2.0 * ((xz - sy) * a + (yz + sx) * b) + (ss - xx - yy + zz) * c)
     return out
 
 
@@ -184,14 +167,9 @@ def rotate_inv(q, v, out=None):
     _check_len(q, 4, "q")
     _check_len(v, 3, "v")
     out = _vec(out, 3)
-    s = q[0]
-    x = q[1]
-    y = q[2]
-    z = q[3]
+    s, x, y, z = q
     _check_q(s, x, y, z, "rotate_inv")
-    a = v[0]
-    b = v[1]
-    c = v[2]
+    a, b, c = v
     ss = s * s
     xx = x * x
     yy = y * y
@@ -202,9 +180,9 @@ def rotate_inv(q, v, out=None):
     sx = s * x
     sy = s * y
     sz = s * z
-    out[0] = (ss + xx - yy - zz) * a + 2.0 * ((xy + sz) * b + (xz - sy) * c)
-    out[1] = 2.0 * ((xy - sz) * a + (yz + sx) * c) + (ss - xx + yy - zz) * b
-    out[2] = 2.0 * ((xz + sy) * a + (yz - sx) * b) + (ss - xx - yy + zz) * c
+    out[0:3] = ((ss + xx - yy - zz) * a + 2.0 * ((xy + sz) * b + (xz - sy) * c),
+                2.0 * ((xy - sz) * a + (yz + sx) * c) + (ss - xx + yy - zz) * b,
+                2.0 * ((xz + sy) * a + (yz - sx) * b) + (ss - xx - yy + zz) * c)
     return out
 
 
@@ -218,10 +196,7 @@ def _exp_into(px, py, pz, out):
         k = 0.5 - t2 / 48.0            # sin(t/2)/t = 1/2 - t^2/48 + O(t^4)
     else:
         k = math.sin(0.5 * t) / t
-    out[0] = math.cos(0.5 * t)
-    out[1] = k * px
-    out[2] = k * py
-    out[3] = k * pz
+    out[0:4] = (math.cos(0.5 * t), k * px, k * py, k * pz)
     return out
 
 
@@ -229,7 +204,8 @@ def exp_rv(phi, out=None):
     # Quaternion of the full-angle rotation vector ``phi`` (rad): ``[cos(|phi|/2), sin(|phi|/2) phi/|phi|]``.
     _check_len(phi, 3, "phi")
     out = _vec(out, 4)
-    return _exp_into(phi[0], phi[1], phi[2], out)
+    px, py, pz = phi
+    return _exp_into(px, py, pz, out)
 
 
 _EXT = ("H", "skew", "L", "R", "G", "from_axis_angle", "to_axis_angle", "log_rv", "cayley", "inv_cayley",

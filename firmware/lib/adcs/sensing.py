@@ -100,12 +100,11 @@ class Sensing:
             if magcal is not None and magcal.calibrated:
                 magcal.correct(m.mag_raw, m.mag_body)
             else:
-                for i in range(3):
-                    m.mag_body[i] = m.mag_raw[i]
+                m.mag_body[:] = m.mag_raw
             self._mag_rate()
-        g = m.gyro
-        for i in range(3):
-            m.omega_est[i] = g[i] - bias_est[i]
+        gx, gy, gz = m.gyro             # (an ndarray unpacks without allocating)
+        bx, by, bz = bias_est
+        m.omega_est[0:3] = (gx - bx, gy - by, gz - bz)
         m.rate_deg_s = norm3(m.omega_est) * R2D
         return m
 
@@ -119,7 +118,8 @@ class Sensing:
         n = norm3(mb)
         if not (n > 1.0):
             return
-        bx, by, bz = mb[0] / n, mb[1] / n, mb[2] / n
+        bx, by, bz = mb
+        bx, by, bz = bx / n, by / n, bz / n
         p = self._bhat_prev
         tp = self._t_prev_mag
         self._bhat_prev = (bx, by, bz)
@@ -141,9 +141,11 @@ class Sensing:
             m.in_sun = False
             return False
         acc = 0.0
-        for j in range(6):
-            v = m.sun_raw[j] / C[j]
+        j = 0
+        for i in m.sun_raw:
+            v = i / C[j]
             acc += v * v
+            j += 1
         mag = math.sqrt(acc)
         if m.in_sun:
             m.in_sun = mag > float(self.cfg.sun_off)
@@ -156,9 +158,7 @@ class Sensing:
         # and, when given, the on-board Earth albedo removed (I~_j / C_j - a_j).
         m = self.m
         if albedo is not None:
-            sa = m.sun_albedo
-            for j in range(6):
-                sa[j] = albedo[j]           # kept for telemetry/the record: the caller reuses its array
+            m.sun_albedo[:] = albedo        # kept for telemetry/the record: the caller reuses its array
         m.sun_albedo_removed = albedo is not None
         r = ss.sun_vector(m.sun_raw, C, normals, albedo=albedo, out=m.sun_body)
         m.sun_valid = r is not None

@@ -60,13 +60,11 @@ def normals(alpha, eps, out=None):
         raise ValueError("normals: alpha and eps differ in length (%d, %d)" % (n, len(eps)))
     if out is None:
         out = np.zeros((n, 3))
-    for j in range(n):
-        a = alpha[j]
-        e = eps[j]
+    j = 0
+    for a, e in zip(alpha, eps):         # (iterating an ndarray allocates nothing per element)
         ce = math.cos(e)
-        out[j, 0] = ce * math.cos(a)
-        out[j, 1] = ce * math.sin(a)
-        out[j, 2] = math.sin(e)
+        out[j, :] = (ce * math.cos(a), ce * math.sin(a), math.sin(e))
+        j += 1
     return out
 
 
@@ -126,9 +124,7 @@ def _finish(x, out):
     if not (nn > 1e-12) or nn != nn or nn > 1e30:
         return None
     k = 1.0 / math.sqrt(nn)
-    out[0] = x[0] * k
-    out[1] = x[1] * k
-    out[2] = x[2] * k
+    out[0:3] = (x[0] * k, x[1] * k, x[2] * k)
     return out
 
 
@@ -151,9 +147,7 @@ def _lit_fit(currents, C, nrm, albedo, threshold, skip, mask=0):
             continue
         v = _cal(currents, C, albedo, j)
         if v > threshold:
-            x = nrm[j, 0]
-            y = nrm[j, 1]
-            z = nrm[j, 2]
+            x, y, z = nrm[j]             # (a row unpacks without an allocation per element)
             a00 += x * x
             a01 += x * y
             a02 += x * z
@@ -175,7 +169,8 @@ def _worst_resid(currents, C, nrm, albedo, threshold, skip, x):
             continue
         v = _cal(currents, C, albedo, j)
         if v > threshold:
-            r = abs(v - (nrm[j, 0] * x[0] + nrm[j, 1] * x[1] + nrm[j, 2] * x[2]))
+            nx, ny, nz = nrm[j]
+            r = abs(v - (nx * x[0] + ny * x[1] + nz * x[2]))
             if r > w:
                 w = r
     return w
