@@ -49,7 +49,7 @@ def test_flight_cycle_runs_and_count_scales_with_work():
         assert any(p.endswith("estimator: update") for p in r["parts"]), sorted(r["parts"])
     ms = sorted(small["cycles"])[1]
     mb = sorted(big["cycles"])[1]
-    assert mb > 1.25 * ms, (small["cycles"], big["cycles"])   # 7.3-7.6 M vs 4.5 M (bench)
+    assert mb > 1.25 * ms, (small["cycles"], big["cycles"])   # 6.4 M vs 3.5 M (bench)
 
 
 # Bytes the flight allocates per cycle (micropython.mem_total around ADCS.step, the synthetic
