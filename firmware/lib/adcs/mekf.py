@@ -74,10 +74,10 @@
 # Memory: every array is allocated once, in MEKF() (Estimation makes it at ADCS
 # start-up for the largest state set the configuration uses): an n x (n + 6) work
 # area [G | U] (the factor and, left of it, the W2 step's noise columns), the n x n
-# I + R^T R of the update, the Jacobian rows, small vectors. set_mode and reset()
-# take views. A step's one large transient is the update's cholesky result (n x n,
-# 4.4 KB at 33 states); everything else it allocates is <= ~1.2 KB (the FCt rows),
-# so a fragmented heap needs one free 4.4 KB block, not two at once. Cortex-M4F instructions (adcs bench --only
+# I + R^T R and the whitened rows C~ U of the update, the Jacobian rows, small
+# vectors. set_mode and reset() take views. Nothing a step allocates is larger than
+# ~0.5 KB (products and factors are built in blocks of rows into these buffers), so
+# a heap cut into small holes by fragmentation still runs it. Cortex-M4F instructions (adcs bench --only
 # cycles): 33 states predict 0.45 M + update 2.6 M (was 4.8 + 6.9 M with the
 # Householder/Joseph QR of adcs.sqrkf, which the filter no longer uses).
 #
@@ -179,6 +179,7 @@ class MEKF:
         self._Hf = np.zeros(mm * nm)     # Jacobian rows (physical, then whitened in place)
         self._dxf = np.zeros(nm)
         self._Gf = np.zeros(nm * nm)     # I + R^T R of the update (mekf_update._apply)
+        self._FCf = np.zeros(mm * nm)    # whitened C~ U of the update (mekf_update._batch)
         self._Bf = np.zeros(72)          # 6 x 12 [attitude/bias block | sqrt W1] of predict
         self._B = self._Bf.reshape((6, 12))
         self._Bd = self._Bf[6:72:13]     # its sqrt(W1) diagonal
@@ -371,6 +372,7 @@ class MEKF:
         self._H = self._Hf[0:(3 + self.N) * n].reshape((3 + self.N, n))
         self._dx = self._dxf[0:n]
         self._G = self._Gf[0:n * n].reshape((n, n))
+        self._FC = self._FCf[0:(3 + self.N) * n].reshape((3 + self.N, n))
 
     def _diag(self):
         # U's diagonal, as a (strided) view of the work area

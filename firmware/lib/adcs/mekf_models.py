@@ -118,7 +118,7 @@ def rq_upper(Z, k, c, p0):
     # Householder reflections from the right, rows k-1 .. 0 (row i eliminated into column
     # p0 + i; columns beyond it untouched). Works in place: R is Z[:, p0:p0 + k] afterwards,
     # with a positive diagonal and zeros left of it. No absolute threshold (only an exactly
-    # zero row part is skipped). Temporaries: a (i, 1) and a <= 1 KB block of the rank-1 update.
+    # zero row part is skipped). Temporaries: a (i, 1) and a <= 0.5 KB block of the rank-1 update.
     for i in range(k - 1, -1, -1):
         p = p0 + i
         x0 = Z[i, p]
@@ -135,7 +135,7 @@ def rq_upper(Z, k, c, p0):
             v = Z[i:i + 1, 0:p + 1]                      # the reflector, a row
             w = np.dot(Z[0:i, 0:p + 1], v.T)              # (i, 1)
             w *= 2.0 / (v0 * v0 + nb2)
-            step = 256 // (p + 1) or 1                    # rank-1 update in blocks of <= 1 KB
+            step = 128 // (p + 1) or 1                    # rank-1 update in blocks of <= 0.5 KB
             r = 0
             while r < i:
                 e = r + step if r + step < i else i

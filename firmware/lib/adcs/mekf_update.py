@@ -205,8 +205,17 @@ def _batch(flt, mag_ok, mag_uT, B_eci_uT, sun_ok, sun, s_eci_unit, lit, albedo):
     if not _finite(np.sum(z)):
         flt.rejected["nonfinite_result"] += 1
         return 0
-    # C~ P^(1/2): FCt = H~ U (P = U U^T); the gates, the gain and the new factor all start here
-    flt._FCt = np.dot(Hm, flt._U)
+    # C~ P^(1/2): FCt = H~ U (P = U U^T); the gates, the gain and the new factor all start here.
+    # Into the preallocated rows, 3 at a time (<= 0.4 KB transients)
+    FC = flt._FC[0:m, :]
+    U = flt._U
+    r = 0
+    while r < m:
+        e = r + 3 if r + 3 < m else m
+        FC[r:e, :] = np.dot(Hm[r:e, :], U)
+        r = e
+    flt._FCt = FC
+    FC = U = None
     # per-block gates (thesis has none; an absurd innovation must not enter)
     a = 0
     b = m
@@ -352,13 +361,13 @@ def _apply(flt, a, b):
     qc = quat.qmul(flt.q, dq, flt._qc)
     quat.normalize(qc)
     # the new factor, row by row in place (row j of U+ needs only row j of U)
-    # I + R^T R into the preallocated n x n G, in blocks of <= 8 rows (<= 1 KB transients:
-    # two n x n arrays at once, this product and cholesky's result, need two free 4.4 KB
+    # I + R^T R into the preallocated n x n G, in blocks of <= 3 rows (<= 0.4 KB transients:
+    # two n x n arrays at once, this product and cholesky's result, needed two free 4.4 KB
     # blocks, which a fragmented heap may not have)
     G = flt._G
     r = 0
     while r < n:
-        e = r + 8 if r + 8 < n else n
+        e = r + 3 if r + 3 < n else n
         G[r:e, :] = np.dot(R[:, r:e].T, R)
         r = e
     d = flt._Gf[0:n * n:n + 1]
@@ -390,23 +399,28 @@ def _apply(flt, a, b):
 def _cholesky_lower(G, n):
     # In place: the lower triangle of the symmetric n x n G becomes L with L L^T = G (the upper
     # triangle is left as it was, solve_triangular(lower=True) reads only the lower one).
-    # Right-looking, in diagonal blocks of <= 16: L11 = chol(G11) (ulab), L21 = G21 L11^-T (row
-    # solves), G22 -= L21 L21^T, then the same on G22.  ulab's cholesky of the whole G would
-    # allocate an n x n result (4.4 KB at 33 states); here no transient exceeds 16 x 16 or
-    # (n - 16)^2 floats (1.2 KB).  G = I + R^T R, so every pivot is >= 1; G22 stays exactly
-    # symmetric (L21 L21^T is), as ulab's symmetry check wants.
+    # Right-looking, in diagonal blocks of <= 11: L11 = chol(G11) (ulab), L21 = G21 L11^-T (row
+    # solves), G22 -= L21 L21^T (4 rows at a time), then the same on G22.  ulab's cholesky of the
+    # whole G would allocate an n x n result (4.4 KB at 33 states); here no transient exceeds
+    # 11 x 11 or 4 x (n - 11) floats (0.5 KB).  G = I + R^T R, so every pivot is >= 1; G22 stays
+    # exactly symmetric (each entry of L21 L21^T is the same products in the same order both
+    # ways), as ulab's symmetry check wants.
     k0 = 0
     while k0 < n:
-        k1 = k0 + 16 if k0 + 16 < n else n
+        k1 = k0 + 11 if k0 + 11 < n else n
         L11 = np.linalg.cholesky(G[k0:k1, k0:k1])
         G[k0:k1, k0:k1] = L11
         if k1 < n:
             for i in range(k1, n):
                 G[i, k0:k1] = spla.solve_triangular(L11, G[i, k0:k1], lower=True)
             L21 = G[k1:n, k0:k1]
-            G22 = G[k1:n, k1:n]
-            G22 -= np.dot(L21, L21.T)
-            L21 = G22 = None
+            r = k1
+            while r < n:
+                e = r + 4 if r + 4 < n else n
+                G2 = G[r:e, k1:n]
+                G2 -= np.dot(G[r:e, k0:k1], L21.T)
+                r = e
+            L21 = G2 = None
         L11 = None
         k0 = k1
 
