@@ -46,10 +46,13 @@ HEAP_BYTES = 157376      # gc.mem_free() of a fresh 192 KB SAMD51 (ulab-on-circu
 # cycle), largest over the mission: 45,280 B (33-state) and 46,048 B (24-state) at the lower-factor
 # MEKF; 57,120 B (24-state; 56,240 B 33-state) after the persistent store, checkpoint, watchdog and telecommands
 # joined the application (2026-12-17: replays read twin 71,392 / 72,896 B against device 82,464 /
-# 83,088 B with the old figure, i.e. +11,072 / +10,192 B missing).  It includes the
+# 83,088 B with the old figure, i.e. +11,072 / +10,192 B missing); 61,968 B (24-state; 61,104 B
+# 33-state) after the allocation-light flight cycle (h-budget: float32 array.array buffers in the
+# IGRF, the update's n x n and row buffers; with 57,120 B the replays read twin 84,224 / 88,128 B
+# against device 89,072 / 92,112 B, 5 % optimistic).  It includes the
 # replay harness (~3 KiB) where a board has its drivers.  mem_free() subtracts it, so the twin's
 # gc.mem_free() reads what the device's does (tests/twin/test_device_replay.py checks it).
-RESIDENT_BYTES = 57120
+RESIDENT_BYTES = 61968
 HEADER_BYTES = 48        # ndarray_obj_t (36 B) rounded to 16-byte blocks
 BLOCK_BYTES = 16
 
