@@ -47,17 +47,20 @@
 # Memory: everything is preallocated in __init__ (flat float32 arrays of
 # K = (N+1)(N+2)/2 entries, 105 for N = 13): 3 epochs x (g, h) + work arrays,
 # 8.7 KB at degree 13 (5.8 / 4.4 / 2.6 KB at 10 / 8 / 5).  A call leaves nothing
-# behind; its short-lived temporaries peak at 2.4 KB (degree 13).
+# behind.  The Legendre recursion runs in Python floats over float32 array.array
+# buffers (no allocation: a ulab element write allocates ~200 B, a slice view ~84 B),
+# the synthesis in ulab over whole K-vectors: a field_eci call allocates 4.5 KB at
+# degree 10 on the 32-bit device build (29.7 KB with the recursion in ulab slices)
+# and costs ~0.42 M Cortex-M4F instructions (adcs bench --only cycles).  The device's
+# 30-bit Python floats in the recursion move the field by <= 0.03 nT (device against
+# the earlier all-ulab recursion, 20 LEO points); twin and device agree to 0.25 nT.
 #
 # Measured (ground/benchmarks/bench_env.py, strict twin, float32):
 # * vs the official IGRF-14 check values (rows 1-12): <= 0.018 nT per component;
 # * vs ppigrf 2.1.0 at the same degree, 80 random LEO points 2020-2030:
 #   max 0.05 nT, rms 0.008 nT at every degree (13, 10, 8, 5) = the float32 cost;
 # * truncation vs the full degree-13 field in LEO: max 24 nT (degree 10),
-#   111 nT (8), 791 nT (5);
-# * ~570 ulab entry points per field_eci at degree 13 (260 at degree 5),
-#   element reads/writes included: roughly 10-25 ms on a SAMD51 (estimate, not
-#   a hardware timing).
+#   111 nT (8), 791 nT (5).
 import array
 import math
 
