@@ -72,11 +72,12 @@
 # its I + R R^T); only the accepted blocks enter the update.
 #
 # Memory: every array is allocated once, in MEKF() (Estimation makes it at ADCS
-# start-up for the largest state set the configuration uses): an n x 2n work
-# area [spare | U] (the factor, its spare for update results, [G | U] of the W2
-# step), the Jacobian rows, small vectors. set_mode and reset() take views.
-# A step's transients are its np.dot / cholesky results (largest n x n, 4.4 KB at
-# 33 states, two at once in the update). Cortex-M4F instructions (adcs bench --only
+# start-up for the largest state set the configuration uses): an n x (n + 6) work
+# area [G | U] (the factor and, left of it, the W2 step's noise columns), the n x n
+# I + R^T R and the whitened rows C~ U of the update, the Jacobian rows, small
+# vectors. set_mode and reset() take views. Nothing a step allocates is larger than
+# ~0.5 KB (products and factors are built in blocks of rows into these buffers), so
+# a heap cut into small holes by fragmentation still runs it. Cortex-M4F instructions (adcs bench --only
 # cycles): 33 states predict 0.45 M + update 2.6 M (was 4.8 + 6.9 M with the
 # Householder/Joseph QR of adcs.sqrkf, which the filter no longer uses).
 #
@@ -177,6 +178,8 @@ class MEKF:
         self._Zf = np.zeros(nm * (nm + 6))
         self._Hf = np.zeros(mm * nm)     # Jacobian rows (physical, then whitened in place)
         self._dxf = np.zeros(nm)
+        self._Gf = np.zeros(nm * nm)     # I + R^T R of the update (mekf_update._apply)
+        self._FCf = np.zeros(mm * nm)    # whitened C~ U of the update (mekf_update._batch)
         self._Bf = np.zeros(72)          # 6 x 12 [attitude/bias block | sqrt W1] of predict
         self._B = self._Bf.reshape((6, 12))
         self._Bd = self._Bf[6:72:13]     # its sqrt(W1) diagonal
@@ -368,6 +371,8 @@ class MEKF:
         self.F = self._U.T
         self._H = self._Hf[0:(3 + self.N) * n].reshape((3 + self.N, n))
         self._dx = self._dxf[0:n]
+        self._G = self._Gf[0:n * n].reshape((n, n))
+        self._FC = self._FCf[0:(3 + self.N) * n].reshape((3 + self.N, n))
 
     def _diag(self):
         # U's diagonal, as a (strided) view of the work area
@@ -454,22 +459,18 @@ class MEKF:
         # Corrected body field ``T^-1 (B~ - beta_B)`` (uT) from the raw reading.
         if out is None:
             out = np.zeros(3)
-        a = self.mag_s[0]
-        b = self.mag_s[1]
-        c = self.mag_s[2]
-        rho = self.mag_zeta[0]
-        lam = self.mag_zeta[1]
-        phi = self.mag_zeta[2]
-        r0 = raw_uT[0] - self.mag_bias_uT[0]
-        r1 = raw_uT[1] - self.mag_bias_uT[1]
-        r2 = raw_uT[2] - self.mag_bias_uT[2]
+        a, b, c = self.mag_s             # (ndarrays unpack without allocating)
+        rho, lam, phi = self.mag_zeta
+        r0, r1, r2 = raw_uT
+        b0, b1, b2 = self.mag_bias_uT
+        r0 -= b0
+        r1 -= b1
+        r2 -= b2
         x = r0 / a
         y = (r1 - b * math.sin(rho) * x) / (b * math.cos(rho))
         cl = math.cos(lam)
         z = (r2 - c * math.sin(lam) * x - c * math.sin(phi) * cl * y) / (c * math.cos(phi) * cl)
-        out[0] = x
-        out[1] = y
-        out[2] = z
+        out[0:3] = (x, y, z)
         return out
 
     # ----------------------------------------------------------- initialisation
@@ -492,8 +493,9 @@ class MEKF:
     def sigma(self):
         # 1-sigma of every state in physical units (n,): ``D_j |U[j, :]|`` (P = U U^T)
         # (rad, rad/s, -, rad, rad, -, rad, uT in state order).
-        U = self._U
-        out = np.sqrt(np.sum(U * U, axis=1))
+        # (ulab's norm along an axis allocates only the result; U * U would be an n x n
+        # transient, 4.4 KB at 33 states)
+        out = np.linalg.norm(self._U, axis=1)
         out *= self.D[0:self.n]
         return out
 
@@ -527,8 +529,7 @@ class MEKF:
         # (no calibration states) it is taken over attitude and bias.
         n = self.n
         j0 = 6 if n > 6 else 0
-        R = self._U[j0:n, :]
-        return math.sqrt(np.sum(R * R) / (n - j0))
+        return np.linalg.norm(self._U[j0:n, :]) / math.sqrt(n - j0)
 
     def rejected_total(self):
         t = 0
