@@ -39,7 +39,7 @@ class CoilCheck:
         self.tau_s = float(tau_s)
         self.rate_max = float(rate_max_deg_s) * math.pi / 180.0
         self.se_max = float(se_max)
-        self.A = [0.0] * 36          # normal matrix (6x6, row-major)
+        self.A = [0.0] * 36          # normal matrix (6x6, row-major; the upper triangle is kept)
         self.b = [0.0] * 6
         self.yy = 0.0
         self.n = 0.0
@@ -58,21 +58,19 @@ class CoilCheck:
     def sample(self, meas, dip, dt_s):
         # One cycle: the response to ``dip`` (the dipole held since the previous cycle's reading).
         ok = meas.ok_gyro and meas.ok_mag
-        if ok and self._have and 0.0 < dt_s < 5.0 and (dip[0] != 0.0 or dip[1] != 0.0 or dip[2] != 0.0):
+        mx, my, mz = dip
+        if ok and self._have and 0.0 < dt_s < 5.0 and (mx != 0.0 or my != 0.0 or mz != 0.0):
             t_on = dt_s - self.settle_s
             if t_on > 0.1 * dt_s:
                 self._add(meas, dip, dt_s, t_on)
         if ok:
+            # (unpacking an ndarray allocates nothing; v[i] makes a float object each)
             pw = self._w
             pg = self._g
             pb = self._B
-            w = meas.omega_est
-            g = meas.gyro
-            B = meas.mag_body
-            for i in range(3):
-                pw[i] = w[i]
-                pg[i] = g[i]
-                pb[i] = B[i]
+            pw[0], pw[1], pw[2] = meas.omega_est
+            pg[0], pg[1], pg[2] = meas.gyro
+            pb[0], pb[1], pb[2] = meas.mag_body
         self._have = ok
 
     def _add(self, meas, dip, dt_s, t_on):
@@ -80,13 +78,12 @@ class CoilCheck:
         # the gyroscopic term from the bias-corrected rate at mid-interval.
         pw = self._w
         pg = self._g
-        w = meas.omega_est
-        g = meas.gyro
-        wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
+        wx, wy, wz = meas.omega_est
         if math.sqrt(wx * wx + wy * wy + wz * wz) > self.rate_max:
             return
         J = self.J
-        dx, dy, dz = float(g[0]) - pg[0], float(g[1]) - pg[1], float(g[2]) - pg[2]
+        gx, gy, gz = meas.gyro
+        dx, dy, dz = gx - pg[0], gy - pg[1], gz - pg[2]
         ax, ay, az = 0.5 * (wx + pw[0]), 0.5 * (wy + pw[1]), 0.5 * (wz + pw[2])
         hx = J[0] * ax + J[1] * ay + J[2] * az           # J w (mid-interval)
         hy = J[3] * ax + J[4] * ay + J[5] * az
@@ -102,23 +99,18 @@ class CoilCheck:
         h[9], h[10], h[11] = 0.0, -bz, by
         h[12], h[13], h[14] = bz, 0.0, -bx
         h[15], h[16], h[17] = -by, bx, 0.0
-        for i in range(3):
-            m = float(dip[i])
-            for r in range(3):
-                h[3 * i + r] = m * h[9 + 3 * i + r]
+        mx, my, mz = dip
+        h[0], h[1], h[2] = 0.0, -mx * bz, mx * by
+        h[3], h[4], h[5] = my * bz, 0.0, -my * bx
+        h[6], h[7], h[8] = -mz * by, mz * bx, 0.0
         lam = math.exp(-dt_s / self.tau_s)
         A = self.A
         b = self.b
-        for i in range(36):
-            A[i] *= lam
-        for i in range(6):
+        for i in range(6):                                  # the upper triangle (_solve mirrors it)
             hi0, hi1, hi2 = h[3 * i], h[3 * i + 1], h[3 * i + 2]
             b[i] = b[i] * lam + hi0 * y0 + hi1 * y1 + hi2 * y2
             for k in range(i, 6):
-                v = hi0 * h[3 * k] + hi1 * h[3 * k + 1] + hi2 * h[3 * k + 2]
-                A[6 * i + k] += v
-                if k != i:
-                    A[6 * k + i] += v
+                A[6 * i + k] = A[6 * i + k] * lam + hi0 * h[3 * k] + hi1 * h[3 * k + 1] + hi2 * h[3 * k + 2]
         self.yy = self.yy * lam + y0 * y0 + y1 * y1 + y2 * y2
         self.n = self.n * lam + 1.0
         self._k += 1
@@ -134,7 +126,7 @@ class CoilCheck:
         scale = 0.0
         for i in range(6):
             for k in range(6):
-                M[10 * i + k] = A[6 * i + k]
+                M[10 * i + k] = A[6 * i + k] if k >= i else A[6 * k + i]
             M[10 * i + 6] = self.b[i]
             for k in range(3):
                 M[10 * i + 7 + k] = 1.0 if i == k else 0.0

@@ -27,13 +27,16 @@ class DiodeCheck:
         self._n = [0] * 6
 
     def check(self, sun_raw, s_B, C, normals):
-        sx, sy, sz = float(s_B[0]), float(s_B[1]), float(s_B[2])
+        sx, sy, sz = s_B                     # (unpacking allocates no float objects)
         for j in range(6):
-            c = 1.0 if C is None else float(C[j])
-            e = c * (float(normals[j, 0]) * sx + float(normals[j, 1]) * sy + float(normals[j, 2]) * sz)
+            nx, ny, nz = normals[j]
+            e = nx * sx + ny * sy + nz * sz
+            if not (e > LIT_MIN / 1.5):          # (C is within 1.5 of 1: most faces stop here)
+                continue
+            e *= 1.0 if C is None else C[j]
             if not (e > LIT_MIN):
                 continue
-            v = float(sun_raw[j])
+            v = sun_raw[j]
             n = self._n
             if not self.bad[j]:
                 n[j] = n[j] + 1 if v < DARK_FRAC * e else 0
