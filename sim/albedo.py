@@ -224,13 +224,17 @@ def _cap_mask(theta0, phi0, r0, sinphi, cosphi, theta):
     return np.arccos(c, out=c) <= rho
 
 
-def _cell_kernel(sat, sun, sy, sx, cs, bound=None):
+def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
     """albedo.m on the cell set ``cs`` (a _Cells with refl).
 
     ``bound`` = (u0, lim), optional: every cell of ``cs`` is known to lie within the angle ``lim``
     of the unit vector ``u0``.  When that whole disc is inside (or outside) the sunlit cap by more
     than 1e-6 rad, the per-cell sunlit test is skipped, because it would return all True (or all
     False); this is exact, the test's rounding error being far below 1e-6 rad near the cap edge.
+
+    ``ein_cache``, optional: a 3-list [cells, (si, sj), e_in] kept by the caller; the incident
+    irradiance per cell depends only on the cell set and the sub-solar grid cell (which moves one
+    cell in about 5 minutes), so it is reused while both are the same (the same numbers).
 
     Returns None when no cell is both visible and sunlit, else (P, d, dist): P in W/m² per cell
     of ``cs`` (0 for cells that do not count), the (3, n) satellite-minus-cell vectors and |d|."""
@@ -254,15 +258,20 @@ def _cell_kernel(sat, sun, sy, sx, cs, bound=None):
         return None
     # incident angle from the centre of the sub-solar grid cell (gridangle.m), clipped at 90°
     si, sj = _rad2idx(th_sun, ph_sun, sy, sx)
-    th2, ph2 = _idx2rad(si, sj, sy, sx)
-    c = np.cos(cs.theta - th2)
-    c *= cs.sinphi * math.sin(ph2)
-    c += cs.cosphi * math.cos(ph2)
-    _clip1(c)
-    np.arccos(c, out=c)
-    np.minimum(c, _HALF_PI, out=c)
-    np.cos(c, out=c)
-    e_in = (AM0_W_M2 * cs.area) * c
+    if ein_cache is not None and ein_cache[0] is cs and ein_cache[1] == (si, sj):
+        e_in = ein_cache[2]
+    else:
+        th2, ph2 = _idx2rad(si, sj, sy, sx)
+        c = np.cos(cs.theta - th2)
+        c *= cs.sinphi * math.sin(ph2)
+        c += cs.cosphi * math.cos(ph2)
+        _clip1(c)
+        np.arccos(c, out=c)
+        np.minimum(c, _HALF_PI, out=c)
+        np.cos(c, out=c)
+        e_in = (AM0_W_M2 * cs.area) * c
+        if ein_cache is not None:
+            ein_cache[:] = [cs, (si, sj), e_in]
     # cell -> satellite geometry
     d = sat[:, None] - cs.xyz
     dist = np.sqrt(np.einsum("ij,ij->j", d, d))
@@ -571,7 +580,8 @@ class AlbedoModel:
     def _eval(self, r_sat, r_sun):
         sat, sun = _check_sat_sun(r_sat, r_sun)
         u0, _, cs, lim = self._candidates(sat)
-        return cs, _cell_kernel(sat, sun, self.shape[0], self.shape[1], cs, (u0, lim))
+        ein = self.__dict__.setdefault("_ein_cache", [None, None, None])
+        return cs, _cell_kernel(sat, sun, self.shape[0], self.shape[1], cs, (u0, lim), ein)
 
     # -- outputs -----------------------------------------------------------------------------
     def cells(self, r_sat_ecef_m, r_sun_ecef_m):

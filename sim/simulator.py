@@ -162,6 +162,7 @@ class Simulator:
         self._chunk = -1
         self._knots = None
         self._c2i = None
+        self._truth_cache = None      # (step count, truth rows) of _current_truth
 
         # ---- sensors
         self._rates = {"gyro": sg["rate_hz"], "mag": sm["rate_hz"], "sun": ss_["rate_hz"],
@@ -408,8 +409,16 @@ class Simulator:
         return t_ns // period_ns
 
     def _current_truth(self):
+        """Truth rows at the current instant.  The state only changes when the integrator steps
+        (_advance moves the step counter), so the rows are computed once per step count and
+        shared by read_sensors() and truth() (callers only read them)."""
+        c = self._truth_cache
+        if c is not None and c[0] == self._k:
+            return c[1]
         ts = np.array([self.t_s])
-        return self._truth_rows(ts, self._q[None, :].copy(), self._w[None, :].copy(), self._beta[None, :].copy())
+        tr = self._truth_rows(ts, self._q[None, :].copy(), self._w[None, :].copy(), self._beta[None, :].copy())
+        self._truth_cache = (self._k, tr)
+        return tr
 
     def read_sensors(self):
         """What the board sees now. Each sensor takes a new sample when its sample
@@ -435,7 +444,7 @@ class Simulator:
 
     def truth(self):
         tr = self._current_truth()
-        one = {k: (v[0] if isinstance(v, np.ndarray) else v) for k, v in tr.items()}
+        one = {k: (v[0].copy() if isinstance(v, np.ndarray) else v) for k, v in tr.items()}
         return Record(t_ns=self.t_ns, q=one["q"], omega_rad_s=one["omega_rad_s"],
                       gyro_bias_rad_s=one["gyro_bias_rad_s"], B_body_uT=one["B_body_uT"],
                       B_eci_uT=one["B_eci_uT"], sun_body=one["sun_body"], sun_eci=one["sun_eci"],

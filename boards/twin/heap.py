@@ -117,6 +117,57 @@ def free(token, nbytes, transient=False):
                 m._tlive -= nbytes
 
 
+def charge_dense(nbytes):
+    """A new dense array: exactly :func:`charge` (``nbytes``) followed by :func:`transient` (16),
+    the temporary strides vector ulab makes for it, in one call (the shim makes one per array)."""
+    global _live, _peak, _seq, _largest, _transient
+    if _limit is not None:
+        tok = charge(nbytes)
+        transient(16)
+        return tok
+    _seq += 1
+    live = _live + nbytes
+    _live = live
+    if live > _peak:
+        _peak = live
+    if nbytes > _largest:
+        _largest = nbytes
+    _transient += 16
+    if live + 16 > _peak:
+        _peak = live + 16
+    for m in _active:
+        ml = m._live + nbytes
+        m._live = ml
+        if ml > m._peak:
+            m._peak = ml
+        if ml - m._tlive > m._apeak:
+            m._apeak = ml - m._tlive
+        if nbytes > m._largest:
+            m._largest = nbytes
+        m._transient += 16
+        if ml + 16 > m._peak:
+            m._peak = ml + 16
+    return _seq
+
+
+def transients(nbytes, count):
+    """``count`` calls of :func:`transient` (``nbytes``) in one (the same totals and peaks)."""
+    global _peak, _transient
+    if count <= 0:
+        return
+    if _limit is not None:
+        for _ in range(count):
+            transient(nbytes)
+        return
+    _transient += nbytes * count
+    if _live + nbytes > _peak:
+        _peak = _live + nbytes
+    for m in _active:
+        m._transient += nbytes * count
+        if m._live + nbytes > m._peak:
+            m._peak = m._live + nbytes
+
+
 def transient(nbytes):
     """An allocation that becomes garbage at once: it raises ``peak_bytes`` (momentarily
     live on top of everything else) and adds to ``transient_bytes``, but not to

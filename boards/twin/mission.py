@@ -235,8 +235,19 @@ def snapshot(adcs, sim, t0_ns=None):
             "boots": int(adcs.ckpt.boots), "reset_cause": adcs.ckpt.reason, "_adcs": adcs}
 
 
+_DESKTOP_FLOATS = []
+
+
 def _arr(a):
-    """ulab-shim array (or list) -> float64 numpy."""
+    """ulab-shim array (or list) -> float64 numpy: the floats a[i] would give (30-bit), read in
+    one call for a shim float vector (ulab._core.desktop_floats: the same values and heap
+    transients as reading element by element)."""
+    if not _DESKTOP_FLOATS:
+        from ulab._core import desktop_floats
+        _DESKTOP_FLOATS.append(desktop_floats)
+    r = _DESKTOP_FLOATS[0](a)
+    if r is not None:
+        return r
     try:
         return np.array([float(a[i]) for i in range(len(a))])
     except TypeError:

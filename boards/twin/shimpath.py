@@ -26,7 +26,19 @@ def activate():
     if REPO not in sys.path:
         sys.path.append(REPO)
     install_gc()
+    quiet_numpy()
     return [SHIM, FIRMWARE_LIB]
+
+
+def quiet_numpy():
+    """numpy's floating-point warnings off in the calling thread (numpy keeps this state per
+    thread/context).  ulab never warns (inf and nan are plain values there); the shim's operators
+    used to enter ``np.errstate(all="ignore")`` around every operation, which cost about as much
+    as the operation itself, so a thread that runs flight code sets it once (activate(), and the
+    mission runner in its own thread).  Values are not affected: errstate only decides whether
+    numpy reports an inf/nan it has made."""
+    import numpy
+    numpy.seterr(all="ignore")
 
 
 def install_gc():

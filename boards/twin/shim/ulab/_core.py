@@ -153,30 +153,12 @@ class ndarray:
 
     __slots__ = ("_a", "_code", "_tok", "_cost", "_base", "__weakref__")
 
-    # construction helpers (not part of the ulab API)
-    @classmethod
-    def _wrap(cls, npa, code=None, view=False, base=None):
-        if npa.ndim > MAX_DIMS:
-            raise ValueError("ulab on the PyCubed supports at most 2 dimensions (ULAB_MAX_DIMS=2), got shape %r"
-                             % (npa.shape,))
-        if npa.ndim == 0:
-            npa = npa.reshape(1)
-        if code is None:
-            code = _CODE_OF[npa.dtype]
-        self = object.__new__(cls)
-        self._a = npa
-        self._code = code
-        self._base = base
-        cost = _heap.array_cost(npa.itemsize, npa.size, view=view)
-        self._cost = cost
-        self._tok = _heap.charge(cost)
-        if not view:
-            _heap.transient(16)   # the temporary strides vector of a new dense array
-        return self
+    # construction helper (not part of the ulab API): _wrap(npa, code=None, view=False, base=None),
+    # the module-level function below, also reachable as ndarray._wrap
 
     def __del__(self):
         try:
-            _heap.free(self._tok, self._cost)
+            _free(self._tok, self._cost)
         except Exception:
             pass
 
@@ -277,23 +259,23 @@ class ndarray:
 
     # --- methods --------------------------------------------------------
     def transpose(self):
-        return ndarray._wrap(self._a.T, self._code, view=True, base=self)
+        return _wrap(self._a.T, self._code, view=True, base=self)
 
     def reshape(self, shape):
         if not isinstance(shape, tuple):
             raise TypeError("shape must be a tuple (ulab's reshape takes one tuple argument)")
         shape = _check_shape(shape, self._a.size)
         if self._a.flags["C_CONTIGUOUS"]:
-            return ndarray._wrap(self._a.reshape(shape), self._code, view=True, base=self)
-        return ndarray._wrap(_np.ascontiguousarray(self._a).reshape(shape), self._code)
+            return _wrap(self._a.reshape(shape), self._code, view=True, base=self)
+        return _wrap(_np.ascontiguousarray(self._a).reshape(shape), self._code)
 
     def copy(self):
-        return ndarray._wrap(_np.array(self._a, copy=True, order="C"), self._code)
+        return _wrap(_np.array(self._a, copy=True, order="C"), self._code)
 
     def flatten(self, order="C"):
         if order not in ("C", "F"):
             raise ValueError("flattening order must be either 'C', or 'F'")
-        return ndarray._wrap(self._a.flatten(order=order), self._code)
+        return _wrap(self._a.flatten(order=order), self._code)
 
     def tolist(self):
         if self._a.ndim == 1:
@@ -309,7 +291,7 @@ class ndarray:
         if inplace:
             self._a.byteswap(inplace=True)
             return self
-        return ndarray._wrap(self._a.byteswap(inplace=False), self._code)
+        return _wrap(self._a.byteswap(inplace=False), self._code)
 
     def sort(self, axis=-1):
         if axis is None:
@@ -327,7 +309,7 @@ class ndarray:
                 yield _scalar_out(v, self._code)
         else:
             for i in range(self._a.shape[0]):
-                yield ndarray._wrap(self._a[i], self._code, view=True, base=self)
+                yield _wrap(self._a[i], self._code, view=True, base=self)
 
     def __repr__(self):
         body = _np.array2string(self._a, separator=", ", threshold=_PRINT["threshold"],
@@ -338,42 +320,76 @@ class ndarray:
 
     def __getitem__(self, key):
         a = self._a
-        # fast path (same checks, same result): a[i] on 1-D, a[i, j] on 2-D
+        # fast paths (the same checks and the same result as _index below): a[i] on 1-D, a row
+        # a[i] of 2-D, a[i, j], a plain slice a[s] and the 2-D pairs (i, s), (s, i), (s, s)
         tk = type(key)
-        if tk is int and len(a.shape) == 1:
-            n = a.shape[0]
+        if tk is int:
+            sh = a.shape
+            n = sh[0]
             if -n <= key < n:
-                _heap.transient(_heap.HEADER_BYTES)
-                return _scalar_out(a[key], self._code)
-        elif tk is tuple and len(key) == 2 and len(a.shape) == 2 and type(key[0]) is int and type(key[1]) is int:
+                if len(sh) == 1:
+                    _transient(_HDR)           # ulab builds a view, then reads the item
+                    if self._code == FLOAT:
+                        return s30(a[key])
+                    return _scalar_out(a[key], self._code)
+                return _wrap(a[key], self._code, True, self)
+        elif tk is slice:
+            if _plain_slice(key):
+                return _wrap(a[key], self._code, True, self)
+        elif tk is tuple and len(key) == 2 and len(a.shape) == 2:
+            k0, k1 = key
+            t0 = type(k0)
+            t1 = type(k1)
             n0, n1 = a.shape
-            if -n0 <= key[0] < n0 and -n1 <= key[1] < n1:
-                _heap.transient(_heap.HEADER_BYTES)
-                return _scalar_out(a[key], self._code)
+            if t0 is int:
+                if -n0 <= k0 < n0:
+                    if t1 is int:
+                        if -n1 <= k1 < n1:
+                            _transient(_HDR)
+                            if self._code == FLOAT:
+                                return s30(a[key])
+                            return _scalar_out(a[key], self._code)
+                    elif t1 is slice and _plain_slice(k1):
+                        return _wrap(a[key], self._code, True, self)
+            elif t0 is slice and _plain_slice(k0):
+                if t1 is slice:
+                    if _plain_slice(k1):
+                        return _wrap(a[key], self._code, True, self)
+                elif t1 is int and -n1 <= k1 < n1:
+                    return _wrap(a[key], self._code, True, self)
         kind, k = _index(self, key)
         if kind == "mask":
-            return ndarray._wrap(self._a[k], self._code)
+            return _wrap(self._a[k], self._code)
         r = self._a[k]
         if isinstance(r, _np.ndarray) and r.ndim > 0:
-            return ndarray._wrap(r, self._code, view=True, base=self)
-        _heap.transient(_heap.HEADER_BYTES)   # ulab builds a view, then reads the item
+            return _wrap(r, self._code, view=True, base=self)
+        _transient(_HDR)   # ulab builds a view, then reads the item
         return _scalar_out(r, self._code)
 
     def __setitem__(self, key, value):
-        # fast path: a float-array element set to a float32-range number (no cast warning possible)
-        tv = type(value)
-        if self._code == FLOAT and (tv is float or tv is int) and -3.0e38 < value < 3.0e38:
-            a = self._a
-            tk = type(key)
-            if tk is int and len(a.shape) == 1:
-                n = a.shape[0]
-                if -n <= key < n:
-                    a[key] = value
+        # fast paths: a float array set from a float32-range number (no cast warning possible) or
+        # from a float ndarray, at an index the fast paths of __getitem__ take
+        if self._code == FLOAT:
+            tv = type(value)
+            if tv is ndarray:
+                if value._code == FLOAT and _fast_key(self._a, key):
+                    self._a[key] = value._a
                     return
-            elif (tk is tuple and len(key) == 2 and len(a.shape) == 2 and type(key[0]) is int
-                  and type(key[1]) is int):
-                n0, n1 = a.shape
-                if -n0 <= key[0] < n0 and -n1 <= key[1] < n1:
+            elif (tv is float or tv is int) and -3.0e38 < value < 3.0e38:
+                a = self._a
+                tk = type(key)
+                if tk is int:
+                    n = a.shape[0]
+                    if -n <= key < n:
+                        a[key] = value
+                        return
+                elif tk is tuple and len(key) == 2 and len(a.shape) == 2 and type(key[0]) is int \
+                        and type(key[1]) is int:
+                    n0, n1 = a.shape
+                    if -n0 <= key[0] < n0 and -n1 <= key[1] < n1:
+                        a[key] = value
+                        return
+                elif _fast_key(a, key):
                     a[key] = value
                     return
         kind, k = _index(self, key)
@@ -390,6 +406,33 @@ class ndarray:
 
     # --- arithmetic -----------------------------------------------------
     def _binop(self, other, op, reflected=False):
+        if self._code == FLOAT:
+            f = _FAST.get(op)
+            if f is not None:
+                # fast path (the same result and charges as _operand + _apply): float op float
+                # array of the same shape (or one element), or a float / small-int scalar, which
+                # ulab wraps as a 1-element array (64 B, charged until the result exists)
+                to = type(other)
+                if to is ndarray:
+                    if other._code == FLOAT:
+                        x = self._a
+                        y = other._a
+                        if x.shape == y.shape or y.size == 1 or x.size == 1:
+                            r = _wrap(f(y, x, order="C") if reflected else f(x, y, order="C"), FLOAT)
+                            if _PENDING:
+                                _release()
+                            return r
+                elif to is float or (to is int and -32768 < other < 32768):
+                    tok = _charge(_SCALAR_BYTES, True)
+                    try:
+                        y = _f32(other)
+                        x = self._a
+                        r = _wrap(f(y, x, order="C") if reflected else f(x, y, order="C"), FLOAT)
+                    finally:
+                        _free(tok, _SCALAR_BYTES, True)
+                        if _PENDING:
+                            _release()
+                    return r
         x, cx = self._a, self._code
         y, cy = _operand(other, cx)
         if reflected:
@@ -426,6 +469,33 @@ class ndarray:
     __rrshift__ = __rshift__
 
     def _inplace(self, other, op):
+        if self._code == FLOAT:
+            f = _FAST.get(op)
+            if f is not None:
+                # fast path (the same result and charges as below) for a float array or a float /
+                # small-int scalar operand
+                to = type(other)
+                if to is ndarray:
+                    if other._code == FLOAT:
+                        y = other._a
+                        try:
+                            f(self._a, y, out=self._a)
+                        except ValueError:
+                            raise ValueError("operands could not be broadcast together (in-place %s of %r by %r)"
+                                             % (op, self._a.shape, y.shape)) from None
+                        finally:
+                            if _PENDING:
+                                _release()
+                        return self
+                elif to is float or (to is int and -32768 < other < 32768):
+                    tok = _charge(_SCALAR_BYTES, True)
+                    try:
+                        f(self._a, _f32(other), out=self._a)
+                    finally:
+                        _free(tok, _SCALAR_BYTES, True)
+                        if _PENDING:
+                            _release()
+                    return self
         y, cy = _operand(other, self._code)
         if self._code == FLOAT and cy == FLOAT and op in _FAST:
             try:
@@ -475,8 +545,8 @@ class ndarray:
         raise absent("in-place '//='", "write a = a // b")
 
     def __neg__(self):
-        return ndarray._wrap(-self._a, self._code) if self._code != BOOL else \
-            ndarray._wrap(-(self._a.astype(_np.uint8)), UINT8)
+        return _wrap(-self._a, self._code) if self._code != BOOL else \
+            _wrap(-(self._a.astype(_np.uint8)), UINT8)
 
     def __pos__(self):
         return self.copy()
@@ -484,18 +554,85 @@ class ndarray:
     def __abs__(self):
         if self._code in (UINT8, UINT16, BOOL):
             return self.copy()
-        return ndarray._wrap(_np.abs(self._a), self._code)
+        return _wrap(_np.abs(self._a), self._code)
 
     def __invert__(self):
         if self._code == FLOAT:
             raise ValueError("operation is not supported for given type ('~' on a float array)")
         if self._code == BOOL:
-            return ndarray._wrap(~self._a, BOOL)
-        return ndarray._wrap(~self._a, self._code)
+            return _wrap(~self._a, BOOL)
+        return _wrap(~self._a, self._code)
+
+
+_new_object = object.__new__
+_charge = _heap.charge
+_charge_dense = _heap.charge_dense
+_free = _heap.free
+_transient = _heap.transient
+_HDR = _heap.HEADER_BYTES
+
+
+def _wrap(npa, code=None, view=False, base=None):
+    """Wrap the numpy array ``npa`` as a shim ndarray, charged its device cost (heap.array_cost):
+    a view its 48-B header, a dense array header + data in 16-B blocks and the 16-B strides
+    vector ulab makes for it (a transient)."""
+    nd = npa.ndim
+    if nd > MAX_DIMS:
+        raise ValueError("ulab on the PyCubed supports at most 2 dimensions (ULAB_MAX_DIMS=2), got shape %r"
+                         % (npa.shape,))
+    if nd == 0:
+        npa = npa.reshape(1)
+    if code is None:
+        code = _CODE_OF[npa.dtype]
+    self = _new_object(ndarray)
+    self._a = npa
+    self._code = code
+    self._base = base
+    if _heap._limit is not None:            # a heap limit: charge, then the transient (either may raise)
+        cost = _heap.array_cost(npa.itemsize, npa.size, view=view)
+        self._cost = cost
+        self._tok = _charge(cost)
+        if not view:
+            _transient(16)
+        return self
+    if view:
+        self._cost = _HDR
+        self._tok = _charge(_HDR)
+    else:
+        nb = npa.nbytes
+        cost = _HDR + ((nb + 15) // 16 * 16 if nb > 0 else 0)
+        self._cost = cost
+        self._tok = _charge_dense(cost)
+    return self
+
+
+ndarray._wrap = staticmethod(_wrap)
+_f32 = _np.float32
+_SCALAR_BYTES = _heap.array_cost(4, 1)    # a scalar operand as a 1-element array: 64 B
+
+
+def s30_array(x):
+    """s30 of every element of a float32 numpy array, as float64 (the same values, vectorised)."""
+    x = _np.ascontiguousarray(x, dtype=_np.float32)
+    if not SCALAR30:
+        return x.astype(_np.float64)
+    u = x.view(_np.uint32)
+    keep = (u & 0x7F800000) == 0x7F800000          # inf/nan keep their bits
+    t = _np.where(keep, u, u & _np.uint32(0xFFFFFFFC)).astype(_np.uint32)
+    return t.view(_np.float32).astype(_np.float64)
+
+
+def desktop_floats(a):
+    """``np.array([float(a[i]) for i in range(len(a))])`` for a 1-D float shim array, in one call,
+    with the same heap transients (a 48-B view per element read); None for anything else."""
+    if type(a) is not ndarray or a._code != FLOAT or a._a.ndim != 1:
+        return None
+    _heap.transients(_HDR, a._a.shape[0])
+    return s30_array(a._a)
 
 
 def _rebuild(data, code):
-    return ndarray._wrap(data, code)
+    return _wrap(data, code)
 
 
 class _FlatIter:
@@ -543,6 +680,34 @@ def _check_shape(shape, size):
 
 _SILENT = ("on the device (ulab 6.5.3) a %s index silently returns None (and assignment through it is "
            "silently ignored): index with ints, slices or a 1-D boolean ndarray")
+
+
+def _plain_slice(p):
+    """A slice whose start, stop and step are ints or None (what _index accepts as is)."""
+    a, b, c = p.start, p.stop, p.step
+    return ((a is None or type(a) is int) and (b is None or type(b) is int)
+            and (c is None or type(c) is int))
+
+
+def _fast_key(a, key):
+    """True when ``key`` is an index of the numpy array ``a`` that _index would pass unchanged:
+    an int in range, a plain slice, or on a 2-D array a pair of them (ints in range)."""
+    tk = type(key)
+    if tk is int:
+        n = a.shape[0]
+        return -n <= key < n
+    if tk is slice:
+        return _plain_slice(key)
+    if tk is tuple and len(key) == 2 and len(a.shape) == 2:
+        for p, n in zip(key, a.shape):
+            tp = type(p)
+            if tp is int:
+                if not -n <= p < n:
+                    return False
+            elif tp is not slice or not _plain_slice(p):
+                return False
+        return True
+    return False
 
 
 def _index(arr, key):
@@ -672,7 +837,7 @@ def _apply1(op, x, cx, y, cy, wrap):
             res = _FAST[op](x, y, order="C")
         if not wrap:
             return res
-        return ndarray._wrap(res, FLOAT)
+        return _wrap(res, FLOAT)
     try:
         _np.broadcast_shapes(x.shape, y.shape)
     except ValueError:
@@ -726,4 +891,4 @@ def _apply1(op, x, cx, y, cy, wrap):
                 res = f(xb.astype(dt), yb.astype(dt))
     if not wrap:
         return res
-    return ndarray._wrap(_np.ascontiguousarray(res), code)
+    return _wrap(_np.ascontiguousarray(res), code)

@@ -79,3 +79,36 @@ def cholesky_lower(La):
             else:
                 La[i, j] = s / La[j, j]
     return -1
+
+
+@njit(cache=True)
+def seqdot(x, y):
+    """ulab dot's float32 product of ``x`` (m x k) and ``y`` (k x n), k >= 1: each entry the sum
+    of x[i, t] y[t, j] accumulated in order t = 0 .. k-1 starting from the first product, every
+    product and sum rounded to float32 (the reference is _numpy_impl._seqdot_ref: a float32
+    cumsum over the products)."""
+    m, k = x.shape
+    n = y.shape[1]
+    out = _np.empty((m, n), _np.float32)
+    for i in range(m):
+        for j in range(n):
+            s = x[i, 0] * y[0, j]
+            for t in range(1, k):
+                s = s + x[i, t] * y[t, j]
+            out[i, j] = s
+    return out
+
+
+@njit(cache=True)
+def asym_zero_upper(La, eps):
+    """cholesky's checks on the float32 square ``La``: True when some |L[i, j] - L[j, i]| > eps
+    (i < j; then ``La`` is unchanged), else the strict upper triangle is zeroed and False."""
+    N = La.shape[0]
+    for i in range(N):
+        for j in range(i + 1, N):
+            if abs(La[i, j] - La[j, i]) > eps:
+                return True
+    for i in range(N):
+        for j in range(i + 1, N):
+            La[i, j] = 0.0
+    return False

@@ -183,12 +183,10 @@ def cholesky(A):
     _finite(a, "cholesky")
     L = _W(_np.array(a, dtype=_np.float32, order="C"), FLOAT)
     La = L._a
-    N = La.shape[0]
-    if N > 1:
-        iu = _np.triu_indices(N, 1)
-        if _np.any(_np.abs(La[iu] - La.T[iu]) > EPS):
-            raise ValueError("input matrix is asymmetric")
-    La[_np.triu_indices(N, 1)] = 0
+    # |a_ij - a_ji| > eps anywhere above the diagonal -> asymmetric; else the upper triangle
+    # zeroed (compiled; the numpy form was La[iu] - La.T[iu] on triu_indices(N, 1))
+    if _kernels.asym_zero_upper(La, EPS):
+        raise ValueError("input matrix is asymmetric")
     with _np.errstate(all="ignore"):
         if _kernels.cholesky_lower(La) >= 0:            # compiled; _cholesky_loop is the reference
             raise ValueError("matrix is not positive definite")
@@ -346,14 +344,12 @@ def solve_triangular(A, b, lower=True):
     n = a.shape[0]
     if b._a.shape[0] != n:
         raise ValueError("shapes do not match: A is %dx%d, b has length %d" % (n, n, b._a.shape[0]))
-    a = a.astype(_np.float32)
-    bb = b._a.astype(_np.float32)
-    if _np.any(_np.abs(_np.diagonal(a)) < EPS):
+    a = a.astype(_np.float32, copy=False)
+    bb = b._a.astype(_np.float32, copy=False)
+    if (_np.abs(a.diagonal()) < EPS).any():
         raise ValueError("input matrix is singular")
-    out = _W(_np.zeros(n, dtype=_np.float32), FLOAT)
-    with _np.errstate(all="ignore"):
-        out._a[:] = _kernels.tri_solve(_np.ascontiguousarray(a), _np.ascontiguousarray(bb), bool(lower))
-    return out
+    # the result is the kernel's new dense vector (charged as the zeros(n) ulab allocates)
+    return _W(_kernels.tri_solve(a, bb, bool(lower)), FLOAT)
 
 
 def _tri_solve_loop(a, bb, lower):

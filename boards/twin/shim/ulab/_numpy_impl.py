@@ -261,7 +261,17 @@ def frombuffer(buffer, dtype=FLOAT, *, count=-1, offset=0):
 
 # --- dot / cross / concatenate -------------------------------------------------
 def _seqdot(x, y):
-    """float32 matrix product accumulated in order (as ulab's C loop)."""
+    """float32 matrix product accumulated in order (as ulab's C loop); compiled
+    (_kernels.seqdot), _seqdot_ref is the reference it equals bit for bit."""
+    m, k = x.shape
+    n = y.shape[1]
+    if m * k * n <= 2_000_000 and k > 0:
+        return _kernels.seqdot(x.astype(_np.float32, copy=False), y.astype(_np.float32, copy=False))
+    return _seqdot_ref(x, y)
+
+
+def _seqdot_ref(x, y):
+    """The numpy reference of _seqdot: products in float32, summed in order by a float32 cumsum."""
     x = x.astype(_np.float32)
     y = y.astype(_np.float32)
     m, k = x.shape
