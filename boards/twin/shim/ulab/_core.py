@@ -892,3 +892,67 @@ def _apply1(op, x, cx, y, cy, wrap):
     if not wrap:
         return res
     return _wrap(_np.ascontiguousarray(res), code)
+
+
+# --- the arithmetic operators, specialised per operator ----------------------------------
+# The same fast paths as ndarray._binop / ndarray._inplace (float arrays with a float array of
+# the same shape, one element, or a float / small-int scalar), without the extra call and the
+# operator lookup; everything else goes through _binop / _inplace as before.
+def _fast_binop(op, reflected):
+    f = _FAST[op]
+
+    def method(self, other):
+        if self._code == FLOAT:
+            to = type(other)
+            if to is ndarray:
+                if other._code == FLOAT:
+                    x = self._a
+                    y = other._a
+                    if x.shape == y.shape or y.size == 1 or x.size == 1:
+                        r = _wrap(f(y, x, order="C") if reflected else f(x, y, order="C"), FLOAT)
+                        if _PENDING:
+                            _release()
+                        return r
+            elif to is float or (to is int and -32768 < other < 32768):
+                tok = _charge(_SCALAR_BYTES, True)
+                try:
+                    y = _f32(other)
+                    r = _wrap(f(y, self._a, order="C") if reflected else f(self._a, y, order="C"), FLOAT)
+                finally:
+                    _free(tok, _SCALAR_BYTES, True)
+                    if _PENDING:
+                        _release()
+                return r
+        return self._binop(other, op, reflected)
+
+    method.__name__ = "__%s%s__" % ("r" if reflected else "", {"div": "truediv"}.get(op, op))
+    return method
+
+
+def _fast_inplace(op):
+    f = _FAST[op]
+
+    def method(self, other):
+        if self._code == FLOAT:
+            to = type(other)
+            if to is float or (to is int and -32768 < other < 32768):
+                tok = _charge(_SCALAR_BYTES, True)
+                try:
+                    f(self._a, _f32(other), out=self._a)
+                finally:
+                    _free(tok, _SCALAR_BYTES, True)
+                    if _PENDING:
+                        _release()
+                return self
+        return self._inplace(other, op)
+
+    method.__name__ = "__i%s__" % {"div": "truediv"}.get(op, op)
+    return method
+
+
+for _op_ in ("add", "sub", "mul", "div"):
+    _nm_ = {"div": "truediv"}.get(_op_, _op_)
+    setattr(ndarray, "__%s__" % _nm_, _fast_binop(_op_, False))
+    setattr(ndarray, "__r%s__" % _nm_, _fast_binop(_op_, True))
+    setattr(ndarray, "__i%s__" % _nm_, _fast_inplace(_op_))
+del _op_, _nm_
