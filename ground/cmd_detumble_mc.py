@@ -32,6 +32,8 @@ import sys
 import time
 import traceback
 
+from ground import validate as V
+
 NAME = "detumble-mc"
 HELP = "Monte Carlo of the DETUMBLE laws from a fast tumble: time to tau_1 and to 1 deg/s, CDF per law"
 
@@ -52,8 +54,10 @@ def add_arguments(p):
                    help="a rate counts as reached once the true rate stays below it this long (default 600 s)")
     p.add_argument("--workers", type=int, default=None, help="parallel processes (default os.cpu_count())")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra flight-config override")
-    p.add_argument("--sim-set", action="append", default=[], metavar="KEY=VALUE", help="extra scenario override")
+    V.add_flight_set_option(p)
+    # scenario overrides: --sim as in every subcommand (--sim-set, the old spelling, still works
+    # for one release); stored as args.sim_set
+    V.add_sim_option(p, dest="sim_set", old="--sim-set")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
 
 
@@ -363,7 +367,7 @@ def run(args):
         return _fail("--settle-s must be >= 0, got %g" % args.settle_s)
     try:
         extra = _parse_sets(args.set, "--set")
-        sim_extra = _parse_sets(args.sim_set, "--sim-set")
+        sim_extra = _parse_sets(args.sim_set, "--sim")
     except ValueError as e:
         return _fail(str(e))
     sim_over = {"attitude.initial": "dispersed", "attitude.omega0_min_deg_s": float(lo),

@@ -1,7 +1,10 @@
 """`adcs hitl`: the hardware-in-the-loop host loop (ground/hitl_loop.py)."""
+import argparse
 import json
 import os
 import sys
+
+from ground import validate as V
 
 NAME = "hitl"
 HELP = ("hardware-in-the-loop run: truth simulator -> light-box LEDs and Helmholtz coils, box magnetometers "
@@ -13,7 +16,10 @@ def add_arguments(p):
     g.add_argument("--port", help="serial port of the light box's Arduino (e.g. /dev/ttyACM0)")
     g.add_argument("--emulate", action="store_true",
                    help="run the firmware in simavr with an emulated box and a B-dot stand-in satellite")
-    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds (default 60)")
+    p.add_argument("--duration-s", dest="duration", type=float, default=60.0, metavar="S",
+                   help="simulated seconds (default 60)")
+    p.add_argument("--duration", dest="duration", action=V.Deprecated, new="--duration-s", convert=float,
+                   help=argparse.SUPPRESS)
     p.add_argument("--dt", type=float, default=0.2, help="loop period, simulated seconds (default 0.2)")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="simulated seconds per wall second (default 1 = real time; 0 = as fast as the link allows)")
@@ -46,7 +52,7 @@ def run(args):
     from ground.hitl_loop import CoilCalibration, HitlLoop, LedCalibration
 
     if not args.duration > 0 or not args.dt > 0:
-        return _fail(f"--duration {args.duration} and --dt {args.dt} must be positive")
+        return _fail(f"--duration-s {args.duration} and --dt {args.dt} must be positive")
     if args.time_scale < 0:
         return _fail(f"--time-scale {args.time_scale} must be >= 0")
     if args.port and "://" not in args.port and not os.path.exists(args.port):

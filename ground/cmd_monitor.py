@@ -11,12 +11,14 @@ Garbage and truncated lines are shown and recorded as such.
 Keys: Ctrl-C interrupts code.py on the board (sends 0x03), Ctrl-D soft-reboots it (0x04),
 Ctrl-] or q quits.  ``adcs repl`` is the raw passthrough.
 """
+import argparse
 import os
 import sys
 import threading
 import time
 
 from ground import boardfind, monitor
+from ground import validate as V
 
 NAME = "monitor"
 HELP = "live view of the ADCS on a board's REPL (+ data port beacons), recorded as JSON lines"
@@ -31,7 +33,10 @@ def add_arguments(p):
     p.add_argument("--record", metavar="LOG.jsonl", help="record file (default out/monitor/<UTC time>.jsonl)")
     p.add_argument("--plain", action="store_true", help="print one line per record instead of the live view "
                                                          "(the default when stdout is not a terminal)")
-    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--duration-s", dest="duration", type=float, default=None, metavar="S",
+                   help="stop after this many seconds")
+    p.add_argument("--duration", dest="duration", action=V.Deprecated, new="--duration-s", convert=float,
+                   help=argparse.SUPPRESS)
     p.add_argument("--plot", metavar="PNG", help="when done, draw the recorded run (as adcs plot)")
     p.add_argument("--baud", type=int, default=115200, help="baud rate (USB CDC ignores it; default 115200)")
 

@@ -108,6 +108,30 @@ def test_deprecated_spellings_still_work_with_a_note(capsys):
     assert capsys.readouterr().err == ""              # the new spellings print nothing
 
 
+def test_one_vocabulary_in_every_subcommand(capsys):
+    """Scenario overrides are --sim and lengths in seconds --duration-s everywhere (issue 16 item 4):
+    detumble-mc's --sim-set and the --duration of hitl and monitor are deprecated aliases now."""
+    p = cli.build_parser()
+    a = p.parse_args(["detumble-mc", "--out", "x", "--sim-set", "a.b=1", "--sim", "c.d=2", "--set", "k=1"])
+    assert a.sim_set == ["a.b=1", "c.d=2"] and a.set == ["k=1"]
+    assert "--sim-set is deprecated (kept for one release): use --sim" in capsys.readouterr().err
+    a = p.parse_args(["hitl", "--emulate", "--duration", "10"])
+    assert a.duration == 10.0 and "--duration is deprecated (kept for one release): use --duration-s" in \
+        capsys.readouterr().err
+    a = p.parse_args(["monitor", "--duration", "5"])
+    assert a.duration == 5.0 and "--duration is deprecated" in capsys.readouterr().err
+    a = p.parse_args(["hitl", "--emulate", "--duration-s", "10"])
+    b = p.parse_args(["monitor", "--duration-s", "5"])
+    c = p.parse_args(["detumble-mc", "--out", "x", "--sim", "c.d=2"])
+    assert a.duration == 10.0 and b.duration == 5.0 and c.sim_set == ["c.d=2"]
+    assert capsys.readouterr().err == ""
+    # every subcommand that takes scenario or flight-config overrides spells them --sim / --set
+    sub = next(x for x in p._actions if x.__class__.__name__ == "_SubParsersAction")
+    for name, sp in sub.choices.items():
+        opts = {o for act in sp._actions for o in act.option_strings if act.help != "==SUPPRESS=="}
+        assert not opts & {"--sim-set", "--duration", "--scenario-set"}, (name, opts)
+
+
 def test_montecarlo_identity_is_the_same_for_old_and_new_spellings():
     """--resume compares run identities: the same overrides under the old spelling (--sim-set) and
     the new (--sim) give the same identity, and the flight-config values parse as before."""
