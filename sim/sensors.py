@@ -83,6 +83,21 @@ class CoilSet:
 
     def command(self, m_cmd):
         m_cmd = np.asarray(m_cmd, dtype=float).reshape(3)
+        # the same command again (the board repeats it at every integrator step of a cycle, and
+        # coils-off is all zeros): the same achieved dipole, from the last two results
+        key = m_cmd.tobytes()
+        memo = self.__dict__.setdefault("_memo", {})
+        hit = memo.get(key)
+        if hit is not None:
+            self.m = hit.copy()
+            return self.m
+        m = self._command(m_cmd)
+        if len(memo) >= 2:
+            memo.clear()
+        memo[key] = m.copy()
+        return m
+
+    def _command(self, m_cmd):
         if not np.all(np.isfinite(m_cmd)):
             raise ValueError("dipole command must be finite, got %r" % (m_cmd,))
         if self.driver == "ideal":

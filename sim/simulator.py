@@ -296,6 +296,17 @@ class Simulator:
             left -= n
         return recs
 
+    def warm_kernels(self):
+        """Load the compiled attitude integrator (numba's cache) with the argument types a step
+        passes, integrating zero steps: nothing changes (no random draw, no state).  The twin's
+        mission runner calls it before it freezes the desktop's objects out of the garbage
+        collector's scans."""
+        sp = self.sc["spacecraft"]
+        K.propagate_attitude(0.0, self.dt_s, 0, self._q.copy(), self._w.copy(), self._beta.copy(), self.J,
+                             self.Jinv, self._knots, self._kt0, self.knot_s, self._dipole_total(np.zeros(3)),
+                             self.faces, float(sp["cd"]), float(sp["specular"]), self._flags, np.empty((0, 3)),
+                             self._walk_sigma, _EMPTY, _EMPTY, _EMPTY, _EMPTY)
+
     def step(self, dt_s, dipole_Am2=(0.0, 0.0, 0.0)):
         """Advance dt_s (a multiple of attitude.dt_s) holding the commanded dipole (body, A m^2).
 

@@ -342,6 +342,11 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     # the flight loop calls gc.collect() every cycle (as on the device); on
     # CPython a full collection walks numpy/scipy/numba's objects (~20 ms), so
     # move everything that exists now to the permanent generation
+    # the compiled kernels (numba) are loaded now, so that their objects are frozen too
+    import ulab._kernels
+    ulab._kernels.warm()
+    if hasattr(sim, "warm_kernels"):
+        sim.warm_kernels()
     import gc
     gc.collect()
     gc.freeze()

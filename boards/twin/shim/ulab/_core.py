@@ -616,10 +616,8 @@ def s30_array(x):
     x = _np.ascontiguousarray(x, dtype=_np.float32)
     if not SCALAR30:
         return x.astype(_np.float64)
-    u = x.view(_np.uint32)
-    keep = (u & 0x7F800000) == 0x7F800000          # inf/nan keep their bits
-    t = _np.where(keep, u, u & _np.uint32(0xFFFFFFFC)).astype(_np.uint32)
-    return t.view(_np.float32).astype(_np.float64)
+    from . import _kernels
+    return _kernels.s30_bits(x.view(_np.uint32)).view(_np.float32).astype(_np.float64)
 
 
 def desktop_floats(a):

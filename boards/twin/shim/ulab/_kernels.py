@@ -112,3 +112,39 @@ def asym_zero_upper(La, eps):
         for j in range(i + 1, N):
             La[i, j] = 0.0
     return False
+
+
+@njit(cache=True)
+def s30_bits(u):
+    """The device's 30-bit scalars of the float32 values whose bits are the uint32 ``u`` (1-D):
+    the two low bits cleared, inf and nan kept (the reference is _core.s30, one value at a time);
+    returns the new bits."""
+    n = u.shape[0]
+    out = _np.empty(n, _np.uint32)
+    for i in range(n):
+        b = u[i]
+        if (b & _np.uint32(0x7F800000)) != _np.uint32(0x7F800000):
+            b = b & _np.uint32(0xFFFFFFFC)
+        out[i] = b
+    return out
+
+
+def warm():
+    """Load every compiled form the shim calls (from numba's cache; compiled once per machine)
+    with throw-away arguments of the types and layouts the shim passes.  The mission runner does
+    this before it freezes the desktop's objects out of the garbage collector's scans
+    (gc.freeze): numba's objects made by a first call later would stay tracked, and the flight
+    loop's gc.collect() every cycle would walk them (10,000 objects, ~1 ms a cycle)."""
+    f = _np.float32
+    c2 = _np.zeros((3, 3), f)
+    forms = {"C": c2, "F": _np.zeros((4, 3), f).T, "A": _np.zeros((3, 6), f)[:, ::2]}
+    for x in forms.values():
+        for y in forms.values():
+            seqdot(x, y)
+    v = _np.zeros(3, f)
+    run_mean_sq(v)
+    welford_rows(c2, True)
+    tri_solve(_np.eye(3, dtype=f), v, True)
+    cholesky_lower(_np.eye(3, dtype=f))
+    asym_zero_upper(_np.eye(3, dtype=f), f(1.2e-7))
+    s30_bits(v.view(_np.uint32))
