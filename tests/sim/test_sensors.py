@@ -245,3 +245,38 @@ def test_cloud_perturbation_of_the_albedo_map():
     r0, r1 = s0.read_sensors(), s1.read_sensors()
     assert np.array_equal(r0.gyro_rad_s, r1.gyro_rad_s) and np.array_equal(r0.mag_uT, r1.mag_uT)
     assert np.array_equal(r0.pos_eci_km, r1.pos_eci_km)
+
+
+def test_coil_command_repeats_and_the_truth_cache_change_no_number():
+    """Speed-ups (issue 16 item 2) with the same numbers: a repeated coil command is answered
+    from the last results, bit for bit what a fresh coil set computes (signed zeros, both
+    drivers); truth rows are computed once per integrator step and shared by read_sensors()
+    and truth(), which returns copies (changing them changes nothing)."""
+    sc = load_scenario("pycubed_1u", {"sensors.sun.albedo": False})
+    for driver in ("drv8830", "ideal"):
+        cfg = dict(sc["actuators"]["coils"], driver=driver)
+        a, rng = S.CoilSet(cfg), np.random.default_rng(3)
+        cmds = [rng.standard_normal(3) * 0.02 for _ in range(4)] + [np.zeros(3), -np.zeros(3), [0.0, -0.0, 1e-9]]
+        for cmd in cmds + cmds[::-1] + cmds:
+            got = a.command(cmd)
+            ref = S.CoilSet(cfg).command(cmd)
+            assert got.tobytes() == ref.tobytes() and a.m.tobytes() == ref.tobytes()
+            got[:] = 99.0                                     # the caller's copy, not the memo
+        assert a.command(cmds[0]).tobytes() == S.CoilSet(cfg).command(cmds[0]).tobytes()
+        with pytest.raises(ValueError, match="finite"):
+            a.command([np.nan, 0.0, 0.0])
+    sim, ref = Simulator(sc, seed=4), Simulator(sc, seed=4)
+    for k in range(5):
+        t1 = sim.truth()
+        t1.q[:] = 0.0                                         # scribbling on a copy
+        s1 = sim.read_sensors()
+        t2 = sim.truth()
+        ref._truth_cache = None                               # the reference recomputes every time
+        r_t = ref.truth()
+        ref._truth_cache = None
+        r_s = ref.read_sensors()
+        for key in ("q", "omega_rad_s", "B_body_uT", "sun_body", "r_eci_km", "r_ecef_km", "v_ecef_km_s"):
+            assert getattr(t2, key).tobytes() == getattr(r_t, key).tobytes(), key
+        assert s1.mag_uT.tobytes() == r_s.mag_uT.tobytes() and s1.gyro_rad_s.tobytes() == r_s.gyro_rad_s.tobytes()
+        sim.step(0.3, [0.01, 0.0, -0.01])
+        ref.step(0.3, [0.01, 0.0, -0.01])

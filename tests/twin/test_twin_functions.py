@@ -209,3 +209,96 @@ def test_compiled_cholesky_equals_the_reference_loop_bit_for_bit():
     assert _linalg._kernels.cholesky_lower(onp.tril(bad)) == 1
     with pytest.raises(ValueError, match="not positive definite"):
         _linalg._cholesky_loop(onp.tril(bad))
+
+
+def test_compiled_dot_equals_the_cumsum_reference_bit_for_bit():
+    """np.dot's in-order float32 accumulation runs compiled (numba); it must give exactly the
+    float32 cumsum reference, for every memory layout the shim passes (dense, transposed, strided
+    views), vectors, special values (signed zeros, inf, nan, overflow) and the MEKF's sizes."""
+    import numpy as onp
+
+    from ulab import _kernels, _numpy_impl
+
+    rng = onp.random.default_rng(11)
+    f = onp.float32
+    for m, k, n in ((1, 1, 1), (3, 3, 1), (1, 3, 1), (3, 3, 3), (33, 33, 33), (9, 33, 33), (6, 4, 7)):
+        x = (rng.standard_normal((m, k)) * 10.0 ** rng.uniform(-5, 5, (m, k))).astype(f)
+        y = (rng.standard_normal((k, n)) * 10.0 ** rng.uniform(-5, 5, (k, n))).astype(f)
+        x.flat[:: 5] = -0.0
+        forms_x = [x, onp.asfortranarray(x), onp.repeat(x, 2, axis=1)[:, ::2]]
+        forms_y = [y, onp.asfortranarray(y), onp.repeat(y, 2, axis=0)[::2]]
+        for xx in forms_x:
+            for yy in forms_y:
+                got = _kernels.seqdot(xx, yy)
+                ref = _numpy_impl._seqdot_ref(xx, yy)
+                assert got.dtype == onp.float32 and got.tobytes() == ref.tobytes(), (m, k, n)
+    sp = onp.array([[-0.0, -0.0], [onp.inf, 1.0], [onp.nan, 2.0], [3e38, 3e38]], f)
+    v = onp.array([[1.0, 1.0], [0.0, -1.0]], f)
+    assert _kernels.seqdot(sp, v).tobytes() == _numpy_impl._seqdot_ref(sp, v).tobytes()
+    # through np.dot: vector . vector, matrix . vector, vector . matrix, transposed operands
+    M = np.array(rng.standard_normal((4, 4)).tolist())
+    w = np.array(rng.standard_normal(4).tolist())
+    Mn, wn = numpy.asarray(M), numpy.asarray(w)
+    assert np.dot(w, w) == _core_s30(_numpy_impl._seqdot_ref(wn[None, :], wn[:, None])[0, 0])
+    assert numpy.asarray(np.dot(M.T, w)).tobytes() == _numpy_impl._seqdot_ref(Mn.T, wn[:, None])[:, 0].tobytes()
+    assert numpy.asarray(np.dot(w, M[1:3, :].T)).tobytes() == \
+        _numpy_impl._seqdot_ref(wn[None, :], Mn[1:3, :].T)[0].tobytes()
+
+
+def _core_s30(x):
+    from ulab._core import s30
+    return s30(x)
+
+
+def test_cholesky_symmetry_check_and_30_bit_reads_compiled():
+    """cholesky's asymmetry test and zeroing of the upper triangle, and the desktop's vector
+    read of 30-bit scalars, compiled: the same as the numpy/struct forms they replace."""
+    import numpy as onp
+
+    from ulab import _core, _kernels
+
+    rng = onp.random.default_rng(13)
+    eps = onp.float32(1.2e-7)
+    for n in (1, 2, 7, 33):
+        A = rng.standard_normal((n, n)).astype(onp.float32)
+        S = onp.tril(A) + onp.tril(A, -1).T
+        iu = onp.triu_indices(n, 1)
+        for M in (S, A, S + onp.float32(1e-7) * onp.eye(n, k=1, dtype=onp.float32)):
+            ref_asym = bool(onp.any(onp.abs(M[iu] - M.T[iu]) > eps)) if n > 1 else False
+            L = M.copy()
+            assert _kernels.asym_zero_upper(L, eps) == ref_asym
+            if not ref_asym:
+                z = M.copy()
+                z[iu] = 0
+                assert L.tobytes() == z.tobytes()
+            else:
+                assert L.tobytes() == M.tobytes()
+    with pytest.raises(ValueError, match="asymmetric"):
+        np.linalg.cholesky(np.array([[2.0, 1.0], [1.0001, 2.0]]))
+    u = rng.integers(0, 2 ** 32, 50000, dtype=onp.uint64).astype(onp.uint32)
+    vals = u.view(onp.float32)
+    a = np.zeros(len(vals))
+    a._a[:] = vals
+    got = _core.desktop_floats(a)
+    ref = onp.array([_core.s30(v) for v in vals])
+    assert got.view(onp.uint64).tobytes() == ref.view(onp.uint64).tobytes()
+    assert _core.desktop_floats([1.0]) is None and _core.desktop_floats(np.zeros((2, 2))) is None
+
+
+def test_warm_loads_every_compiled_form_the_shim_uses():
+    """The mission runner loads the kernels before it freezes the desktop's objects; a mission's
+    calls must then find every form loaded (no new numba signature)."""
+    from ulab import _kernels
+
+    _kernels.warm()
+    disp = {k: v for k, v in vars(_kernels).items() if hasattr(v, "signatures")}
+    before = {k: set(map(str, v.signatures)) for k, v in disp.items()}
+    M = np.array([[4.0, 1.0, 0.0], [1.0, 3.0, 0.5], [0.0, 0.5, 2.0]])
+    v = np.array([1.0, 2.0, 3.0])
+    for x, y in ((M, M), (M.T, M), (M, M.T), (M.T, M.T), (M[0:2, 0:2], M[1:3, 1:3]), (M[:, 0:2].T, M)):
+        np.dot(x, y)
+    np.dot(M, v), np.dot(v, M), np.dot(v, v), np.dot(M[1], v), np.dot(M[:, 1], v)
+    np.linalg.cholesky(M), np.linalg.norm(v), np.mean(M, axis=0), np.std(v), np.sum(M)
+    spy.linalg.solve_triangular(np.linalg.cholesky(M), v), spy.linalg.solve_triangular(M, v, lower=False)
+    after = {k: set(map(str, v.signatures)) for k, v in disp.items()}
+    assert after == before

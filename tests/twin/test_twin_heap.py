@@ -123,3 +123,39 @@ def test_copy_deepcopy_pickle_charge_a_new_array():
 
 def d_equal(x, y):
     return x.tolist() == y.tolist() and x.dtype == y.dtype
+
+
+def test_combined_charges_equal_the_single_calls():
+    """The shim's one-call forms (charge_dense = charge + the 16-B strides transient; transients =
+    n transients) leave the accountant exactly as the calls they replace, with and without a limit."""
+    from boards.twin import heap as H
+
+    def state():
+        return (H._live, H._peak, H._seq, H._largest, H._transient)
+
+    for limit in (None, 10 ** 9):
+        old = H.set_limit(limit)
+        try:
+            with H.measure() as m1:
+                s0 = state()
+                t1 = H.charge(112)
+                H.transient(16)
+                H.transient(48)
+                H.transient(48)
+                H.transient(48)
+                a = (state(), m1._live, m1._peak, m1._apeak, m1._transient, m1._largest)
+                H.free(t1, 112)
+            with H.measure() as m2:
+                s1 = state()
+                t2 = H.charge_dense(112)
+                H.transients(48, 3)
+                H.transients(48, 0)
+                b = (state(), m2._live, m2._peak, m2._apeak, m2._transient, m2._largest)
+                H.free(t2, 112)
+            # the same increments from the same starting point
+            da = tuple(x - y for x, y in zip(a[0], s0))
+            db = tuple(x - y for x, y in zip(b[0], s1))
+            assert da[0] == db[0] and da[2] == db[2] and da[4] == db[4]
+            assert a[1:] == b[1:]
+        finally:
+            H.set_limit(old)
