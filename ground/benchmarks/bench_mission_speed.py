@@ -6,7 +6,8 @@ load average printed).
 
 The baseline is ``ADCS_BENCH_BASELINE`` (a git revision; default ``BASELINE``, the last commit
 before the speed work) exported with ``git archive`` into a temporary folder and flown with the
-same interpreter; without git history it is skipped with a note.  Both must give the same
+same interpreter (a short untimed run first fills numba's cache in each tree); without git
+history it is skipped with a note.  Both must give the same
 summary (every key but the wall time): the speed work changed no number.  ``ADCS_BENCH_ORBITS``
 shortens the run (default 3)."""
 import json
@@ -89,6 +90,8 @@ def run(args=None):
         why = _export(rev, tmp)
         load0 = os.getloadavg()
         order = [("this tree", REPO)] + ([("baseline " + rev, tmp)] if why is None else [])
+        for _name, tree in order:                     # numba's caches of a fresh tree: compiled, not timed
+            _probe(tree, 0.01)
         res = {}
         for _ in range(2 if why is None else 1):      # interleaved: A B A B
             for name, tree in order:
