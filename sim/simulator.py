@@ -162,6 +162,7 @@ class Simulator:
         self._chunk = -1
         self._knots = None
         self._c2i = None
+        self._truth_cache = None      # (step count, truth rows) of _current_truth
 
         # ---- sensors
         self._rates = {"gyro": sg["rate_hz"], "mag": sm["rate_hz"], "sun": ss_["rate_hz"],
@@ -295,6 +296,17 @@ class Simulator:
             left -= n
         return recs
 
+    def warm_kernels(self):
+        """Load the compiled attitude integrator (numba's cache) with the argument types a step
+        passes, integrating zero steps: nothing changes (no random draw, no state).  The twin's
+        mission runner calls it before it freezes the desktop's objects out of the garbage
+        collector's scans."""
+        sp = self.sc["spacecraft"]
+        K.propagate_attitude(0.0, self.dt_s, 0, self._q.copy(), self._w.copy(), self._beta.copy(), self.J,
+                             self.Jinv, self._knots, self._kt0, self.knot_s, self._dipole_total(np.zeros(3)),
+                             self.faces, float(sp["cd"]), float(sp["specular"]), self._flags, np.empty((0, 3)),
+                             self._walk_sigma, _EMPTY, _EMPTY, _EMPTY, _EMPTY)
+
     def step(self, dt_s, dipole_Am2=(0.0, 0.0, 0.0), exact=False):
         """Advance dt_s (a multiple of attitude.dt_s) holding the commanded dipole (body, A m^2).
 
@@ -409,8 +421,16 @@ class Simulator:
         return t_ns // period_ns
 
     def _current_truth(self):
+        """Truth rows at the current instant.  The state only changes when the integrator steps
+        (_advance moves the step counter), so the rows are computed once per step count and
+        shared by read_sensors() and truth() (callers only read them)."""
+        c = self._truth_cache
+        if c is not None and c[0] == self._k:
+            return c[1]
         ts = np.array([self.t_s])
-        return self._truth_rows(ts, self._q[None, :].copy(), self._w[None, :].copy(), self._beta[None, :].copy())
+        tr = self._truth_rows(ts, self._q[None, :].copy(), self._w[None, :].copy(), self._beta[None, :].copy())
+        self._truth_cache = (self._k, tr)
+        return tr
 
     def read_sensors(self):
         """What the board sees now. Each sensor takes a new sample when its sample
@@ -436,7 +456,7 @@ class Simulator:
 
     def truth(self):
         tr = self._current_truth()
-        one = {k: (v[0] if isinstance(v, np.ndarray) else v) for k, v in tr.items()}
+        one = {k: (v[0].copy() if isinstance(v, np.ndarray) else v) for k, v in tr.items()}
         return Record(t_ns=self.t_ns, q=one["q"], omega_rad_s=one["omega_rad_s"],
                       gyro_bias_rad_s=one["gyro_bias_rad_s"], B_body_uT=one["B_body_uT"],
                       B_eci_uT=one["B_eci_uT"], sun_body=one["sun_body"], sun_eci=one["sun_eci"],
