@@ -9,6 +9,13 @@ with simulator seed SeedSequence([S, i]): orbit, attitude, sensor parameters dra
 default 2e-3 A m^2, issue 14).  Gravity gradient, aero and SRP torques are the scenario's.  The
 pointing control uses only the flight's estimates; truth is used here only to score it.
 
+``--start pointing`` (a diagnostic and design shortcut, not the issue's campaign): the store holds
+the run's true calibrations (as `adcs faults --start pointing`), the satellite is at rest
+(0.2 deg/s per axis, 1 sigma) in a uniformly random attitude and the flight boots into MEKF, so
+it is in POINTING after ~11 minutes instead of ~3.7 h; detumbling and both calibration phases are
+skipped, so the filter's calibration errors are not in the loop.  ``--start mission`` (default)
+flies the whole mission.
+
 Per run (boards/twin/mission.py sun_pointing_metrics): time to acquire (error < 5 deg held
 10 min, sunlit, from POINTING entry), the Sun-axis error in sunlight from POINTING entry + 1
 orbit (mean / p95 / max), re-acquisition after each eclipse exit, coil energy per orbit and duty
@@ -29,6 +36,7 @@ HELP = "Monte Carlo of full missions ending in Sun pointing: acquire time, sunli
 
 PROFILES = ("thesis-stated", "thesis-effective")
 FILTERS = ("diode-cal", "simultaneous")
+STARTS = ("mission", "pointing")
 
 
 def add_arguments(p):
@@ -37,6 +45,9 @@ def add_arguments(p):
     p.add_argument("--profile", choices=PROFILES, default="thesis-stated", help="sensor-noise profile")
     p.add_argument("--filter", choices=FILTERS, default="diode-cal", help="DIODE_CAL filter (default diode-cal)")
     p.add_argument("--orbits", type=float, default=6.0, help="mission length per run in orbits (default 6)")
+    p.add_argument("--start", choices=STARTS, default="mission",
+                   help="mission: the whole mission (default); pointing: true calibrations in the store, at rest, "
+                        "booting into MEKF (POINTING after ~11 min)")
     p.add_argument("--residual", type=float, default=2e-3,
                    help="residual dipole drawn uniform in [-R, R] A m^2 per axis (default 2e-3)")
     p.add_argument("--seed", type=int, default=1, help="master seed S (run i: SeedSequence([S, i]))")
@@ -74,6 +85,18 @@ def eclipse_rms_final_orbit(a, orbit_s):
     return float(np.sqrt(np.mean(e * e)))
 
 
+def pointing_start(seed):
+    """Sim overrides of ``--start pointing``: at rest (0.2 deg/s per axis, 1 sigma) in a uniformly
+    random attitude, from the run's own stream of the seed."""
+    import numpy as np
+
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 6]))
+    q = rng.standard_normal(4)
+    q /= np.linalg.norm(q)
+    return {"attitude.initial": "fixed", "attitude.q0": [float(x) for x in q],
+            "attitude.omega0_rad_s": [float(x) for x in rng.normal(0.0, 0.0035, 3)]}
+
+
 def one_run(job):
     from boards.twin.mission import run_mission
     from ground.cmd_montecarlo import PROFILE_FLIGHT_NOISE
@@ -81,11 +104,19 @@ def one_run(job):
     try:
         cfg = dict(PROFILE_FLIGHT_NOISE.get(job["profile"], {}))
         cfg.update({"diodecal_filter": job["filter"], "status_every": 0, "beacon_every": 0})
-        cfg.update(job["set"])
         sim = {"sensors.profile": job["profile"], "spacecraft.residual_dipole_Am2": job["residual"],
                "spacecraft.residual_dipole_sigma_Am2": 0.0}
+        drive_init = None
+        if job.get("start") == "pointing":
+            from ground.cmd_faults import _seed_store      # the true calibrations in the store
+
+            cfg["start_mode"] = "MEKF"
+            sim.update(pointing_start(job["seed"]))
+            drive_init = _seed_store("pointing")
+        cfg.update(job["set"])
         t0 = time.time()
-        res = run_mission(job["scenario"], seed=job["seed"], orbits=job["orbits"], config=cfg, sim_overrides=sim)
+        res = run_mission(job["scenario"], seed=job["seed"], orbits=job["orbits"], config=cfg, sim_overrides=sim,
+                          drive_init=drive_init)
         s = res["summary"]
         sp = s.get("sun_pointing") or {}
         w = sp.get("lit_after_1orbit") or {"n": 0}
@@ -109,8 +140,9 @@ def table(rows, args, out=print):
     ok = [r for r in rows if r.get("ok")]
     scored = [r for r in ok if r.get("n_lit")]
     out("Sun pointing Monte Carlo: %d runs (%d flew, %d with POINTING + 1 orbit), %s, filter %s, %g orbits, "
-        "residual U(+-%g) A m^2, seed %d" % (len(rows), len(ok), len(scored), args.profile, args.filter,
-                                               args.orbits, args.residual, args.seed))
+        "residual U(+-%g) A m^2, seed %d, start %s" % (len(rows), len(ok), len(scored), args.profile, args.filter,
+                                                         args.orbits, args.residual, args.seed,
+                                                         getattr(args, "start", "mission")))
 
     def col(k):
         return np.array([r[k] for r in scored if r.get(k) is not None], float)
@@ -158,7 +190,7 @@ def run(args):
     for i in range(args.runs):
         sd = run_seed(args.seed, i)
         jobs.append({"run": i, "seed": sd, "scenario": args.scenario, "profile": args.profile,
-                     "filter": args.filter, "orbits": args.orbits, "residual": residual_for(sd, args.residual),
+                     "filter": args.filter, "start": args.start, "orbits": args.orbits, "residual": residual_for(sd, args.residual),
                      "set": sets})
     workers = min(args.workers or os.cpu_count() or 1, len(jobs))
     rows = []

@@ -197,14 +197,15 @@ def test_pure_spin_at_the_sun_needs_no_dipole():
     ctl = _spin()
     ok, m = _cmd(ctl, [0.0, 0.0, 0.1], [20.0, -5.0, 30.0], [0.0, 0.0, 1.0])
     assert ok and ctl.stage == 2
-    assert np.max(np.abs(m)) < 1e-12
+    assert np.max(np.abs(m)) < 1e-8          # float32 rounding of the 0.1 rad/s input only
     assert ctl.error_rad == pytest.approx(0.0, abs=1e-6) and ctl.nutation_rad == pytest.approx(0.0, abs=1e-9)
 
 
 def test_sun_stage_torque_is_the_projected_steering_torque():
     """Known field: for a pure spin about a with the Sun 20 deg off, the realised torque m x B equals
-    (I - b b^T) tau_des with tau_des = k_sun |h| (u - (u.h^) h^), u = J s / |J s| (computed here
-    independently), so it turns h toward the Sun."""
+    (I - b b^T) tau_des with tau_des = k_sun |h| e_s + k_nut J W_perp, e_s = u - (u.h^) h^,
+    u = J s / |J s|, W = k_sun (h^ x e_s) (the rate the steering turns h^ at, which the body axis
+    must follow; computed here independently), so it turns h toward the Sun."""
     ctl = _spin()
     Jm = np.diag(JZ)
     w = np.array([0.0, 0.0, 0.1])
@@ -212,13 +213,17 @@ def test_sun_stage_torque_is_the_projected_steering_torque():
     s = np.array([math.sin(th) * math.cos(0.4), math.sin(th) * math.sin(0.4), math.cos(th)])
     rng = np.random.default_rng(3)
     for _ in range(10):
-        B = 35.0 * rng.standard_normal(3)
+        B = rng.standard_normal(3)
+        B *= 50.0 / np.linalg.norm(B)                          # 50 uT: unsaturated
         ok, m = _cmd(ctl, w, B, s)
-        assert ok and ctl.stage == 2
+        assert ok and ctl.stage == 2 and not ctl.saturated
         h = Jm @ w
         u = Jm @ s / np.linalg.norm(Jm @ s)
         hh = h / np.linalg.norm(h)
-        tau_des = 0.02 * np.linalg.norm(h) * (u - (u @ hh) * hh)
+        es = u - (u @ hh) * hh
+        W = 0.02 * np.cross(hh, es)
+        W[2] = 0.0                                             # across a = +Z
+        tau_des = 0.02 * np.linalg.norm(h) * es + 0.05 * Jm @ W
         b = B / np.linalg.norm(B)
         np.testing.assert_allclose(np.cross(m, B * 1e-6), tau_des - b * (b @ tau_des), rtol=2e-4,
                                    atol=1e-6 * np.linalg.norm(tau_des))
@@ -227,7 +232,7 @@ def test_sun_stage_torque_is_the_projected_steering_torque():
 
 def test_spin_up_stage_and_hysteresis():
     """From rest: stage 1, tau_des = -k_spin (J omega - w_s J a), realised across B; it stays in
-    stage 1 until |h - h_s| < 0.15 |h_s|, and is sent back past 0.3."""
+    stage 1 until |h - h_s| < 0.15 |h_s|, and is sent back past 0.5."""
     ctl = _spin(k_spin=0.005)                                  # unsaturated here
     B = np.array([30.0, 10.0, -20.0])
     ok, m = _cmd(ctl, [0.0, 0.0, 0.0], B, [0.0, 0.0, 1.0])
@@ -239,9 +244,9 @@ def test_spin_up_stage_and_hysteresis():
     assert ctl.stage == 1
     _cmd(ctl, [0.0, 0.0, 0.09], B, [0.0, 0.0, 1.0])          # 10 %: Sun stage
     assert ctl.stage == 2
-    _cmd(ctl, [0.0, 0.0, 0.08], B, [0.0, 0.0, 1.0])          # 20 %: hysteresis keeps stage 2
+    _cmd(ctl, [0.0, 0.0, 0.06], B, [0.0, 0.0, 1.0])          # 40 %: hysteresis keeps stage 2
     assert ctl.stage == 2
-    _cmd(ctl, [0.0, 0.0, 0.06], B, [0.0, 0.0, 1.0])          # 40 %: back to stage 1
+    _cmd(ctl, [0.0, 0.0, 0.04], B, [0.0, 0.0, 1.0])          # 60 %: back to stage 1
     assert ctl.stage == 1
     ctl.reset()
     assert ctl.stage == 1
@@ -262,18 +267,40 @@ def test_saturation_keeps_the_direction_within_per_axis_limits():
     np.testing.assert_allclose(m / np.linalg.norm(m), m_free / np.linalg.norm(m_free), atol=1e-6)
 
 
+def _rz(ang):
+    c, s = math.cos(ang), math.sin(ang)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def test_dead_band_modulator_delivers_the_mean_dipole():
-    """DRV8830 dead band 0.0068 A m^2: a steady command below it still arrives on average (sigma-
-    delta), each pulse at or above the dead band; without the modulator nothing would."""
-    ctl = _spin(deadband_Am2=0.0068, leak=1.0)
-    ref = _spin()
-    w, B, s = [0.0, 0.0, 0.1], [0.0, 30.0, 0.0], [math.sin(0.02), 0.0, math.cos(0.02)]
-    _, m_cont = _cmd(ref, w, B, s)
-    assert 0.0 < np.max(np.abs(m_cont)) < 0.0068          # the continuous command is inside the band
-    outs = np.array([_cmd(ctl, w, B, s)[1] for _ in range(300)])
-    nz = outs[np.abs(outs) > 0]
-    assert len(nz) and np.all(np.abs(nz) >= 0.0068 - 1e-9)
-    np.testing.assert_allclose(outs.mean(axis=0), m_cont, atol=0.0068 / 300 * 2)
+    """DRV8830 dead band 0.0068 A m^2 on a spinning body (0.1 rad/s about +Z, 1 s cycles; B and the
+    Sun fixed in inertial space, so they turn in the body): the continuous command, fixed in inertial
+    space, is inside the band on every axis, yet the modulated pulses (each at or above the band)
+    deliver the same mean dipole in inertial space; without the modulator nothing would arrive."""
+    wz = 0.1
+    BN = np.array([0.0, 30.0, 20.0])
+    sN = np.array([math.sin(0.02), 0.0, math.cos(0.02)])
+    for leak, tol in ((1.0, 0.0068 * 2 / 300), (0.95, None)):
+        ctl = _spin(deadband_Am2=0.0068, leak=leak)
+        ref = _spin()
+        cont, mod = [], []
+        for k in range(300):
+            R = _rz(wz * k)                                    # body -> inertial
+            B, s = R.T @ BN, R.T @ sN
+            cont.append(R @ _cmd(ref, [0.0, 0.0, wz], B, s)[1])
+            m = _cmd(ctl, [0.0, 0.0, wz], B, s)[1]
+            mod.append(R @ m)
+            assert np.all((np.abs(m) == 0.0) | (np.abs(m) >= 0.0068 - 1e-9))
+        cont, mod = np.array(cont), np.array(mod)
+        assert np.max(np.abs(cont)) < 0.0068                  # the continuous command is inside the band
+        assert np.max(np.abs(cont - cont.mean(axis=0))) < 0.05 * np.linalg.norm(cont.mean(axis=0))
+        want = cont.mean(axis=0)
+        got = mod.mean(axis=0)
+        if tol is not None:                                   # no leak: exact up to one pulse over the run
+            np.testing.assert_allclose(got, want, atol=tol)
+        else:                                                 # the leak forgets some demand, never turns it
+            assert got @ want / np.linalg.norm(got) / np.linalg.norm(want) > 0.99
+            assert 0.7 < np.linalg.norm(got) / np.linalg.norm(want) < 1.05
 
 
 def test_spin_bad_input():

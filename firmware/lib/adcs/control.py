@@ -153,7 +153,8 @@ class Control:
             return cls(cfg.inertia_kg_m2, self.dipole_limits(), spin_axis=self._axis_B,
                        spin_rate_rad_s=float(cfg.pointing_spin_deg_s) / R2D, k_sun=float(cfg.pointing_k_sun),
                        k_nut=float(cfg.pointing_k_nut), k_spin=float(cfg.pointing_k_spin),
-                       deadband_Am2=float(cfg.coil_deadband_Am2), products=cfg.inertia_products_kg_m2)
+                       deadband_Am2=float(cfg.coil_deadband_Am2), products=cfg.inertia_products_kg_m2,
+                       cycle_s=int(cfg.cycle_ms) / 1000.0)
         cls = getattr(pm, "MagPointing", None)
         if cls is None:
             return None

@@ -220,26 +220,33 @@ class SpinPointing:
     # Spin-stabilised Sun pointing with magnetorquers only: a hybrid Lyapunov law after Fisch &
     # Manchester (RoboticExplorationLab/Sun_Pointing_Lyapunov; anchors.md).  The body spins about
     # its pointing axis a (unit, body) at w_s, and the angular momentum h = J omega is turned so
-    # that a goes to the Sun s.  Two stages, each decreasing its own Lyapunov function, with
-    # hysteresis between them (h_s = w_s J a, the momentum of the pure spin about a):
+    # that a goes to the Sun s.  Two stages with hysteresis (h_s = w_s J a, the momentum of the
+    # pure spin about a; V1 = |h - h_s| / |h_s|):
     #
-    #   stage 1 (spin-up, V1 = |h - h_s| / |h_s|):   tau = -k_spin (h - h_s) + omega x h
-    #     entered when V1 > enter (0.3), left when V1 < leave (0.15); needs no attitude;
+    #   stage 1 (spin-up, entered when V1 > enter (0.5), left when V1 < leave (0.15); no attitude):
+    #     tau = -k_spin (h - h_s) + omega x h
     #   stage 2 (Sun, V2 = angle(h, J s)):
-    #     tau = k_sun |h| e_s - k_nut J (omega - (omega.a) a) + omega x h
+    #     tau = k_sun |h| e_s - k_nut J (omega_perp - W_perp) - k_hold ((h - h_s).a) a + omega x h
     #     e_s = u - (u.h^) h^ with u = J s / |J s| (|e_s| = sin V2; unit length beyond 90 deg) turns
-    #     h toward the momentum of a spin about a = s at k_sun sin V2 rad/s; the nutation damping
-    #     makes the body axis a follow h.  No spin-rate term here: realised only across B, a torque
-    #     along a leaks -(b.a) b across it, which pushes h off the Sun without averaging out (b and a
-    #     are both nearly fixed in inertial space; measured: 8 deg mean error with it, 1.3 without).
-    #     The spin rate drifts slowly instead, and stage 1 restores it past ``enter``.
+    #     h toward the momentum of a spin about a = s at k_sun sin V2 rad/s.
+    #     W = k_sun (h^ x e_s) is the rate at which that turns h^; the nutation damping acts on the
+    #     body rate across a relative to W, so that a follows the turning h.  (Damping all of
+    #     omega_perp opposed the turn itself with k_nut J_t W, a torque across the steering of
+    #     k_nut J_t / |h| = 0.56 of it for the 1U: h spiralled round the Sun; measured in the mission
+    #     simulator, 2026-12-17.)
+    #     The spin-rate hold k_hold = k_sun / 10 is weak on purpose: realised only across B, a torque
+    #     along a leaks -(b.a) b across it, which pushes h off the Sun by about
+    #     (k_hold / k_sun) (dw / w_s) / 2 rad (b and a are both nearly fixed in inertial space); at
+    #     k_hold = k_spin = 0.05 that leak held the error at 8 deg (design sweep) and the stage-1
+    #     fall-backs it needed moved h by tens of degrees in the mission simulator.  k_hold only
+    #     keeps the slow drift of the spin (the steering's own leak along a) away from ``enter``.
     # omega x h cancels the gyroscopic torque (J omega' = tau - omega x J omega), so that a spin
     # about an axis that is not quite principal (the 1U's products of inertia tilt its minor axis
     # ~6 deg from +Z) stays about a; the full inertia (products too) comes from the config.
     # Stage 1 fixes the sign of the spin before the Sun stage turns h (the single linear law
     # h -> |h_s| s has a second equilibrium, spinning backwards with a away from the Sun).
-    # Without attitude (sun_B None: eclipse with a large attitude sigma) stage 1's law alone
-    # holds the spin; the momentum then stays where it is in inertial space.  The spin averages
+    # Without attitude (sun_B None: eclipse with a large attitude sigma) the stage runs without
+    # its Sun term; the momentum then stays where it is in inertial space.  The spin averages
     # body-fixed disturbances (a residual dipole's component across a); what is left,
     # m_res,a (a x B), is held off by k_sun.
     #
@@ -248,16 +255,23 @@ class SpinPointing:
     # (VSET < 6, ~0.0068 A m^2 for the PyCubed coils): with deadband_Am2 > 0 each axis is a
     # first-order sigma-delta modulator, so that the dipole averaged over a few cycles is the
     # commanded one (a steady 2e-3 A m^2 becomes one 6.8e-3 pulse every ~3 cycles) instead of
-    # nothing; its accumulator leaks (factor ``leak`` a cycle) because the body turns under it.
+    # nothing.  The body turns under the undelivered dipole, so the accumulator is a vector
+    # carried in inertial space: each cycle it is rotated by -omega cycle_s in body axes
+    # (Rodrigues) before the new demand is added, and it leaks by ``leak`` per cycle (stale demand
+    # is forgotten in ~1 / (1 - leak) cycles; demand below (1 - leak) x dead band is never
+    # delivered, so leak is close to 1).  Without the rotation a per-axis integrator delays a
+    # demand fixed in inertial space by up to a quarter turn, i.e. the torque arrives rotated about
+    # the spin axis.
     #
-    # SpinPointing(inertia_diag, m_max_Am2, spin_axis, spin_rate_rad_s, ..., products=(Jxy, Jxz, Jyz))
+    # SpinPointing(inertia_diag, m_max_Am2, spin_axis, spin_rate_rad_s, ..., products=(Jxy, Jxz, Jyz),
+    #              cycle_s=1.0)
     # command(omega, B_uT, sun_B, out) -> bool (sun_B None: spin only).  Records: error_rad
     # (angle(a, s), NaN without sun_B), nutation_rad (angle(a, omega)), stage (1, 2), saturated.
     # Allocation-free (floats and preallocated lists).
 
     def __init__(self, inertia_diag, m_max_Am2, spin_axis=None, spin_rate_rad_s=0.1, k_sun=0.05,
-                 k_nut=0.05, k_spin=0.05, deadband_Am2=0.0, leak=0.7, min_field_uT=1.0, enter=0.3,
-                 leave=0.15, products=None):
+                 k_nut=0.05, k_spin=0.05, deadband_Am2=0.0, leak=0.95, min_field_uT=1.0, enter=0.5,
+                 leave=0.15, products=None, cycle_s=1.0, k_hold=None):
         J = [float(inertia_diag[i]) for i in range(3)]
         for v in J:
             if not (v > 0.0) or not math.isfinite(v):
@@ -291,6 +305,11 @@ class SpinPointing:
             raise ValueError("SpinPointing: spin_rate_rad_s, k_sun, k_spin must be positive and k_nut >= 0")
         if not (0.0 <= deadband_Am2 < min(mm)) or not (0.0 <= leak <= 1.0) or not (0.0 < leave < enter):
             raise ValueError("SpinPointing: need 0 <= deadband_Am2 < m_max, 0 <= leak <= 1, 0 < leave < enter")
+        if not (0.0 < cycle_s <= 60.0):
+            raise ValueError("SpinPointing: cycle_s must be in (0, 60] s")
+        k_hold = 0.1 * float(k_sun) if k_hold is None else float(k_hold)
+        if not (k_hold >= 0.0) or not math.isfinite(k_hold):
+            raise ValueError("SpinPointing: k_hold must be >= 0")
         self.J = J
         self.P = P
         self.axis = a
@@ -302,6 +321,8 @@ class SpinPointing:
         self.k_sun = float(k_sun)
         self.k_nut = float(k_nut)
         self.k_spin = float(k_spin)
+        self.k_hold = k_hold
+        self.dt = float(cycle_s)
         self.db = float(deadband_Am2)
         self.leak = float(leak)
         self.min_b2 = min_field_uT * min_field_uT
@@ -364,29 +385,49 @@ class SpinPointing:
             self.error_rad = math.acos(max(-1.0, min(1.0, c)))
         else:
             self.error_rad = float("nan")
-        # gyroscopic feed-forward omega x h
+        # gyroscopic feed-forward omega x h; its part across a is constant in the body while B turns
+        # round a, so only (1 - sin^2(b, a) / 2) of it survives the projection on average over a
+        # spin: that part is divided by it (2 / (1 + (b.a)^2), 1..2)
         gx, gy, gz = w1 * hz - w2 * hy, w2 * hx - w0 * hz, w0 * hy - w1 * hx
+        ba2 = (bx * a[0] + by * a[1] + bz * a[2]) ** 2 / b2
+        ga = (gx * a[0] + gy * a[1] + gz * a[2]) * (1.0 - 2.0 / (1.0 + ba2))
+        gx, gy, gz = 2.0 / (1.0 + ba2) * gx + ga * a[0], 2.0 / (1.0 + ba2) * gy + ga * a[1], \
+            2.0 / (1.0 + ba2) * gz + ga * a[2]
         hn = math.sqrt(hx * hx + hy * hy + hz * hz)
-        if self.stage == 1 or sx is None or not hn > 0.0:
+        if self.stage == 1 or not hn > 0.0:
             tx, ty, tz = gx - ks * ex, gy - ks * ey, gz - ks * ez
         else:
-            # turn h toward J s, the momentum of the pure spin about a = s
-            ux, uy, uz = self._Jv(sx, sy, sz)
-            un = math.sqrt(ux * ux + uy * uy + uz * uz)
-            ux, uy, uz = ux / un, uy / un, uz / un
-            vx, vy, vz = hx / hn, hy / hn, hz / hn
-            c2 = ux * vx + uy * vy + uz * vz
-            qx, qy, qz = ux - c2 * vx, uy - c2 * vy, uz - c2 * vz
-            if c2 < 0.0:
-                qn = math.sqrt(qx * qx + qy * qy + qz * qz)
-                if qn > 0.0:
-                    qx, qy, qz = qx / qn, qy / qn, qz / qn
-            g = self.k_sun * hn
-            nx, ny, nz = self._Jv(px, py, pz)                              # J omega_perp
+            # spin-rate hold along a (weak: its leak across a pushes h off the Sun)
+            kh = self.k_hold * (ex * a[0] + ey * a[1] + ez * a[2])
+            tx, ty, tz = gx - kh * a[0], gy - kh * a[1], gz - kh * a[2]
+            rx = ry = rz = 0.0
+            if sx is not None:
+                # turn h toward J s, the momentum of the pure spin about a = s
+                ux, uy, uz = self._Jv(sx, sy, sz)
+                un = math.sqrt(ux * ux + uy * uy + uz * uz)
+                ux, uy, uz = ux / un, uy / un, uz / un
+                vx, vy, vz = hx / hn, hy / hn, hz / hn
+                c2 = ux * vx + uy * vy + uz * vz
+                qx, qy, qz = ux - c2 * vx, uy - c2 * vy, uz - c2 * vz
+                if c2 < 0.0:
+                    qn = math.sqrt(qx * qx + qy * qy + qz * qz)
+                    if qn > 0.0:
+                        qx, qy, qz = qx / qn, qy / qn, qz / qn
+                g = self.k_sun * hn
+                tx += g * qx
+                ty += g * qy
+                tz += g * qz
+                # the rate W = k_sun (h^ x e_s) at which that turns h^, across a
+                k = self.k_sun
+                rx, ry, rz = k * (vy * qz - vz * qy), k * (vz * qx - vx * qz), k * (vx * qy - vy * qx)
+                ra = rx * a[0] + ry * a[1] + rz * a[2]
+                rx, ry, rz = rx - ra * a[0], ry - ra * a[1], rz - ra * a[2]
+            # nutation damping of the rate across a relative to W: a follows h
+            nx, ny, nz = self._Jv(px - rx, py - ry, pz - rz)
             kn = self.k_nut
-            tx = gx + g * qx - kn * nx
-            ty = gy + g * qy - kn * ny
-            tz = gz + g * qz - kn * nz
+            tx -= kn * nx
+            ty -= kn * ny
+            tz -= kn * nz
         # m = (B x tau) / |B|^2, uT -> T
         f = 1.0 / (b2 * _UT_TO_T)
         m = self._m
@@ -402,11 +443,28 @@ class SpinPointing:
         self.saturated = s < 1.0
         db = self.db
         acc = self._acc
+        if db > 0.0:
+            # carry the undelivered dipole in inertial space: rotate it by -omega dt in body axes
+            # (Rodrigues), then leak
+            wn = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            phi = wn * self.dt
+            lk = self.leak
+            if phi > 1e-9:
+                kx, ky, kz = -w0 / wn, -w1 / wn, -w2 / wn
+                cp, sp = math.cos(phi), math.sin(phi)
+                v0, v1_, v2 = acc[0], acc[1], acc[2]
+                kv = (kx * v0 + ky * v1_ + kz * v2) * (1.0 - cp)
+                acc[0] = lk * (v0 * cp + (ky * v2 - kz * v1_) * sp + kx * kv)
+                acc[1] = lk * (v1_ * cp + (kz * v0 - kx * v2) * sp + ky * kv)
+                acc[2] = lk * (v2 * cp + (kx * v1_ - ky * v0) * sp + kz * kv)
+            else:
+                for i in range(3):
+                    acc[i] *= lk
         for i in range(3):
             v = m[i] * s
             if db > 0.0:
                 # sigma-delta across the dead band: fire once the accumulated demand reaches it
-                v += acc[i] * self.leak
+                v += acc[i]
                 if abs(v) >= db:
                     o = max(-mm[i], min(mm[i], v))
                     acc[i] = v - o
