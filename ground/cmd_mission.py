@@ -104,7 +104,9 @@ def print_report(s, out=print):
                      "(< %g deg for %g s, sunlit)" % (sp["acquire_s"], sp["acquired_deg"], sp["settle_s"])))
         w = sp["lit_after_1orbit"]
         rows.append(("Sun-axis error, sunlit, entry + 1 orbit",
-                     "mean %.2f, p95 %.2f, max %.2f deg (n=%d)" % (w["mean"], w["p95"], w["max"], w["n"])
+                     "mean %.2f, p95 %.2f, max %.2f deg (n=%d); target mean <= 2, p95 <= 5 (issue 14): %s" % (
+                         w["mean"], w["p95"], w["max"], w["n"],
+                         "met" if w["mean"] <= 2.0 and w["p95"] <= 5.0 else "NOT met")
                      if w["n"] else "- (POINTING shorter than 1 orbit)"))
         if sp["reacquire_s"]:
             rows.append(("re-acquired after eclipse exit", ", ".join("-" if x is None else "%.0f s" % x

@@ -12,7 +12,7 @@ pointing control uses only the flight's estimates; truth is used here only to sc
 ``--start pointing`` (a diagnostic and design shortcut, not the issue's campaign): the store holds
 the run's true calibrations (as `adcs faults --start pointing`), the satellite is at rest
 (0.2 deg/s per axis, 1 sigma) in a uniformly random attitude and the flight boots into MEKF, so
-it is in POINTING after ~11 minutes instead of ~3.7 h; detumbling and both calibration phases are
+it is in POINTING after 5-11 minutes instead of 3.4-4.9 h; detumbling and both calibration phases are
 skipped, so the filter's calibration errors are not in the loop.  ``--start mission`` (default)
 flies the whole mission.
 
@@ -47,7 +47,7 @@ def add_arguments(p):
     p.add_argument("--orbits", type=float, default=6.0, help="mission length per run in orbits (default 6)")
     p.add_argument("--start", choices=STARTS, default="mission",
                    help="mission: the whole mission (default); pointing: true calibrations in the store, at rest, "
-                        "booting into MEKF (POINTING after ~11 min)")
+                        "booting into MEKF (POINTING after 5-11 min)")
     p.add_argument("--residual", type=float, default=2e-3,
                    help="residual dipole drawn uniform in [-R, R] A m^2 per axis (default 2e-3)")
     p.add_argument("--seed", type=int, default=1, help="master seed S (run i: SeedSequence([S, i]))")

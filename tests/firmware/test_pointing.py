@@ -185,6 +185,11 @@ def _spin(**kw):
     return SpinPointing(JZ, 0.07, **args)
 
 
+def _rz(ang):
+    c, s = math.cos(ang), math.sin(ang)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def _cmd(ctl, w, B, s):
     out = unp.zeros(3)
     ok = ctl.command(_u(w), _u(B), None if s is None else _u(s), out)
@@ -230,6 +235,29 @@ def test_sun_stage_torque_is_the_projected_steering_torque():
         assert math.degrees(ctl.error_rad) == pytest.approx(20.0, abs=1e-3)
 
 
+def test_gyroscopic_feed_forward_survives_the_projection_on_average():
+    """Closed form: a pure spin at w_s about a = +Z that is not principal (products of inertia), the
+    Sun on a, B fixed in inertial space at 60 deg from a so that it turns round a in the body.  Only
+    the gyroscopic torque w x J w is asked for; realised only across B, its spin average must still
+    be w x J w (the law divides its part across a by the spin-averaged loss 1 - sin^2(b, a) / 2)."""
+    P = [2.0e-5, -1.5e-5, 3.0e-5]
+    ctl = _spin(products=P)
+    Jm = np.array([[JZ[0], P[0], P[1]], [P[0], JZ[1], P[2]], [P[1], P[2], JZ[2]]])
+    w = np.array([0.0, 0.0, 0.1])
+    want = np.cross(w, Jm @ w)
+    BN = 40.0 * np.array([math.sin(math.radians(60.0)), 0.0, math.cos(math.radians(60.0))])
+    n = 360
+    got = np.zeros(3)
+    for k in range(n):
+        B = _rz(2.0 * math.pi * k / n).T @ BN              # the field as the spinning body sees it
+        ok, m = _cmd(ctl, w, B, [0.0, 0.0, 1.0])
+        assert ok and ctl.stage == 2
+        got += np.cross(m, B * 1e-6) / n
+    np.testing.assert_allclose(got, want, atol=2e-3 * np.linalg.norm(want))
+    # without the correction only (1 - sin^2(60 deg) / 2) = 5/8 of it would arrive
+    assert abs(np.linalg.norm(got) / np.linalg.norm(want) - 1.0) < 0.01
+
+
 def test_spin_up_stage_and_hysteresis():
     """From rest: stage 1, tau_des = -k_spin (J omega - w_s J a), realised across B; it stays in
     stage 1 until |h - h_s| < 0.15 |h_s|, and is sent back past 0.5."""
@@ -265,11 +293,6 @@ def test_saturation_keeps_the_direction_within_per_axis_limits():
     assert np.all(np.abs(m) <= np.array([0.05, 0.02, 0.05]) * (1 + 1e-6))
     assert np.max(np.abs(m) / np.array([0.05, 0.02, 0.05])) == pytest.approx(1.0, rel=1e-6)
     np.testing.assert_allclose(m / np.linalg.norm(m), m_free / np.linalg.norm(m_free), atol=1e-6)
-
-
-def _rz(ang):
-    c, s = math.cos(ang), math.sin(ang)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def test_dead_band_modulator_delivers_the_mean_dipole():
@@ -318,7 +341,8 @@ def test_spin_sun_pointing_closed_loop_with_residual_dipole():
     """Closed loop (float64 rigid body with products of inertia, tilted-dipole field, gravity
     gradient, DRV8830 steps and dead band, 0.1 s coils-off window, 1 Hz control with gyro noise):
     from 40 deg off and at rest, a 2e-3 A m^2 uncompensated residual dipole; the body +Z axis
-    ends within a few degrees of the Sun in 1.2 orbits."""
+    holds within ~1 deg of the Sun over the second half of 1.2 orbits (0.66 deg mean, 1.53 deg p95
+    with this law; the law before issue 14's second pass gave 1.24 / 2.52 and fails the bound)."""
     from sim.sensors import CoilSet
     rng = np.random.default_rng(4)
     Jm = np.array([[2.48e-3, 2.0e-5, -1.5e-5], [2.0e-5, 2.45e-3, 3.0e-5], [-1.5e-5, 3.0e-5, 2.17e-3]])
@@ -358,7 +382,7 @@ def test_spin_sun_pointing_closed_loop_with_residual_dipole():
             q, w = rk4_rigid(q, w, Jm, Ji, tau, h)
     assert err[0] == pytest.approx(40.0, abs=0.1)
     last = err[int(0.6 * ORBIT_S):]
-    assert np.mean(last) < 3.0 and np.percentile(last, 95) < 6.0, (np.mean(last), np.percentile(last, 95))
+    assert np.mean(last) < 1.0 and np.percentile(last, 95) < 2.0, (np.mean(last), np.percentile(last, 95))
     assert 4.0 < math.degrees(np.linalg.norm(w)) < 7.0          # spinning at about w_s (5.7 deg/s)
 
 

@@ -74,3 +74,23 @@ def test_bad_input_exits_2_naming_it(argv, word, tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and word in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_start_pointing_closed_loop_meets_the_sunlit_target(tmp_path):
+    """Closed loop on the twin (the unchanged flight code; thesis-stated noise; a residual dipole drawn
+    U(+-2e-3) A m^2 per axis; gravity-gradient, aero and SRP torques; the DRV8830 chain): booted into
+    MEKF with the true calibrations in the store and at rest (``--start pointing``), the flight is
+    in POINTING within 15 minutes, stays there, and from entry + 1 orbit holds the Sun axis within
+    the issue's sunlit targets (mean <= 2 deg, p95 <= 5 deg) with the estimate (not truth) in the loop."""
+    import json
+
+    out = tmp_path / "mc"
+    rc = cli.main(["pointing-mc", "--start", "pointing", "--runs", "1", "--orbits", "1.45", "--seed", "1",
+                   "--workers", "1", "--no-plots", "--out", str(out)])
+    assert rc == 0
+    r = json.loads((out / "pointing_mc.json").read_text())["runs"][0]
+    assert r["ok"] and r["final_mode"] == "POINTING", r
+    assert r["pointing_entry_s"] < 900.0
+    assert r["n_lit"] > 300, r                                # sunlit cycles scored after entry + 1 orbit
+    assert r["err_mean_deg"] <= 2.0 and r["err_p95_deg"] <= 5.0, r
+    assert r["acquire_s"] is not None and r["acquire_s"] < 5400.0, r

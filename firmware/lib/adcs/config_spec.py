@@ -113,10 +113,16 @@ KEYS = (
     # 'spin': spin-stabilised Sun pointing (adcs.pointing.SpinPointing, the pointing axis is the spin axis);
     # 'pd': three-axis PD through the field projection (MagPointing; degrees to tens of degrees, see pointing.py)
     ("pointing_law", "spin", None, None),
-    ("pointing_spin_deg_s", 5.73, 0.5, 30.0),  # spin rate about pointing_axis (law 'spin')
-    ("pointing_k_sun", 0.02, 1e-4, 1.0),  # 1/s: the momentum turns to the Sun at k_sun sin(error) rad/s
-    ("pointing_k_nut", 0.05, 0.0, 1.0),  # 1/s: nutation damping (rate across the spin axis)
-    ("pointing_k_spin", 0.05, 1e-4, 1.0),  # 1/s: spin-up / spin-rate loop
+    # spin rate about pointing_axis (law 'spin'): 0.1 rad per control cycle at 1 Hz (the held dipole then lags
+    # the turning body by <= 3 deg)
+    ("pointing_spin_deg_s", 5.73, 0.5, 30.0),
+    # 1/s: the momentum turns to the Sun at k_sun sin(error) rad/s; k_sun ~ k_nut / 2.5 (steering slower than the
+    # nutation damping); a 2e-3 A m^2 residual along the axis at 50 uT then leaves ~1 deg typical, 2.6 deg worst
+    ("pointing_k_sun", 0.02, 1e-4, 1.0),
+    # 1/s: nutation damping (rate across the spin axis relative to the steering's turn rate); >= 4x the nutation
+    # frequency w_s |J_a - J_t| / J_t (0.011 1/s for the 1U)
+    ("pointing_k_nut", 0.05, 0.0, 1.0),
+    ("pointing_k_spin", 0.05, 1e-4, 1.0),  # 1/s: stage-1 spin-up loop (stage 2 holds the spin at k_sun / 10)
     # products of inertia Jxy, Jxz, Jyz (kg m^2, body) for the spin law's gyroscopic feed-forward (CAD values)
     ("inertia_products_kg_m2", (2.0e-5, -1.5e-5, 3.0e-5), -1, 1.0),
     # per-axis dipole below which the coil driver drives nothing (DRV8830 VSET < 6: 6 x 80.3 mV x N A / R,
