@@ -11,8 +11,9 @@
 # gradient, perfect knowledge; tests/firmware/test_pointing.py): from a random attitude, median
 # error per orbit 123, 57, 8.7, 2.4, 0.2 deg; but an uncompensated residual dipole of 3e-5 A m^2
 # leaves 15-20 deg and 1e-4 A m^2 prevents convergence (the PD torque is only ~2e-9 N m per rad).
-# Hence SpinPointing below: a major-axis spin (5.7 deg/s) whose momentum is steered to the target
-# direction (e.g. the Sun) holds ~3 deg (median) against a 2e-3 A m^2 residual dipole.
+# Hence SpinPointing below: a spin (5.7 deg/s) about the pointing axis whose momentum is steered to
+# the target direction (the Sun); in the mission simulator (README, "Sun pointing, spin-stabilised")
+# it holds ~1 deg mean, ~2 deg p95 in sunlight against residual dipoles up to 2e-3 A m^2 per axis.
 #
 # Conventions (boards/README.md): q scalar first, body -> inertial (v_N = Q(q) v_B); omega body rad/s;
 # B body uT; m body A m^2.  e = 2 sign(dq_s) dq_v with dq = conj(q_t) (x) q (body relative to target,
