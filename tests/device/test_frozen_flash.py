@@ -13,7 +13,7 @@ import pytest
 from ground import firmware_stage
 from ground.benchmarks import bench_frozen_flash as B
 
-# measured 2026-12-17: 152,197 B at HEAD (110,691 B at d1907c8): the image about 10.9 KB short of full
+# measured 2026-12-17: 154,181 B at cf4d9dd (110,691 B at d1907c8): the image about 9.0 KB short of full
 MARGIN_B = 6 * 1024
 
 
