@@ -406,33 +406,7 @@ class ndarray:
 
     # --- arithmetic -----------------------------------------------------
     def _binop(self, other, op, reflected=False):
-        if self._code == FLOAT:
-            f = _FAST.get(op)
-            if f is not None:
-                # fast path (the same result and charges as _operand + _apply): float op float
-                # array of the same shape (or one element), or a float / small-int scalar, which
-                # ulab wraps as a 1-element array (64 B, charged until the result exists)
-                to = type(other)
-                if to is ndarray:
-                    if other._code == FLOAT:
-                        x = self._a
-                        y = other._a
-                        if x.shape == y.shape or y.size == 1 or x.size == 1:
-                            r = _wrap(f(y, x, order="C") if reflected else f(x, y, order="C"), FLOAT)
-                            if _PENDING:
-                                _release()
-                            return r
-                elif to is float or (to is int and -32768 < other < 32768):
-                    tok = _charge(_SCALAR_BYTES, True)
-                    try:
-                        y = _f32(other)
-                        x = self._a
-                        r = _wrap(f(y, x, order="C") if reflected else f(x, y, order="C"), FLOAT)
-                    finally:
-                        _free(tok, _SCALAR_BYTES, True)
-                        if _PENDING:
-                            _release()
-                    return r
+        # (add, sub, mul and truediv try the float fast paths of _fast_binop below first)
         x, cx = self._a, self._code
         y, cy = _operand(other, cx)
         if reflected:
