@@ -30,10 +30,7 @@ class DiodeCheck:
         sx, sy, sz = s_B                     # (unpacking allocates no float objects)
         for j in range(6):
             nx, ny, nz = normals[j]
-            e = nx * sx + ny * sy + nz * sz
-            if not (e > LIT_MIN / 1.5):          # (C is within 1.5 of 1: most faces stop here)
-                continue
-            e *= 1.0 if C is None else C[j]
+            e = (nx * sx + ny * sy + nz * sz) * (1.0 if C is None else C[j])
             if not (e > LIT_MIN):
                 continue
             v = sun_raw[j]

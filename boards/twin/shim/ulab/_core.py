@@ -446,10 +446,9 @@ class ndarray:
         if self._code == FLOAT:
             f = _FAST.get(op)
             if f is not None:
-                # fast path (the same result and charges as below) for a float array or a float /
-                # small-int scalar operand
-                to = type(other)
-                if to is ndarray:
+                # fast path (the same result and charges as below) for a float array operand (a
+                # float / small-int scalar took _fast_inplace's path before reaching here)
+                if type(other) is ndarray:
                     if other._code == FLOAT:
                         y = other._a
                         try:
@@ -461,15 +460,6 @@ class ndarray:
                             if _PENDING:
                                 _release()
                         return self
-                elif to is float or (to is int and -32768 < other < 32768):
-                    tok = _charge(_SCALAR_BYTES, True)
-                    try:
-                        f(self._a, _f32(other), out=self._a)
-                    finally:
-                        _free(tok, _SCALAR_BYTES, True)
-                        if _PENDING:
-                            _release()
-                    return self
         y, cy = _operand(other, self._code)
         if self._code == FLOAT and cy == FLOAT and op in _FAST:
             try:
