@@ -8,7 +8,7 @@ boards/twin/faults.py CLASSES, taken in turn: run i has class i mod K) injected 
 (run i: start i mod 2, so 2K runs fly every class from both):
 
 * ``pointing``: the calibration store holds the simulator's true magnetometer and diode
-  calibrations (written twice, so both A/B copies exist), the satellite is at rest (0.2 deg/s per
+  calibrations (both A/B copies: calstore.save mirrors), the satellite is at rest (0.2 deg/s per
   axis, random attitude), the flight goes DETUMBLE -> FINE_DETUMBLE -> MEKF -> POINTING (~7 min)
   and the fault comes at 50-60 % of the run (in POINTING from ~15 min runs on);
 * ``diodecal``: the store holds the true magnetometer calibration only, the satellite starts
@@ -109,8 +109,7 @@ def _seed_store(start):
         C = [float(x) for x in tr.diode_C] if start == "pointing" else None
         rec = calstore.record(int(tr.t_ns), mp, C, [float(x) for x in tr.diode_alpha],
                               [float(x) for x in tr.diode_eps])
-        for _ in range(2):                       # both copies (A and B) exist
-            calstore.save(os.path.join(drive, "adcs_cal"), rec)
+        calstore.save(os.path.join(drive, "adcs_cal"), rec)     # mirrored: copies A and B
     return init
 
 

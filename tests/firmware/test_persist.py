@@ -249,3 +249,51 @@ def test_calstore_round_trip_and_bad_content(tmp_path, nvm):
         persist.save(n, bad, calstore.VERSION)
         got, note = calstore.load(n)
         assert got is None and "bad calibration record" in note, bad
+
+
+def test_calstore_mirrors_so_a_copy_corrupted_at_rest_loses_no_calibration(tmp_path, nvm):
+    # The fault campaign's corrupt_cal: the diode calibration is saved over a record holding only
+    # the magnetometer's, then one byte of the newest copy flips at rest.  Mirrored, the other
+    # slot holds the same record: the diode calibration is still there (not the older record).
+    n = str(tmp_path / "adcs_cal")
+    calstore.save(n, calstore.record(1, [1.0] * 9))
+    calstore.save(n, calstore.record(2, [1.0] * 9, [0.9] * 6, [0.1] * 6, [0.2] * 6))
+    a, b = (open(n + "." + t, "rb").read() for t in "ab")
+    assert persist.decode(a)[2] == persist.decode(b)[2]        # both slots: the same payload
+    for tag in "ab":
+        buf = bytearray(open(n + "." + tag, "rb").read())
+        for k in range(len(buf)):
+            c = bytearray(buf)
+            c[k] ^= 0x10
+            with open(n + "." + tag, "wb") as f:
+                f.write(c)
+            got, note = calstore.load(n)
+            assert got is not None and got["diode_C"] == [0.9] * 6 and got["t_ns"] == 2, (tag, k)
+            assert note is not None and ("%s.%s" % (n, tag)) in note, note     # the refusal is named
+        with open(n + "." + tag, "wb") as f:
+            f.write(buf)
+    # a cleared calibration cannot come back from the other slot
+    calstore.save(n, calstore.record(3, None))
+    with open(n + ".a", "r+b") as f:
+        f.seek(20)
+        x = f.read(1)
+        f.seek(20)
+        f.write(bytes([x[0] ^ 0xFF]))
+    got, _ = calstore.load(n)
+    assert got["diode_C"] is None and got["mag_params"] is None
+
+
+def test_calstore_mirror_copy_failing_alone_is_not_an_error(tmp_path, nvm, monkeypatch):
+    n = str(tmp_path / "adcs_cal")
+    real = persist.save
+    calls = []
+
+    def save(*a, **k):
+        calls.append(1)
+        if len(calls) == 2:
+            raise OSError("second copy refused")
+        return real(*a, **k)
+    monkeypatch.setattr(persist, "save", save)
+    assert calstore.save(n, calstore.record(1, [1.0] * 9)) == "drive"
+    got, _ = calstore.load(n)
+    assert got["mag_params"] == [1.0] * 9

@@ -73,18 +73,20 @@ def test_a_magcal_given_up_is_not_retried_after_a_reset(tmp_path):
     assert b.cal.magcal_failed and b.mode == A.FINE_DETUMBLE
 
 
-def test_a_corrupt_newest_calibration_copy_uses_the_older(tmp_path):
+def test_a_corrupt_calibration_copy_uses_its_mirror_not_an_older_calibration(tmp_path):
+    # calstore.save mirrors (both slots hold the newest record): one copy corrupted at rest,
+    # the boot restores the newest calibration from the other copy, and says so.
     path = _store(tmp_path)
     persist.use_nvm(None)
-    calstore.save(str(path), calstore.record(1, [1.0] * 6 + [0.1, 0.2, 0.3]))
-    calstore.save(str(path), calstore.record(2, [1.0] * 6 + [0.4, 0.5, 0.6]))
+    calstore.save(str(path), calstore.record(1, [1.0] * 6 + [0.1, 0.2, 0.3]))     # seq 1, 2
+    calstore.save(str(path), calstore.record(2, [1.0] * 6 + [0.4, 0.5, 0.6]))     # seq 3, 4
     newest = max(("a", "b"), key=lambda t: persist.decode(open("%s.%s" % (path, t), "rb").read())[0])
     raw = bytearray(open("%s.%s" % (path, newest), "rb").read())
     raw[len(raw) // 2] ^= 0x04
     open("%s.%s" % (path, newest), "wb").write(raw)
     a = make(ScriptedBoard(), path)
-    assert a.cal.magcal_done and a.mag_params[6:] == pytest.approx([0.1, 0.2, 0.3])
-    assert any("bad CRC; used drive copy seq 1" in e[2] for e in a.events)
+    assert a.cal.magcal_done and a.mag_params[6:] == pytest.approx([0.4, 0.5, 0.6])
+    assert any("bad CRC; used drive copy seq 3" in e[2] for e in a.events)
 
 
 def test_watchdog_reset_boots_in_safe_with_the_coils_off(tmp_path):

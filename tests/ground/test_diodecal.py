@@ -259,7 +259,7 @@ def test_store_round_trip_through_the_flight_loader(tmp_path):
     assert set(d) == {"version", "t_ns", "diode_C", "diode_alpha", "diode_eps"}
     assert d["version"] == 1 and d["t_ns"] == 123456789
     assert abs(np.mean(d["diode_C"]) - 1.0) < 1e-12
-    assert sorted(os.listdir(tmp_path)) == ["adcs_cal.a"]           # one copy of the A/B record
+    assert sorted(os.listdir(tmp_path)) == ["adcs_cal.a", "adcs_cal.b"]   # the record, mirrored
     a = _flight_load(path)
     assert a.cal.diodecal_done and not a.cal.magcal_done
     for j in range(6):

@@ -32,10 +32,22 @@ def record(t_ns, mag_params=None, C=None, alpha=None, eps=None, magcal_failed=Fa
 
 
 def save(path, d):
-    # Write ``d`` as the newest copy of record ``path`` -> "drive" or "nvm".  Raises OSError
-    # when no medium takes it (a drive read-only to the code and no NVM) for the caller to log.
+    # Write ``d`` as the newest copy of record ``path``, mirrored: persist writes the slot without
+    # the newest good copy, so a second save puts ``d`` in the other slot too.  A calibration
+    # then survives one copy corrupted at rest (a bad CRC falls back to the other copy, which is
+    # the same record, not an older calibration), and a cleared calibration cannot come back
+    # from the older slot.  A reset during the first write leaves the previous record in both
+    # slots; during the second, the first copy is the newest good one.  -> "drive" or "nvm"
+    # (the first copy).  Raises OSError when no medium takes it (a drive read-only to the code
+    # and no NVM) for the caller to log; the mirror copy failing alone is not an error.
     import json
-    return persist.save(path, json.dumps(d).encode(), VERSION)
+    data = json.dumps(d).encode()
+    where = persist.save(path, data, VERSION)
+    try:
+        persist.save(path, data, VERSION)
+    except OSError:
+        pass
+    return where
 
 
 def _floats(d, key, n):

@@ -40,6 +40,9 @@ class Estimation:
         self.albedo_on = albedo_on
         self.filter = None
         self._mem_seen = 0                   # the filter's rejected['memory'] already reported
+        self._gyro_out = False               # in a gyro outage (the estimate on a held rate)
+        self._hold_s = 0.0                   # s on a held rate since the outage or last TRIAD
+        self._out_s = 0.0                    # s of the current gyro outage
         self._flt = None                     # the preallocated filter (see new())
         if mekf_mod is not None:
             kind = "simultaneous" if cfg.diodecal_filter == "simultaneous" else "diode-cal"
@@ -84,6 +87,8 @@ class Estimation:
             return
         self.filter = flt
         self._mem_seen = 0
+        self._hold_s = 0.0                   # (an outage in progress is announced again)
+        self._gyro_out = False
         self.kind = kind
         p = mag_params
         if p is not None:
@@ -201,8 +206,15 @@ class Estimation:
         if not flt.initialized and flt.reinits == 0 and self._bias_init_step(meas, magcal_done):
             return False                     # TRIAD waits for the gyro bias
         models = env.update(meas)
-        if flt.initialized and meas.ok_gyro and dt_s > 0.0:
-            flt.predict(meas.gyro, dt_s)
+        if flt.initialized and dt_s > 0.0:
+            if meas.ok_gyro:
+                if self._gyro_out:
+                    self.log.event(EV_INIT, "gyro back after %.0f s: estimate held on the last rate" % self._out_s)
+                    self._gyro_out = False
+                    self._hold_s = self._out_s = 0.0
+                flt.predict(meas.gyro, dt_s)
+            else:
+                self._hold(flt, meas, dt_s)
         if not models:
             if flt.initialized:
                 self._export()
@@ -215,6 +227,7 @@ class Estimation:
         r = flt.update(meas.mag_raw if meas.ok_mag else None, meas.sun_raw if meas.ok_sun else None,
                        env.B_eci, env.s_eci, lit, alb)
         if r == 2:
+            self._hold_s = 0.0                   # a held rate's error counts from the TRIAD
             self.log.event(EV_INIT, "%s initialised by TRIAD (re-inits %d)" % (flt.mode, flt.reinits))
             if flt.reinits == 0:
                 self.t0_ns = meas.t_ns           # DIODE_CAL's minimum time counts from here
@@ -229,6 +242,27 @@ class Estimation:
             self._export()
             return True
         return False
+
+    def _hold(self, flt, meas, dt_s):
+        # Gyro outage: propagate with the last good reading (a failed read leaves meas.gyro
+        # alone; a spinning craft keeps its momentum).  Its error, hold_sigma_rad_s (1 sigma), makes
+        # the attitude sigma grow as hold_sigma * t since the outage began (or the last TRIAD):
+        # this step adds variance hold_sigma^2 dt (2t - dt), i.e. a rate noise of
+        # hold_sigma sqrt((2t - dt) / dt).  Past hold_reinit_rad the attitude is unknown: re-acquire
+        # by TRIAD at the next sunlit update (needs_init keeps the filter running until then).
+        c = flt.cfg
+        hs = float(c["hold_sigma_rad_s"])
+        if hs <= 0.0:
+            return
+        if not self._gyro_out:
+            self._gyro_out = True
+            self.log.event(EV_INIT, "gyro lost: estimate held on the last rate")
+        self._hold_s += dt_s
+        self._out_s += dt_s
+        t = self._hold_s
+        flt.predict(meas.gyro, dt_s, hs * math.sqrt(max(2.0 * t - dt_s, dt_s) / dt_s))
+        if hs * t > float(c["hold_reinit_rad"]) and not flt.needs_init:
+            flt.needs_init = True
 
     def _export(self):
         flt = self.filter

@@ -285,9 +285,10 @@ class MEKF:
         self.set_mode(cfg["mode"], reset="all")
 
     # ------------------------------------------------- time and measurement update
-    def predict(self, gyro_rad_s, dt_s):
-        # Time update (mekf_models.predict): True if applied.
-        return _models.predict(self, gyro_rad_s, dt_s)
+    def predict(self, gyro_rad_s, dt_s, hold_rad_s=0.0):
+        # Time update (mekf_models.predict): True if applied.  ``hold_rad_s`` > 0: the rate is
+        # a held sample (a gyro outage), with that much extra rate noise (1 sigma) this step.
+        return _models.predict(self, gyro_rad_s, dt_s, hold_rad_s)
 
     def dynamics_jacobian(self, gyro_rad_s, dt_s):
         # Physical error-state transition A of Eqs. 5.12/5.33 (mekf_models.dynamics_jacobian).

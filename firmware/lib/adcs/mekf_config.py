@@ -73,6 +73,12 @@ DEFAULTS = {
     "max_dt_s": 60.0,        # predict rejects dt outside (0, max_dt_s]
     "max_rate_rad_s": 10.0,  # predict rejects |gyro| above this
     "reinit_after": 30,      # consecutive gated updates before a TRIAD re-init (0 = never)
+    # gyro outage (estimation.py): the filter propagates with the last good rate, whose error
+    # (1 sigma, rad/s) grows the attitude uncertainty linearly, sigma_att = hold_sigma t; past
+    # hold_reinit_rad it re-initialises by TRIAD at the next sunlit update (a spin-stabilised
+    # craft keeps its Sun axis but loses its spin phase, which the diodes cannot see)
+    "hold_sigma_rad_s": 0.0035,
+    "hold_reinit_rad": 0.35,
 }
 
 # Noise profiles: config overrides for MEKF(profile(name, mode=...)). W and V are the

@@ -42,7 +42,7 @@ def dynamics_jacobian(flt, gyro_rad_s, dt_s):
     return A
 
 
-def predict(flt, gyro_rad_s, dt_s):
+def predict(flt, gyro_rad_s, dt_s, hold_rad_s=0.0):
     # Time update (thesis Eqs. 5.6-5.12, Algorithm 1 lines 4-5). Returns True if applied.
     #
     # ``q <- q (x) exp((w~ - beta) dt)``; parameters constant; the factor is
@@ -80,7 +80,7 @@ def predict(flt, gyro_rad_s, dt_s):
         return False
     ok = True
     try:
-        _predict_factor(flt, dq, dt)
+        _predict_factor(flt, dq, dt, hold_rad_s)
     except (ValueError, ZeroDivisionError):
         flt.rejected["linalg"] += 1
         ok = False
@@ -146,7 +146,7 @@ def rq_upper(Z, k, c, p0):
         Z[i, p] = a
 
 
-def _predict_factor(flt, dq, dt):
+def _predict_factor(flt, dq, dt, hold_rad_s=0.0):
     # U- with U- U-^T = A U U^T A^T + W (Algorithm 1 line 5) in normalised units, in place.
     # A (Eq. 5.12/5.33) differs from I only in rows 0..2: [exp(-[w]x dt), -dt I] on the
     # attitude and bias columns, so A U differs from U only in rows 0..2, and rows 6.. of U
@@ -164,6 +164,9 @@ def _predict_factor(flt, dq, dt):
     sw[:] = flt._wd[0:6]
     sw *= rdt                               # sqrt(W): density * sqrt(dt)
     wg = flt._wg * dt                       # held gyro sample: sigma * dt per step
+    if hold_rad_s > 0.0:                    # a stale rate (gyro outage), in quadrature
+        wh = float(hold_rad_s) * dt / float(flt.cfg["sigma0_att_rad"])
+        wg = math.sqrt(wg * wg + wh * wh)
     if wg > 0.0:
         s3 = sw[0:3]
         s3 *= s3
