@@ -1,7 +1,7 @@
 """Mission progress that tells the truth about the time left (desktop only; tqdm).
 
 The twin flies a cycle several times faster before the estimator starts than after (issue 16:
-about 390 cycles/s in DETUMBLE / MAG_CAL against about 50 with the filter running, one core), so
+about 800 cycles per CPU-second in DETUMBLE / MAG_CAL against about 190 with the filter running), so
 a bar that divides the cycles left by the mean rate so far promises a mission several times
 shorter than it is.  ``MissionProgress`` measures the wall time of each cycle in two classes —
 *before the filter* and *filter running* (``adcs.est.ready``) — and predicts the time left as
@@ -24,11 +24,11 @@ import sys
 import time
 from collections import deque
 
-# Wall time of a cycle with the estimator running over one before it: 390 against 50 cycles/s
-# in issue 16 (7.8), and on the shared 2-core development machine under load, timed by this
-# class in `adcs bench --only progress` (2026-12-17): MAG_CAL 9.6 ms/cycle, the DIODE_CAL filter
-# 86 ms/cycle (9.0).  Only the prior until the first filter cycles are timed.
-POST_FILTER_COST_RATIO = 8.0
+# Wall time of a cycle with the estimator running over one before it.  Measured after issue 16's
+# speed work (the filter's kernels sped up more than the pre-filter path): `adcs bench --only
+# mission_speed` on 2026-12-17, 801 cycles per CPU-second before the filter against 194 with it
+# (4.1; it was 390 against 50, 7.8, before).  Only the prior until the first filter cycles are timed.
+POST_FILTER_COST_RATIO = 4.1
 WINDOW = 200               # cycles in the moving mean of each class
 MODE_DETUMBLE, MODE_MAG_CAL, MODE_DIODE_CAL = 1, 2, 3
 

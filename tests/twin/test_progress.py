@@ -69,11 +69,11 @@ CFG = types.SimpleNamespace(cycle_ms=1000, magcal_samples=60, magcal_sample_s=10
 def test_eta_before_the_filter_counts_the_filter_cycles_still_to_come():
     _p, out = _fly(CFG, diode_s=0.002 * POST_FILTER_COST_RATIO, mekf_s=0.002 * POST_FILTER_COST_RATIO)
     # in MAG_CAL, with only pre-filter cycles timed: the prior cost ratio is the true one here,
-    # so the ETA is the time really left; the naive ETA (mean rate so far) is several times short
+    # so the ETA is the time really left; the naive ETA (mean rate so far) is ~3 times short
     for k, mode, ready, eta, left, naive, _f, _tf in out[50:600:50]:
         assert mode in (MAG_CAL, DETUMBLE) and not ready
         assert eta == pytest.approx(left, rel=0.02), k
-        assert naive < left / 3.0, k
+        assert naive < left / 2.5, k
 
 
 def test_eta_follows_the_measured_filter_cost():
@@ -99,9 +99,9 @@ def test_eta_follows_the_measured_filter_cost():
 def test_fraction_done_tracks_time_not_cycles():
     _p, out = _fly(CFG, diode_s=0.002 * POST_FILTER_COST_RATIO, mekf_s=0.002 * POST_FILTER_COST_RATIO)
     fr = [(f, tf, k / len(out)) for k, _m, _r, _e, _l, _n, f, tf in out]
-    k = 600        # the end of MAG_CAL: a third of the cycles, a twentieth of the time
+    k = 600        # the end of MAG_CAL: a third of the cycles, 1 / (1 + 2 x 4.1) = a ninth of the time
     f, tf, cyc = fr[k]
-    assert cyc > 0.3 and tf < 0.08 and f == pytest.approx(tf, abs=0.01)
+    assert cyc > 0.3 and tf < 1.2 / (1.0 + 2.0 * POST_FILTER_COST_RATIO) and f == pytest.approx(tf, abs=0.01)
     assert fr[-1][0] == pytest.approx(1.0)
 
 
