@@ -91,7 +91,9 @@ def make(board, **cfg):
 
 def test_duty_cycle_and_integer_ticks():
     b = ScriptedBoard(rate_deg_s=30.0)
-    adcs = make(b, cycle_ms=500, settle_ms=100, detumble_law="bdot")
+    # (no dead-band modulator: the scripted field's small dipoles would arrive as pulses, and
+    # this test counts actuations; adcs.deadband has its own tests)
+    adcs = make(b, cycle_ms=500, settle_ms=100, detumble_law="bdot", coil_deadband_Am2=0.0)
     adcs.run(max_cycles=4)
     assert adcs.mode == A.DETUMBLE and len(b.dipoles) >= 2
     # every cycle after an actuation: coils_off, settle wait, then the magnetometer

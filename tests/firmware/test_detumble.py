@@ -63,8 +63,9 @@ def rk4_rigid(q, w, J, Jinv, tau, h):
     return q / np.linalg.norm(q), w
 
 
-def simulate(det, J, w0, dt, steps, q0=None, field_scale=1.0, check=None):
-    """Zero-order-hold control at dt; returns the |omega| history (rad/s)."""
+def simulate(det, J, w0, dt, steps, q0=None, field_scale=1.0, check=None, plant=None):
+    """Zero-order-hold control at dt; returns the |omega| history (rad/s).  ``plant``: what the
+    coils make of the commanded dipole (default: exactly it)."""
     J = np.asarray(J, dtype=float)
     if J.ndim == 1:
         J = np.diag(J)
@@ -80,6 +81,8 @@ def simulate(det, J, w0, dt, steps, q0=None, field_scale=1.0, check=None):
         Bb[0], Bb[1], Bb[2] = float(Bu[0]), float(Bu[1]), float(Bu[2])
         ok = det.command(wb, Bb, m, dt_s=dt)
         mv = np.array(m.tolist(), dtype=float)
+        if plant is not None:
+            mv = plant(mv)
         tau = np.cross(mv, B_T)
         if check is not None:
             check(w, B_T, mv, tau, ok)
@@ -327,3 +330,40 @@ def test_bias_tracker_gives_nothing_for_a_spin_about_the_field_line():
     tr = BiasTracker(300.0)
     _feed_tracker(tr, [0.0, 0.0, math.radians(20.0)], np.radians([1.0, 2.0, 3.0]), [0.0, 0.0, 1.0], 200)
     assert not tr.valid and tr.rate_deg_s < 0
+
+
+DRV_DB = 0.0068          # A m^2: the PyCubed coils below the DRV8830's VSET 6 drive nothing
+
+
+def _drv_dead_band(m):
+    return np.where(np.abs(m) < DRV_DB * (1.0 - 1e-6), 0.0, m)
+
+
+@pytest.mark.parametrize("mode", ["bcross", "projection"])
+def test_dead_band_modulator_keeps_detumbling_where_the_driver_would_drive_nothing(mode):
+    """A 1U at 4 deg/s through coils with the DRV8830 dead band: the law's dipole soon falls below
+    it (B-cross at the Avanzini-Giulietti gain; the projection law while h lies near B), so without
+    the modulator the body coasts; with it (deadband_Am2 = the dead band) the demand arrives as
+    pulses, every one of them outside the dead band, and the rate keeps falling."""
+    rng = np.random.default_rng(5)
+    J = np.array([2.48e-3, 2.45e-3, 2.17e-3])
+    m_max = [0.07, 0.07, 0.07]
+    w0 = rng.standard_normal(3)
+    w0 *= math.radians(4.0) / np.linalg.norm(w0)
+    q0 = rng.standard_normal(4)
+    q0 /= np.linalg.norm(q0)
+    final = {}
+    for db in (0.0, DRV_DB):
+        det = Detumbler(unp.array(J.tolist()), unp.array(m_max), mode=mode, deadband_Am2=db)
+        seen = {"inside": 0, "pulses": 0}
+
+        def check(w, B, m, tau, ok, db=db, seen=seen):
+            if db > 0.0:
+                seen["inside"] += int(np.sum((np.abs(m) > 0.0) & (np.abs(m) < db)))
+                seen["pulses"] += int(np.sum(np.abs(m) >= db))
+        hist = simulate(det, J, w0, 1.0, 8000, q0=q0, check=check, plant=_drv_dead_band)
+        final[db] = math.degrees(np.mean(hist[-600:]))
+        if db > 0.0:
+            assert seen["inside"] == 0 and seen["pulses"] > 0
+    assert final[DRV_DB] < 0.2, final
+    assert final[0.0] > 2.0 * final[DRV_DB], final

@@ -38,12 +38,14 @@ class Control:
         if detumble_mod:
             self.detumbler = health.call(lambda: self._make_detumbler(detumble_mod), "detumble init")
             law = cfg.detumble_law
-            self.detumbler_bdot = health.call(lambda: self._make_detumbler(detumble_mod, "bdot", True),
+            # (the fallback's own dead-band modulator only when it is the law: its output is
+            # otherwise discarded, and undelivered demand must not pile up in it)
+            self.detumbler_bdot = health.call(lambda: self._make_detumbler(detumble_mod, "bdot", True, law == "bdot"),
                                               "detumble init")
             if law == "bdot":
                 self.detumbler_rough = self.detumbler_bdot
             else:
-                self.detumbler_rough = health.call(lambda: self._make_detumbler(detumble_mod, law, True),
+                self.detumbler_rough = health.call(lambda: self._make_detumbler(detumble_mod, law, True, True),
                                                    "detumble init")
             tr = getattr(detumble_mod, "BiasTracker", None)
             if tr is not None:
@@ -61,13 +63,16 @@ class Control:
         xyz = cfg.dipole_max_xyz_Am2
         return [float(xyz[i]) if float(xyz[i]) > 0.0 else m for i in range(3)]
 
-    def _make_detumbler(self, mod, law="bcross", rough=False):
+    def _make_detumbler(self, mod, law="bcross", rough=False, dead=False):
         # B-cross (thesis Eq. 5.1), B-dot or projection, with the configured gain (detumble_gain in
-        # DETUMBLE, bcross_gain for damping), or the Avanzini-Giulietti gain when it is 0.
+        # DETUMBLE, bcross_gain for damping), or the Avanzini-Giulietti gain when it is 0; ``dead``:
+        # through the coil dead-band modulator (coil_deadband_Am2; DETUMBLE's law).
         cfg = self.cfg
         k = float(cfg.detumble_gain if rough else cfg.bcross_gain)
         return mod.Detumbler(cfg.inertia_kg_m2, self.dipole_limits(), mode=law,
-                             gain=k if k > 0.0 else None, altitude_km=float(cfg.orbit_alt_km))
+                             gain=k if k > 0.0 else None, altitude_km=float(cfg.orbit_alt_km),
+                             deadband_Am2=float(cfg.coil_deadband_Am2) if dead else 0.0,
+                             cycle_s=int(cfg.cycle_ms) / 1000.0)
 
     # -- detumbling ----------------------------------------------------------------------
     def start_detumble(self):

@@ -22,6 +22,12 @@
 # Saturation per axis to the coil limit m_max (A m^2): "scale" (default) shrinks the whole vector by
 #   the worst axis, which keeps its direction, so the torque stays dissipative (omega . tau <= 0);
 #   "clip" clips each axis independently.
+# Dead band (deadband_Am2 > 0): the saturated dipole goes through adcs.deadband's sigma-delta
+#   modulator, so a demand below the DRV8830's VSET 6 (~0.0068 A m^2) is delivered on average as
+#   pulses instead of not at all (carried in inertial space with the law's rate; B-dot has none and
+#   only leaks).  Without it the projection law coasts for hours once h lies near B (its gain falls
+#   by exp(-k2 |b.h|/|h|), e^-3 at |b.h| = 0.8|h|: a 1U at 1.5 deg/s asks ~2e-3 A m^2), and B-cross
+#   and B-dot at the Avanzini-Giulietti gain stop near 1-2 deg/s.
 #
 # BiasTracker: the gyro bias during DETUMBLE, attitude-free, from the field direction rate
 #   (adcs.gyrobias: b^ x beta = b^ x g - db^/dt) with fading memory (time constant tau_s), so the
@@ -34,6 +40,7 @@
 import math
 from ulab import numpy as np
 
+from adcs.deadband import Deadband
 from adcs.gyrobias import GyroBias
 
 MU_EARTH_KM3_S2 = 398600.4418   # EGM/WGS-84 GM
@@ -97,7 +104,7 @@ PROJ_K2 = 4.0           # Willis et al. 2024's k2
 class Detumbler:
     # Detumbler(inertia, m_max_Am2, mode="bcross", gain=None, mean_motion=None, altitude_km=400,
     # xi_m_rad=radians(51.6), saturation="scale" ("clip" for projection), min_field_uT=1.0,
-    # k1=PROJ_K1, k2=PROJ_K2, lag_rad=0.3, bdot_tau_max_s=30)
+    # k1=PROJ_K1, k2=PROJ_K2, lag_rad=0.3, bdot_tau_max_s=30, deadband_Am2=0, leak=0.95, cycle_s=1)
     #
     # inertia: 3 principal values or a 3x3 matrix (kg m^2); m_max_Am2: scalar or 3 per-axis limits.
     # gain None -> Avanzini-Giulietti k from J_min, n (mean_motion or altitude_km) and xi_m.
@@ -106,7 +113,8 @@ class Detumbler:
 
     def __init__(self, inertia, m_max_Am2, mode="bcross", gain=None, mean_motion=None,
                  altitude_km=400.0, xi_m_rad=math.radians(51.6), saturation=None, min_field_uT=1.0,
-                 k1=PROJ_K1, k2=PROJ_K2, lag_rad=0.3, bdot_tau_max_s=30.0):
+                 k1=PROJ_K1, k2=PROJ_K2, lag_rad=0.3, bdot_tau_max_s=30.0, deadband_Am2=0.0, leak=0.95,
+                 cycle_s=1.0):
         if mode not in MODES:
             raise ValueError("Detumbler: mode must be one of %s, got %r" % (", ".join(MODES), mode))
         if saturation is None:
@@ -131,6 +139,7 @@ class Detumbler:
             if not (v > 0.0) or not math.isfinite(v):
                 raise ValueError("Detumbler: m_max_Am2 must be positive (A m^2)")
         self.m_max = mm
+        self._mod = Deadband(deadband_Am2, mm, leak, cycle_s) if deadband_Am2 > 0.0 else None
         if mean_motion is None:
             mean_motion = mean_motion_rad_s(altitude_km)
         self.mean_motion = mean_motion
@@ -150,6 +159,8 @@ class Detumbler:
     def reset(self):
         self._have_prev = False
         self._have_bdot = False
+        if self._mod is not None:
+            self._mod.reset()
 
     def bdot_rate(self):
         # |filtered d(b)/dt| (rad/s): the field direction's rate, the rate perpendicular to B.
@@ -258,6 +269,8 @@ class Detumbler:
                 elif v < -mm[i]:
                     out[i] = -mm[i]
                     self.saturated = True
+        if self._mod is not None:
+            self._mod.apply(out, 1.0, omega_rad_s, out)
         return True
 
 

@@ -22,6 +22,8 @@
 
 import math
 
+from adcs.deadband import Deadband
+
 _UT_TO_T = 1.0e-6
 
 
@@ -252,17 +254,9 @@ class SpinPointing:
     # m_res,a (a x B), is held off by k_sun.
     #
     # Dipole: m = (B x tau) / |B|^2 (tau = m x B = tau perpendicular to B), scaled so every axis
-    # is within its limit (direction kept).  The DRV8830 drives nothing below its dead band
-    # (VSET < 6, ~0.0068 A m^2 for the PyCubed coils): with deadband_Am2 > 0 each axis is a
-    # first-order sigma-delta modulator, so that the dipole averaged over a few cycles is the
-    # commanded one (a steady 2e-3 A m^2 becomes one 6.8e-3 pulse every ~3 cycles) instead of
-    # nothing.  The body turns under the undelivered dipole, so the accumulator is a vector
-    # carried in inertial space: each cycle it is rotated by -omega cycle_s in body axes
-    # (Rodrigues) before the new demand is added, and it leaks by ``leak`` per cycle (stale demand
-    # is forgotten in ~1 / (1 - leak) cycles; demand below (1 - leak) x dead band is never
-    # delivered, so leak is close to 1).  Without the rotation a per-axis integrator delays a
-    # demand fixed in inertial space by up to a quarter turn, i.e. the torque arrives rotated about
-    # the spin axis.
+    # is within its limit (direction kept), then through the dead-band modulator (adcs.deadband:
+    # with deadband_Am2 > 0 a vector sigma-delta carried in inertial space, so the dipole averaged
+    # over a few cycles is the commanded one instead of nothing below the DRV8830's VSET 6).
     #
     # SpinPointing(inertia_diag, m_max_Am2, spin_axis, spin_rate_rad_s, ..., products=(Jxy, Jxz, Jyz),
     #              cycle_s=1.0)
@@ -324,8 +318,7 @@ class SpinPointing:
         self.k_spin = float(k_spin)
         self.k_hold = k_hold
         self.dt = float(cycle_s)
-        self.db = float(deadband_Am2)
-        self.leak = float(leak)
+        self._mod = Deadband(deadband_Am2, mm, leak, cycle_s)     # the dead band (adcs.deadband)
         self.min_b2 = min_field_uT * min_field_uT
         self.enter = float(enter)
         self.leave = float(leave)
@@ -334,7 +327,6 @@ class SpinPointing:
         self.nutation_rad = 0.0
         self.saturated = False
         self.n_invalid = 0
-        self._acc = [0.0, 0.0, 0.0]       # sigma-delta accumulators (A m^2)
         self._m = [0.0, 0.0, 0.0]         # the continuous dipole of this cycle
 
     def _Jv(self, x, y, z):
@@ -346,8 +338,7 @@ class SpinPointing:
         # A fresh start (POINTING entry): stage 1, empty modulators.
         self.stage = 1
         self.error_rad = float("nan")
-        for i in range(3):
-            self._acc[i] = 0.0
+        self._mod.reset()
 
     def _zero(self, out):
         for i in range(3):
@@ -442,36 +433,5 @@ class SpinPointing:
             if v * s > mm[i]:
                 s = mm[i] / v
         self.saturated = s < 1.0
-        db = self.db
-        acc = self._acc
-        if db > 0.0:
-            # carry the undelivered dipole in inertial space: rotate it by -omega dt in body axes
-            # (Rodrigues), then leak
-            wn = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-            phi = wn * self.dt
-            lk = self.leak
-            if phi > 1e-9:
-                kx, ky, kz = -w0 / wn, -w1 / wn, -w2 / wn
-                cp, sp = math.cos(phi), math.sin(phi)
-                v0, v1_, v2 = acc[0], acc[1], acc[2]
-                kv = (kx * v0 + ky * v1_ + kz * v2) * (1.0 - cp)
-                acc[0] = lk * (v0 * cp + (ky * v2 - kz * v1_) * sp + kx * kv)
-                acc[1] = lk * (v1_ * cp + (kz * v0 - kx * v2) * sp + ky * kv)
-                acc[2] = lk * (v2 * cp + (kx * v1_ - ky * v0) * sp + kz * kv)
-            else:
-                for i in range(3):
-                    acc[i] *= lk
-        for i in range(3):
-            v = m[i] * s
-            if db > 0.0:
-                # sigma-delta across the dead band: fire once the accumulated demand reaches it
-                v += acc[i]
-                if abs(v) >= db:
-                    o = max(-mm[i], min(mm[i], v))
-                    acc[i] = v - o
-                else:
-                    o = 0.0
-                    acc[i] = v
-                v = o
-            out[i] = v
+        self._mod.apply(m, s, (w0, w1, w2), out)
         return True
