@@ -135,9 +135,11 @@ class RecorderBoard:
 
 
 def record_mission(tape_path, out_path, scenario="pycubed_1u", seed=1, duration_s=None, config=None,
-                   sim_overrides=None, **kw):
+                   sim_overrides=None, fault=None, **kw):
     """Fly a twin mission (boards/twin/mission.run_mission) with its board recorded: the tape to
-    ``tape_path``, the twin's flight outputs to ``out_path``.  -> run_mission's result dict."""
+    ``tape_path``, the twin's flight outputs to ``out_path``.  ``fault``: None, or a dict (kind,
+    t_s, dur_s, seed) of boards/twin/faults.Fault injected between the twin board and the tape, so
+    the replay sees what the flight saw.  -> run_mission's result dict."""
     from boards.twin.mission import run_mission
 
     for p in (tape_path, out_path):
@@ -148,8 +150,12 @@ def record_mission(tape_path, out_path, scenario="pycubed_1u", seed=1, duration_
         out = FlightOut(outf)
 
         def wrap(board, cfg):
+            if fault:
+                from boards.twin.faults import Fault, FaultBoard
+                board = FaultBoard(board, Fault(fault["kind"], t_s=float(fault["t_s"]),
+                                                dur_s=float(fault.get("dur_s", 300.0)), seed=int(fault.get("seed", 0))))
             rb = RecorderBoard(board, tape, out, config=_jsonable(cfg.as_dict()),
-                               meta={"scenario": scenario, "seed": int(seed), "duration_s": duration_s,
+                               meta={"scenario": scenario, "seed": int(seed), "duration_s": duration_s, "fault": fault,
                                      "sim_overrides": sim_overrides or {}})
             holder["board"] = rb
             return rb
@@ -202,7 +208,8 @@ def main(argv=None):
     else:
         print("usage: python -m boards.twin.recorder {%s} TAPE OUT" % ",".join(SHORT_MISSIONS), file=sys.stderr)
         return 2
-    res = record_mission(tape, out, duration_s=m["duration_s"], config=m["config"], sim_overrides=m["sim_overrides"])
+    res = record_mission(tape, out, duration_s=m["duration_s"], config=m["config"], sim_overrides=m["sim_overrides"],
+                         fault=m.get("fault"))
     s = res["summary"]
     if summ:
         from boards.twin.mission import _json_default

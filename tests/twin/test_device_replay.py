@@ -4,7 +4,7 @@ device interpreter (boards/micropython/, boards/replay/), and the flight outputs
 must agree cycle by cycle within float32 tolerance (boards/twin/replay_compare.py).
 
 Missions (boards/twin/recorder.SHORT_MISSIONS) are short versions of the real one (faster
-magnetometer sampling, shorter phase caps); recorded at test time, so they follow the flight code.  About 1 min of twin and 1 min of device
+magnetometer sampling, shorter phase caps; the 24-state one with a gyro outage); recorded at test time, so they follow the flight code.  About 1 min of twin and 1 min of device
 time in all.
 """
 import os
@@ -58,11 +58,20 @@ def _record(tmp_path, name, **change):
     return tape, twin_out, s
 
 
+# a gyro outage in DIODE_CAL (the filter running): the estimate is held on the last rate, re-acquired
+# by TRIAD once the held rate's uncertainty passes hold_reinit_rad (~100 s), and the gyro returns
+# (adcs/estimation.py _hold); the replay runs that path on the device interpreter too
+GYRO_OUTAGE = {"kind": "gyro_dropout", "t_s": 760.0, "dur_s": 130.0}
+
+
 def test_24_state_mission_replays_equal_on_the_device(tmp_path):
     device_exe()
     device_exe(frozen=True)
-    tape, twin_out, s = _record(tmp_path, "24-state")
+    tape, twin_out, s = _record(tmp_path, "24-state", fault=GYRO_OUTAGE)
     assert [p["mode"] for p in s["timeline"]] == MODES, s["timeline"]
+    ev = [e["text"] for e in s["events"]]
+    assert any("gyro lost" in e for e in ev) and any("gyro back after 130 s" in e for e in ev), ev
+    assert any("initialised by TRIAD (re-inits 1)" in e for e in ev), ev
     for form in ("py", "frozen"):
         twin, dev = _replay(tmp_path, tape, twin_out, form, probe=25 if form == "frozen" else 0)
         assert len(dev) == s["cycles"] and dev.final and dev.mag_params is not None

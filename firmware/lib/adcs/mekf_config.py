@@ -78,7 +78,8 @@ DEFAULTS = {
     # hold_reinit_rad it re-initialises by TRIAD at the next sunlit update (a spin-stabilised
     # craft keeps its Sun axis but loses its spin phase, which the diodes cannot see)
     "hold_sigma_rad_s": 0.0035,
-    "hold_reinit_rad": 0.35,
+    "hold_reinit_rad": 0.349,     # 20 deg: at 0.2 deg/s after 99.7 s (not on a whole second: the
+                                  # float32 device and the float64 twin must not split on the edge)
 }
 
 # Noise profiles: config overrides for MEKF(profile(name, mode=...)). W and V are the
