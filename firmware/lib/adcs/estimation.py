@@ -40,9 +40,8 @@ class Estimation:
         self.albedo_on = albedo_on
         self.filter = None
         self._mem_seen = 0                   # the filter's rejected['memory'] already reported
-        self._gyro_out = False               # in a gyro outage (the estimate on a held rate)
         self._hold_s = 0.0                   # s on a held rate since the outage or last TRIAD
-        self._out_s = 0.0                    # s of the current gyro outage
+        self._out_s = 0.0                    # s of the current gyro outage (> 0: in one)
         self._flt = None                     # the preallocated filter (see new())
         if mekf_mod is not None:
             kind = "simultaneous" if cfg.diodecal_filter == "simultaneous" else "diode-cal"
@@ -87,8 +86,7 @@ class Estimation:
             return
         self.filter = flt
         self._mem_seen = 0
-        self._hold_s = 0.0                   # (an outage in progress is announced again)
-        self._gyro_out = False
+        self._hold_s = self._out_s = 0.0     # (an outage in progress is announced again)
         self.kind = kind
         p = mag_params
         if p is not None:
@@ -208,9 +206,8 @@ class Estimation:
         models = env.update(meas)
         if flt.initialized and dt_s > 0.0:
             if meas.ok_gyro:
-                if self._gyro_out:
+                if self._out_s > 0.0:
                     self.log.event(EV_INIT, "gyro back after %.0f s: estimate held on the last rate" % self._out_s)
-                    self._gyro_out = False
                     self._hold_s = self._out_s = 0.0
                 flt.predict(meas.gyro, dt_s)
             else:
@@ -254,13 +251,12 @@ class Estimation:
         hs = float(c["hold_sigma_rad_s"])
         if hs <= 0.0:
             return
-        if not self._gyro_out:
-            self._gyro_out = True
+        if self._out_s == 0.0:
             self.log.event(EV_INIT, "gyro lost: estimate held on the last rate")
         self._hold_s += dt_s
         self._out_s += dt_s
-        t = self._hold_s
-        flt.predict(meas.gyro, dt_s, hs * math.sqrt(max(2.0 * t - dt_s, dt_s) / dt_s))
+        t = self._hold_s                     # >= dt_s, so 2t/dt - 1 >= 1
+        flt.predict(meas.gyro, dt_s, hs * math.sqrt(2.0 * t / dt_s - 1.0))
         if hs * t > float(c["hold_reinit_rad"]) and not flt.needs_init:
             flt.needs_init = True
 
