@@ -25,7 +25,9 @@
 # The integral is a fixed product quadrature over the Earth disk seen from the
 # satellite: rings uniform in cos(nadir angle) (equal solid angle), staggered
 # azimuths.  The view directions and their surface normals depend only on r,
-# so they are rebuilt only when r changes by more than ``rebuild_km``.
+# so they are rebuilt only when r changes by more than ``rebuild_km`` (default 5 km: the
+# disk's solid angle changes by 0.06 % per km at 420 km; adcs.environment low-passes the fix's
+# noisy radius before it gets here).
 # A call is ~10 ulab operations plus a (n x 3)(3 x K) product (K = 32 default;
 # 4 x 8 is within 0.002 AM0 of a fine integration, far below the model error).
 # Error against the truth simulator's TOMS cell model and against a fine
@@ -45,7 +47,7 @@ TOMS_ZONAL_REFLECTIVITY = (1.002, 0.937, 0.680, 0.487, 0.408, 0.309, 0.233, 0.21
 
 class Albedo:
     def __init__(self, reflectivity=TOMS_MEAN_REFLECTIVITY, n_rings=4, n_az=8, enabled=True,
-                 rebuild_km=2.0, n_max=6, zonal=False):
+                 rebuild_km=5.0, n_max=6, zonal=False):
         if not (0.0 <= reflectivity <= 1.5):
             raise ValueError("albedo reflectivity must be in 0..1.5, got %r" % (reflectivity,))
         if not (isinstance(n_rings, int) and isinstance(n_az, int) and n_rings >= 1 and n_az >= 3):

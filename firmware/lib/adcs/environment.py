@@ -19,6 +19,8 @@ from adcs.events import EV_CONFIG, EV_INIT, EV_SENSOR, EV_TIMEOUT
 from adcs.linalg import norm3
 
 
+ALBEDO_R_GAIN = 0.003          # per call: the low-pass of the albedo quadrature's radius
+ALBEDO_R_STEP_KM = 100.0       # largest innovation of one fix (5 sigma of the GPS noise)
 ORBIT_RECORD = "/adcs_orbit"    # the last uplinked orbit state (persistent store: .a/.b files)
 
 
@@ -61,6 +63,7 @@ class Environment:
         self._pole_N = np.array([0.0, 0.0, 1.0])   # Earth's spin axis (ECI z; the CIP is < 0.2 deg off)
         self._pole_B = np.zeros(3)
         self._alb = np.zeros(6)
+        self._r_alb = -1.0               # the albedo quadrature's orbit radius, low-passed (km)
 
     def init_albedo(self, health):
         # The on-board albedo model (made after the other flight objects, as it is the largest
@@ -162,6 +165,27 @@ class Environment:
         # update() returned True).  -> a reused array.
         return self.quat.rotate_inv(q, self.s_eci, self._sun_B)
 
+    def _albedo_radius(self, rn):
+        # The albedo quadrature depends on the orbit radius only, which moves a few km per orbit;
+        # the fix's radius carries the GPS noise (20 km per axis in the thesis scenario), so the
+        # quadrature (192 element writes, rebuilt when its radius moves by > rebuild_km) follows
+        # a first-order low-pass of it: r_f += ALBEDO_R_GAIN * clip(r - r_f, +-ALBEDO_R_STEP_KM).
+        # Per call (about one a cycle) the gain 0.003 leaves ~1.4 km of the 20 km noise and lags
+        # a radius change by ~110 s (< 0.5 km in a near-circular orbit); the albedo changes by
+        # ~0.06 % per km of radius.  The clip keeps one wild fix from moving it by > 0.3 km.
+        rf = self._r_alb
+        if rf < 0.0:
+            rf = rn
+        else:
+            d = rn - rf
+            if d > ALBEDO_R_STEP_KM:
+                d = ALBEDO_R_STEP_KM
+            elif d < -ALBEDO_R_STEP_KM:
+                d = -ALBEDO_R_STEP_KM
+            rf += ALBEDO_R_GAIN * d
+        self._r_alb = rf
+        return rf
+
     def albedo_at(self, q, normals):
         # Per-diode albedo (AM0 units) at attitude q (body -> inertial) for diode normals (N x 3,
         # body).  Valid after update() returned True.  -> a reused array.
@@ -175,5 +199,5 @@ class Environment:
         pole = None
         if self.albedo.zonal:
             pole = qm.rotate_inv(q, self._pole_N, self._pole_B)
-        self.albedo.diode_albedo(normals, self._nadir_B, self._sun_B, rn, self._alb, pole)
+        self.albedo.diode_albedo(normals, self._nadir_B, self._sun_B, self._albedo_radius(rn), self._alb, pole)
         return self._alb
