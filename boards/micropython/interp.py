@@ -119,19 +119,29 @@ def replay(tape, out, form="py", heap=300 * 1024, timeout=1800, drive=None, prob
     """Play ``tape`` through firmware/code.py's main() on the device interpreter (``form``) in a
     heap of ``heap`` bytes; the flight outputs go to ``out``.  -> :class:`ReplayRun`."""
     e = require(frozen=(form == "frozen"))
+    # The tape and the output are read and written as work/tape and work/out, a folder of a fixed
+    # name length: the paths are strings on the device heap (sys.argv), so the caller's path
+    # lengths (a test's tmp_path: /tmp/pytest-of-U/pytest-N/...) would otherwise move every block
+    # after them, and in a heap cut close to the flight's need decide whether a run fits.
+    work = tempfile.mkdtemp(prefix="adcs_replay_")
     tmp = None
     if drive is None:
         tmp = tempfile.mkdtemp(prefix="adcs_drive_")
         drive = make_drive(form, tmp)
+    w_tape, w_out = os.path.join(work, "tape"), os.path.join(work, "out")
     try:
+        shutil.copyfile(tape, w_tape)
         cmd = [e, "-X", "heapsize=%d" % int(heap), os.path.join(drive, "replay_main.py"),
-               os.path.abspath(tape), os.path.abspath(out), os.path.abspath(drive), form]
+               w_tape, w_out, os.path.abspath(drive), form]
         if probe_every:
             cmd.append(str(int(probe_every)))
         env = dict(os.environ)
         env.pop("MICROPYPATH", None)
         p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+        if os.path.exists(w_out):
+            shutil.move(w_out, out)
         return ReplayRun(p.returncode, p.stdout, p.stderr, out)
     finally:
+        shutil.rmtree(work, ignore_errors=True)
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -40,13 +40,17 @@ def save(path, d):
     # slots; during the second, the first copy is the newest good one.  -> "drive" or "nvm"
     # (the first copy).  Raises OSError when no medium takes it (a drive read-only to the code
     # and no NVM) for the caller to log; the mirror copy failing alone is not an error.
+    import gc
     import json
     data = json.dumps(d).encode()
     where = persist.save(path, data, VERSION)
+    gc.collect()          # the first copy's buffers (slot reads, record, read-back) before the second
     try:
         persist.save(path, data, VERSION)
     except OSError:
         pass
+    data = None
+    gc.collect()          # and the second's, before the cycle goes on (a once-a-mission event)
     return where
 
 
