@@ -453,7 +453,7 @@ def test_linalg_and_memory_failures_rejected(monkeypatch):
     g, m, cur, lit = tr.meas(20.0)
     B = tr.BN(20.0)
     snap = _snapshot(f)
-    from adcs import mekf_update
+    mekf_update = mekf._update    # the module this filter uses (a mission elsewhere may have reloaded adcs.*)
 
     def boom(exc):
         def f_(*a, **k):
