@@ -157,7 +157,7 @@ def one_run(job):
         shimpath.activate()
         from sim import Simulator, load_scenario
         from boards.twin.adcs_board import Board, MissionComplete
-        from boards.twin.mission import load_code_module
+        from boards.twin.mission import FlightCollector, load_code_module
         from adcs import config as fconfig
 
         sc = load_scenario(job["scenario"], job["sim_over"])
@@ -172,7 +172,10 @@ def one_run(job):
         st = {"i": 0, "t0": None, "below": None, "adcs": None}
         settle = float(job["settle_s"])
 
+        collector = FlightCollector()
+
         def hook(adcs):
+            collector.cycle()
             i = st["i"]
             if i >= n:
                 return
@@ -180,7 +183,7 @@ def one_run(job):
             if st["t0"] is None:
                 st["t0"] = t
             tt = t - st["t0"]
-            w = math.degrees(float(np.linalg.norm(sim.truth().omega_rad_s)))
+            w = math.degrees(float(np.linalg.norm(sim.truth_state().omega_rad_s)))
             rec["t"][i] = tt
             rec["w"][i] = w
             rec["what"][i] = adcs.ctl.det_rate_deg_s
@@ -199,10 +202,7 @@ def one_run(job):
 
         board.on_cycle = hook
         code = load_code_module()
-        import gc
-
-        gc.collect()
-        gc.freeze()
+        collector.start()
         ended = "cap"
         try:
             code.main(board=board, cfg=cfg, log=lambda *a: None)
@@ -210,7 +210,8 @@ def one_run(job):
             ended = "cap"
         except _Stop:
             ended = "settled"
-        gc.unfreeze()
+        finally:
+            collector.stop()
         k = st["i"]
         t, w = rec["t"][:k], rec["w"][:k]
         t_end = cap_s if ended == "cap" else float(t[-1]) + 1.0

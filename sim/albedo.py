@@ -210,16 +210,38 @@ class _Geometry:
         self.unit_rows = np.ascontiguousarray(c.unit.T)   # (n, 3), for candidate selection
 
 
-def _cap_mask(theta0, phi0, r0, sinphi, cosphi, theta):
-    """earthfov.m on a set of cells: True where the great-circle angle from the sub-point
-    (θ0, φ0) is <= acos(R/r0).  MATLAB's acos of a value just above 1 has real part 0, which
-    the toolbox then compares as real: clipping to [-1, 1] reproduces that."""
-    if r0 < EARTH_RADIUS_M:          # the toolbox's "LEO shortcut"
+def _cap_cos(theta0, phi0, r0, sinphi, cosphi, theta):
+    """cos of each cell's great-circle angle from the sub-point (θ0, φ0), and the cap radius
+    acos(R/r0) (earthfov.m, with the toolbox's "LEO shortcut" for r0 < R)."""
+    if r0 < EARTH_RADIUS_M:
         r0 = r0 + EARTH_RADIUS_M
     rho = math.acos(EARTH_RADIUS_M / r0)
     c = np.cos(theta0 - theta)
     c *= math.sin(phi0) * sinphi
     c += math.cos(phi0) * cosphi
+    return c, rho
+
+
+def _cap_mask(theta0, phi0, r0, sinphi, cosphi, theta):
+    """earthfov.m on a set of cells: True where the great-circle angle from the sub-point
+    (θ0, φ0) is <= acos(R/r0).  MATLAB's acos of a value just above 1 has real part 0, which
+    the toolbox then compares as real: clipping to [-1, 1] reproduces that."""
+    c, rho = _cap_cos(theta0, phi0, r0, sinphi, cosphi, theta)
+    # arccos(clip(c)) <= rho, with the arccos taken only near the edge: arccos falls with a slope
+    # of magnitude >= 1, so where c is more than 1e-9 from cos(rho) the test is c > cos(rho)
+    # (the rounding of cos, arccos and c is ~1e-16); the same booleans (tests/sim/test_albedo.py)
+    cr = math.cos(rho)
+    m = c > cr
+    near = np.abs(c - cr) <= 1e-9
+    if near.any():
+        cn = _clip1(c[near])
+        m[near] = np.arccos(cn, out=cn) <= rho
+    return m
+
+
+def _cap_mask_reference(theta0, phi0, r0, sinphi, cosphi, theta):
+    """_cap_mask as earthfov.m computes it, arccos on every cell (the reference form)."""
+    c, rho = _cap_cos(theta0, phi0, r0, sinphi, cosphi, theta)
     _clip1(c)
     return np.arccos(c, out=c) <= rho
 
@@ -232,7 +254,7 @@ def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
     than 1e-6 rad, the per-cell sunlit test is skipped, because it would return all True (or all
     False); this is exact, the test's rounding error being far below 1e-6 rad near the cap edge.
 
-    ``ein_cache``, optional: a 3-list [cells, (si, sj), e_in] kept by the caller; the incident
+    ``ein_cache``, optional: a 4-list [cells, (si, sj), e_in, e_in * refl] kept by the caller; the incident
     irradiance per cell depends only on the cell set and the sub-solar grid cell (which moves one
     cell in about 5 minutes), so it is reused while both are the same (the same numbers).
 
@@ -260,6 +282,7 @@ def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
     si, sj = _rad2idx(th_sun, ph_sun, sy, sx)
     if ein_cache is not None and ein_cache[0] is cs and ein_cache[1] == (si, sj):
         e_in = ein_cache[2]
+        p0 = ein_cache[3]
     else:
         th2, ph2 = _idx2rad(si, sj, sy, sx)
         c = np.cos(cs.theta - th2)
@@ -270,8 +293,9 @@ def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
         np.minimum(c, _HALF_PI, out=c)
         np.cos(c, out=c)
         e_in = (AM0_W_M2 * cs.area) * c
+        p0 = e_in * cs.refl
         if ein_cache is not None:
-            ein_cache[:] = [cs, (si, sj), e_in]
+            ein_cache[:] = [cs, (si, sj), e_in, p0]
     # cell -> satellite geometry
     d = sat[:, None] - cs.xyz
     dist = np.sqrt(np.einsum("ij,ij->j", d, d))
@@ -279,8 +303,7 @@ def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
     cos_out /= dist
     _clip1(cos_out)
     np.cos(np.arccos(cos_out, out=cos_out), out=cos_out)   # the toolbox's cos(acos(.))
-    p = e_in * cs.refl
-    p *= cos_out
+    p = p0 * cos_out
     p /= math.pi * (dist * dist)
     p *= m
     return p, d, dist
@@ -577,10 +600,10 @@ class AlbedoModel:
         self.rebuilds += 1
         return c
 
-    def _eval(self, r_sat, r_sun):
-        sat, sun = _check_sat_sun(r_sat, r_sun)
+    def _eval(self, r_sat, r_sun, checked=True):
+        sat, sun = _check_sat_sun(r_sat, r_sun) if checked else (r_sat, r_sun)
         u0, _, cs, lim = self._candidates(sat)
-        ein = self.__dict__.setdefault("_ein_cache", [None, None, None])
+        ein = self.__dict__.setdefault("_ein_cache", [None, None, None, None])
         return cs, _cell_kernel(sat, sun, self.shape[0], self.shape[1], cs, (u0, lim), ein)
 
     # -- outputs -----------------------------------------------------------------------------
@@ -605,8 +628,12 @@ class AlbedoModel:
         normals_ecef : (n, 3) or (3,) unit diode normals expressed in ECEF (the caller applies
                        the attitude: n_ECEF = R_ECEF<-ECI · Q(q) · n_B).
         Returns an (n,) float64 array (shape (1,) for a single normal)."""
-        nrm = _normals(normals_ecef)
-        _, res = self._eval(r_sat_ecef_m, r_sun_ecef_m)
+        return self._diode_irradiance(r_sat_ecef_m, r_sun_ecef_m, _normals(normals_ecef), True)
+
+    def _diode_irradiance(self, r_sat_ecef_m, r_sun_ecef_m, nrm, checked):
+        """diode_irradiance on (n, 3) float64 normals; ``checked=False`` (the simulator's own call,
+        its vectors made by itself: float64 (3,), finite, outside the Earth) skips the checks."""
+        _, res = self._eval(r_sat_ecef_m, r_sun_ecef_m, checked)
         if res is None:
             return np.zeros(nrm.shape[0])
         p, d, dist = res

@@ -169,6 +169,7 @@ class Simulator:
                        "pos": sc["sensors"]["position"]["rate_hz"]}
         self._held = {}
         self._held_k = {k: None for k in self._rates}
+        self._mag_consts = None
         self.realism = bool(sc["sensors"]["realism"])
         # diode LSB and clip level (realism); a TSL2561 integration time fixes both
         # and the update rate (one new reading per integration period)
@@ -361,13 +362,17 @@ class Simulator:
         out = np.zeros((len(idx), 6))
         if self.albedo_model is None:
             return out
+        fast = getattr(self.albedo_model, "_diode_irradiance", None)
         for j, i in enumerate(idx):
             R = tr["R_i2e"][i]
             Q = quat_to_dcm(tr["q"][i])
             n_ecef = (R @ Q @ self.diode_normals.T).T
             r_ecef = tr["r_ecef_km"][i] * 1e3
             s_ecef = R @ tr["sun_earth_eci_m"][i]
-            out[j] = self.albedo_model.diode_irradiance(r_ecef, s_ecef, n_ecef)
+            if fast is not None:
+                out[j] = fast(r_ecef, s_ecef, n_ecef, False)      # its own vectors: unchecked
+            else:
+                out[j] = self.albedo_model.diode_irradiance(r_ecef, s_ecef, n_ecef)
         return out
 
     # ---------------------------------------------------------------- sensors
@@ -389,9 +394,12 @@ class Simulator:
             Bb = tr["B_body_uT"][i]
             m = Bb @ self.mag_T.T + self.mag_bias_uT + coil_leak_uT[i] + sc["magnetometer"]["noise_uT"] * self._rng_mag.standard_normal((len(i), 3))
             if self.realism:
-                m = m * np.asarray(sc["magnetometer"]["driver_gain"])
-                lim = np.array([sc["magnetometer"]["range_uT"]] * 2 + [sc["magnetometer"]["range_z_uT"]])
-                m = S.quantise(m, sc["magnetometer"]["lsb_uT"], -lim, lim)
+                k = self._mag_consts
+                if k is None:           # the scenario's constants as arrays, made once
+                    lim = np.array([sc["magnetometer"]["range_uT"]] * 2 + [sc["magnetometer"]["range_z_uT"]])
+                    k = self._mag_consts = (np.asarray(sc["magnetometer"]["driver_gain"]), -lim, lim)
+                m = m * k[0]
+                m = S.quantise(m, sc["magnetometer"]["lsb_uT"], k[1], k[2])
             out["mag"] = m
         if "sun" in kinds_idx:
             i = kinds_idx["sun"]
@@ -420,6 +428,10 @@ class Simulator:
         period_ns = int(round(1e9 / self._rates[kind]))
         return t_ns // period_ns
 
+    def _sample_index_now(self, kind):
+        """_sample_index at the current step, in Python ints (the same integer arithmetic)."""
+        return (self._k * int(self._h_ns)) // int(round(1e9 / self._rates[kind]))
+
     def _current_truth(self):
         """Truth rows at the current instant.  The state only changes when the integrator steps
         (_advance moves the step counter), so the rows are computed once per step count and
@@ -439,7 +451,7 @@ class Simulator:
         tr = self._current_truth()
         kinds = {}
         for kind in self._rates:
-            si = int(self._sample_index(kind, [self._k])[0])
+            si = self._sample_index_now(kind)
             if si != self._held_k[kind]:
                 kinds[kind] = np.array([0])
                 self._held_k[kind] = si
@@ -453,6 +465,17 @@ class Simulator:
         h = self._held
         return Record(t_ns=self.t_ns, gyro_rad_s=h["gyro"].copy(), mag_uT=h["mag"].copy(), sun=h["sun"].copy(),
                       sun_saturated=h["sun_saturated"].copy(), pos_eci_km=h["pos"].copy())
+
+    def truth_state(self):
+        """The dynamic truth now, for a caller that copies what it keeps (a recorder): the same
+        values as truth()'s fields of the same names, as read-only views valid until the next
+        step (t_ns, q, omega_rad_s, gyro_bias_rad_s, B_body_uT, sun_body, lit_fraction, albedo,
+        dipole_Am2), without truth()'s copies of every field and parameter."""
+        tr = self._current_truth()
+        return Record(t_ns=self.t_ns, q=tr["q"][0], omega_rad_s=tr["omega_rad_s"][0],
+                      gyro_bias_rad_s=tr["gyro_bias_rad_s"][0], B_body_uT=tr["B_body_uT"][0],
+                      sun_body=tr["sun_body"][0], lit_fraction=float(tr["lit_fraction"][0]),
+                      albedo=self._albedo_last, dipole_Am2=self.coils.m)
 
     def truth(self):
         tr = self._current_truth()

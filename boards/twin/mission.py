@@ -17,6 +17,7 @@
 
 Desktop Python (numpy); never imported by flight code.
 """
+import gc
 import importlib.util
 import json
 import math
@@ -67,7 +68,32 @@ def ls_sun_vectors(I, C, N, threshold=0.05):
     """Least-squares unit Sun vectors (rows) from diode currents I (n, 6) with
     scale factors C (6) and normals N (6, 3): lit diodes I/C > threshold, s =
     (N^T N)^-1 N^T (I/C), normalised; NaN rows where fewer than 3 are lit or the
-    system is singular (the thesis metric's estimator, thesis-reference-code 4.2)."""
+    system is singular (the thesis metric's estimator, thesis-reference-code 4.2).
+    Rows with the same set of lit diodes are solved together (one lstsq, many right-hand
+    sides: the same numbers as row by row, ls_sun_vectors_rowwise, checked in
+    tests/twin/test_speed_paths.py); a group whose solve fails goes row by row."""
+    I = np.asarray(I, float)
+    out = np.full((len(I), 3), np.nan)
+    v = I / np.asarray(C, float)[None, :]
+    lit = v > threshold
+    key = lit.astype(np.int64) @ (np.int64(1) << np.arange(lit.shape[1], dtype=np.int64))
+    enough = lit.sum(axis=1) >= 3
+    for pattern in np.unique(key[enough]):
+        rows = np.nonzero(key == pattern)[0]
+        m = lit[rows[0]]
+        try:
+            S = np.linalg.lstsq(N[m], v[rows][:, m].T, rcond=None)[0].T
+        except np.linalg.LinAlgError:
+            out[rows] = ls_sun_vectors_rowwise(I[rows], C, N, threshold)
+            continue
+        n = np.linalg.norm(S, axis=1)
+        ok = n > 1e-9
+        out[rows[ok]] = S[ok] / n[ok][:, None]
+    return out
+
+
+def ls_sun_vectors_rowwise(I, C, N, threshold=0.05):
+    """ls_sun_vectors one row at a time (the reference form)."""
     I = np.asarray(I, float)
     out = np.full((len(I), 3), np.nan)
     v = I / np.asarray(C, float)[None, :]
@@ -116,6 +142,61 @@ FIELDS = {
 }
 
 
+class FlightCollector:
+    """What the flight's ``gc.collect()`` walks on the twin (issue 16 item 2).
+
+    The flight loop collects every cycle, as on the device.  CPython's full collection walks every
+    tracked container: the desktop's ~120,000 (numpy, scipy, numba: 20-80 ms) and the flight's own
+    ~1,000 (its modules, functions, instances: 0.2-0.3 ms, ~8 % of a SIL run).  So the runner moves
+    everything that exists to CPython's permanent generation (``gc.freeze()``): before the first
+    boot, then at the end of the boot's second cycle (the boot's modules and objects), and every
+    ``deep_every`` cycles after that, where it first unfreezes and collects everything (a deep
+    collection, 20-80 ms).  A flight ``gc.collect()`` then walks only what was made since the last
+    freeze.
+
+    What it changes: nothing that reference counting frees (all of the flight's per-cycle
+    garbage: arrays die when the last reference goes, and the heap accountant records the free
+    then); garbage in reference *cycles* among objects older than the last freeze is found at the
+    next deep collection (at most ``deep_every`` cycles, ~17 min at 3 Hz) instead of the next
+    flight collection.  Until then the accountant still counts its arrays, so the twin's
+    ``gc.mem_free()`` can only read low, never high.  A reset unfreezes at once and refreezes after
+    the new boot's second cycle: the previous boot's objects (cyclic, as module graphs are) are
+    collected by the new boot's own ``gc.collect()`` as before.  A mission through a reset gives the
+    same summary, arrays and flight log with it and with the old rule (tests/twin/test_speed_paths.py)."""
+
+    def __init__(self, deep_every=3000, refreeze=True):
+        self.deep_every = int(deep_every)
+        self.refreeze = bool(refreeze)    # False: freeze once before the first boot (the old rule)
+        self.k = 0                        # cycles since the boot
+        self.deep_collections = 0
+
+    def start(self):
+        gc.collect()
+        gc.freeze()
+        self.k = 0
+
+    def cycle(self):
+        """End of a flight cycle (the runner's on_cycle hook)."""
+        self.k += 1
+        if self.refreeze and self.k % self.deep_every == 2:
+            self.deep()
+
+    def deep(self):
+        gc.unfreeze()
+        gc.collect()
+        gc.freeze()
+        self.deep_collections += 1
+
+    def reset(self):
+        """The board reset: the next boot's collections walk everything until its second cycle."""
+        if self.refreeze:
+            gc.unfreeze()
+            self.k = 0
+
+    def stop(self):
+        gc.unfreeze()
+
+
 class Recorder:
     """board.on_cycle hook: one row of truth + flight state per ADCS cycle."""
 
@@ -130,6 +211,7 @@ class Recorder:
         self.t0_ns = None
         self.boots = []          # one record per reset: what the ADCS had before, what it restored
         self.pre_reset = None    # snapshot of the ADCS when the board reset (set by the runner)
+        self.collector = None    # a FlightCollector (run_mission sets it): told of every cycle's end
 
     def _grow(self):
         for k, v in self.data.items():
@@ -144,13 +226,15 @@ class Recorder:
             self.boots.append({"before": pre, "after": post})
         self.adcs = adcs
         self.k += 1
+        if self.collector is not None:
+            self.collector.cycle()
         if self.pbar is not None:
             self.pbar.step(adcs)
         if (self.k - 1) % self.every:
             return
         if self.n >= len(self.data["t_s"]):
             self._grow()
-        tr = self.sim.truth()
+        tr = self.sim.truth_state()     # views, copied into the rows below
         if self.t0_ns is None:
             self.t0_ns = int(tr.t_ns)
         i = self.n
@@ -167,23 +251,31 @@ class Recorder:
         d["sun_valid"][i] = 1.0 if m.sun_valid else 0.0
         d["lit_true"][i] = tr.lit_fraction
         d["magcal_n"][i] = adcs.magcal.n if adcs.magcal is not None else 0
-        d["q_est"][i] = _arr(adcs.q_est)
+        # the flight's vectors, read in one pass (_arrs: the same values as _arr one by one)
+        names = ["q_est", "bias_est", "gyro", "mag_raw", "mag_body", "sun_raw", "dipole_cmd", "sun_eci_model"]
+        vecs = [adcs.q_est, adcs.bias_est, m.gyro, m.mag_raw, m.mag_body, m.sun_raw, adcs.dipole, adcs.env.s_eci]
+        if m.sun_valid:
+            names.append("sun_body_est")
+            vecs.append(m.sun_body)
+        else:
+            d["sun_body_est"][i] = np.nan
+        if m.sun_albedo_removed:
+            names.append("albedo_est")
+            vecs.append(m.sun_albedo)
+        else:
+            d["albedo_est"][i] = np.nan
+        if adcs.C_est is not None:
+            names += ["C_est", "alpha_est", "eps_est"]
+            vecs += [adcs.C_est, adcs.alpha_est, adcs.eps_est]
+        for name, v in zip(names, _arrs(vecs)):
+            d[name][i] = v
         d["q_true"][i] = tr.q
-        d["bias_est"][i] = _arr(adcs.bias_est)
         d["bias_true"][i] = tr.gyro_bias_rad_s
         d["omega_true"][i] = tr.omega_rad_s
-        d["gyro"][i] = _arr(m.gyro)
-        d["mag_raw"][i] = _arr(m.mag_raw)
-        d["mag_body"][i] = _arr(m.mag_body)
         d["B_body_true"][i] = tr.B_body_uT
-        d["sun_raw"][i] = _arr(m.sun_raw)
-        d["sun_body_est"][i] = _arr(m.sun_body) if m.sun_valid else np.nan
         d["sun_body_true"][i] = tr.sun_body
-        d["dipole_cmd"][i] = _arr(adcs.dipole)
         d["dipole_true"][i] = tr.dipole_Am2
         d["albedo_true"][i] = tr.albedo
-        d["albedo_est"][i] = _arr(m.sun_albedo) if m.sun_albedo_removed else np.nan
-        d["sun_eci_model"][i] = _arr(adcs.env.s_eci)
         d["pointing_err_deg"][i] = adcs.ctl.pointing_err_deg if adcs.mode == 6 else np.nan
         d["faults"][i] = adcs.faults
         d["mem_errors"][i] = adcs.mem_errors
@@ -191,10 +283,6 @@ class Recorder:
         d["slips"][i] = adcs.slips
         flt = adcs.est.filter
         d["mekf_rejected"][i] = sum(getattr(flt, "rejected", {}).values()) if flt is not None else 0
-        if adcs.C_est is not None:
-            d["C_est"][i] = _arr(adcs.C_est)
-            d["alpha_est"][i] = _arr(adcs.alpha_est)
-            d["eps_est"][i] = _arr(adcs.eps_est)
         self._record_est(adcs, i)
         self.n += 1
 
@@ -238,14 +326,24 @@ def snapshot(adcs, sim, t0_ns=None):
 _DESKTOP_FLOATS = []
 
 
+def _desktop_floats():
+    if not _DESKTOP_FLOATS:
+        from ulab._core import desktop_floats, desktop_floats_many
+        _DESKTOP_FLOATS.extend((desktop_floats, desktop_floats_many))
+    return _DESKTOP_FLOATS
+
+
+def _arrs(vectors):
+    """[_arr(v) for v in vectors], in one call when they are all 1-D float shim arrays."""
+    r = _desktop_floats()[1](vectors)
+    return r if r is not None else [_arr(v) for v in vectors]
+
+
 def _arr(a):
     """ulab-shim array (or list) -> float64 numpy: the floats a[i] would give (30-bit), read in
     one call for a shim float vector (ulab._core.desktop_floats: the same values and heap
     transients as reading element by element)."""
-    if not _DESKTOP_FLOATS:
-        from ulab._core import desktop_floats
-        _DESKTOP_FLOATS.append(desktop_floats)
-    r = _DESKTOP_FLOATS[0](a)
+    r = _desktop_floats()[0](a)
     if r is not None:
         return r
     try:
@@ -266,7 +364,7 @@ def load_code_module():
 
 def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, config=None, config_path=None,
                 sim_overrides=None, progress=False, log=None, record_every=1, orbits=3.0, keep_cal=False,
-                board_wrapper=None, max_resets=100, drive_init=None):
+                board_wrapper=None, max_resets=100, drive_init=None, collector=None):
     """Fly the flight software on the twin.
 
     scenario: sim scenario name or path; seed: int; duration_s: mission length
@@ -281,7 +379,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     watchdog, an injected reset or brownout) reboots the board: the flight application and its modules
     are rebuilt from scratch, only the drive (``out_dir/drive``) and the NVM survive, a brownout boots
     into safe mode and runs ``firmware/safemode.py`` first, and the run goes on (at most ``max_resets``).
-    ``drive_init(drive, sim)`` prepares the drive folder before the first boot.
+    ``drive_init(drive, sim)`` prepares the drive folder before the first boot.  ``collector``: what the
+    flight's ``gc.collect()`` walks (a FlightCollector; default ``FlightCollector()``).
     Returns a dict with 'summary' (JSON-able; ``resets``, ``boots``: what each reset kept) and 'arrays' (numpy).
     """
     shimpath.activate()
@@ -339,49 +438,52 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     lines = []
     printer = log if log is not None else lines.append
     code = load_code_module()
-    # the flight loop calls gc.collect() every cycle (as on the device); on
-    # CPython a full collection walks numpy/scipy/numba's objects (~20 ms), so
-    # move everything that exists now to the permanent generation
-    # the compiled kernels (numba) are loaded now, so that their objects are frozen too
+    # the flight loop calls gc.collect() every cycle (as on the device): what that walks on
+    # CPython is FlightCollector's; the compiled kernels (numba) are loaded first, so that their
+    # objects are frozen with the desktop's
     import ulab._kernels
     ulab._kernels.warm()
     if hasattr(sim, "warm_kernels"):
         sim.warm_kernels()
-    import gc
-    gc.collect()
-    gc.freeze()
+    collector = FlightCollector() if collector is None else collector
+    rec.collector = collector
+    collector.start()
     wall0 = time.perf_counter()
     heap.reset_peak()
     ended = "duration"
     resets = 0
-    with heap.measure() as hm, shimpath.circuitpy_drive(drive):
-        while True:
-            try:
-                code.main(board=board, cfg=cfg, log=printer)
-                ended = "returned"
-                break
-            except MissionComplete:
-                ended = "duration"
-                break
-            except microcontroller.TwinReset as e:
-                # microcontroller.reset() semantics: RAM is gone (the application object and every
-                # flight module), the drive and the NVM stay; the run goes on after the boot time
-                resets += 1
-                if resets > max_resets:
-                    ended = "reset loop (%d resets)" % resets
-                    break
-                rec.pre_reset = snapshot(rec.adcs, sim, rec.t0_ns) if rec.adcs is not None else None
-                printer("[twin] reset: %s" % e)
+    try:
+        with heap.measure() as hm, shimpath.circuitpy_drive(drive):
+            while True:
                 try:
-                    code = _reboot(board, e, cfg, printer)
+                    code.main(board=board, cfg=cfg, log=printer)
+                    ended = "returned"
+                    break
                 except MissionComplete:
                     ended = "duration"
                     break
-                if config_path:
-                    cfg = fconfig.load(config_path)
-                    cfg.update(config)
-                else:
-                    cfg = fconfig.Config(config)
+                except microcontroller.TwinReset as e:
+                    # microcontroller.reset() semantics: RAM is gone (the application object and every
+                    # flight module), the drive and the NVM stay; the run goes on after the boot time
+                    resets += 1
+                    if resets > max_resets:
+                        ended = "reset loop (%d resets)" % resets
+                        break
+                    rec.pre_reset = snapshot(rec.adcs, sim, rec.t0_ns) if rec.adcs is not None else None
+                    collector.reset()
+                    printer("[twin] reset: %s" % e)
+                    try:
+                        code = _reboot(board, e, cfg, printer)
+                    except MissionComplete:
+                        ended = "duration"
+                        break
+                    if config_path:
+                        cfg = fconfig.load(config_path)
+                        cfg.update(config)
+                    else:
+                        cfg = fconfig.Config(config)
+    finally:
+        collector.stop()          # nothing left frozen, whatever ends the run
     wall = time.perf_counter() - wall0
     fin = getattr(board, "finish", None)
     if fin is not None:
@@ -389,7 +491,6 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
     if tmp_drive:
         import shutil
         shutil.rmtree(tmp_drive, ignore_errors=True)
-    gc.unfreeze()
     if pbar is not None:
         pbar.close()
     adcs = rec.adcs

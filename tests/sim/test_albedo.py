@@ -487,3 +487,43 @@ def test_bench_runs_and_reports(capsys, small_model):
     us = alb.bench(small_model, n_calls=50)
     out = capsys.readouterr().out
     assert "us/call" in out and us > 0
+
+
+def test_cap_mask_equals_arccos_on_every_cell():
+    """_cap_mask takes the arccos only near the cap's edge: the same booleans as earthfov.m's
+    arccos on every cell, including cells placed within 1e-12 .. 1e-8 rad of the edge."""
+    rng = np.random.default_rng(7)
+    n = 20000
+    for _ in range(30):
+        r0 = EARTH_RADIUS_M + rng.uniform(200e3, 3000e3)
+        th0, ph0 = rng.uniform(-math.pi, math.pi), rng.uniform(0.0, math.pi)
+        rho = math.acos(EARTH_RADIUS_M / r0)
+        theta = rng.uniform(-math.pi, math.pi, n)
+        phi = rng.uniform(0.0, math.pi, n)
+        # a share of the cells on the edge: great-circle angle rho + tiny offsets
+        k = n // 4
+        off = rng.choice([-1e-8, -1e-10, -1e-12, 0.0, 1e-12, 1e-10, 1e-8], k)
+        az = rng.uniform(0, 2 * math.pi, k)
+        p0 = np.array([math.sin(ph0) * math.cos(th0), math.sin(ph0) * math.sin(th0), math.cos(ph0)])
+        e1 = _unit(np.cross(p0, [0.3, 0.5, 0.8]))
+        e2 = np.cross(p0, e1)
+        a = rho + off
+        v = (np.cos(a)[:, None] * p0 + np.sin(a)[:, None] * (np.cos(az)[:, None] * e1 + np.sin(az)[:, None] * e2))
+        theta[:k] = np.arctan2(v[:, 1], v[:, 0])
+        phi[:k] = np.arccos(np.clip(v[:, 2], -1, 1))
+        args = (th0, ph0, r0, np.sin(phi), np.cos(phi), theta)
+        m_fast, m_ref = alb._cap_mask(*args), alb._cap_mask_reference(*args)
+        assert m_fast.dtype == bool and np.array_equal(m_fast, m_ref)
+        assert 0 < m_ref[:k].sum() < k          # both sides of the edge were tried
+
+
+def test_simulator_albedo_path_equals_the_checked_one(model):
+    """The simulator's own call (_diode_irradiance, checks skipped) gives the public call's numbers."""
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        sat = _unit(rng.normal(size=3)) * (EARTH_RADIUS_M + 420e3)
+        sun = _unit(sat + rng.normal(size=3)) * 1.496e11
+        normals = np.array([_unit(v) for v in rng.normal(size=(6, 3))])
+        a = model.diode_irradiance(sat, sun, normals)
+        b = model._diode_irradiance(sat, sun, normals, False)
+        assert np.array_equal(a, b)

@@ -304,9 +304,14 @@ class ndarray:
         return int(self._a.shape[0])
 
     def __iter__(self):
-        if self._a.ndim == 1:
-            for v in self._a:
-                yield _scalar_out(v, self._code)
+        a = self._a
+        if a.ndim == 1:
+            if self._code == FLOAT:            # element by element, as ulab's iterator reads
+                for i in range(a.shape[0]):
+                    yield s30(a.item(i))       # (a Python float of the same float32 value)
+            else:
+                for v in a:
+                    yield _scalar_out(v, self._code)
         else:
             for i in range(self._a.shape[0]):
                 yield _wrap(self._a[i], self._code, view=True, base=self)
@@ -591,6 +596,28 @@ def desktop_floats(a):
         return None
     _heap.transients(_HDR, a._a.shape[0])
     return s30_array(a._a)
+
+
+def desktop_floats_many(arrays):
+    """``[desktop_floats(a) for a in arrays]`` in one s30 pass (the same values and transients);
+    None when any of them is not a 1-D float shim array."""
+    parts = []
+    for a in arrays:
+        if type(a) is not ndarray or a._code != FLOAT or a._a.ndim != 1:
+            return None
+        parts.append(a._a)
+    n = 0
+    for x in parts:
+        n += x.shape[0]
+    _heap.transients(_HDR, n)
+    flat = s30_array(_np.concatenate(parts))
+    out = []
+    i = 0
+    for x in parts:
+        j = i + x.shape[0]
+        out.append(flat[i:j])
+        i = j
+    return out
 
 
 def _rebuild(data, code):
