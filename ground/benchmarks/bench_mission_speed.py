@@ -6,10 +6,14 @@ load average printed).
 
 The baseline is ``ADCS_BENCH_BASELINE`` (a git revision; default ``BASELINE``, the last commit
 before the speed work) exported with ``git archive`` into a temporary folder and flown with the
-same interpreter (a short untimed run first fills numba's cache in each tree); without git
-history it is skipped with a note.  Both must give the same
-summary (every key but the wall time): the speed work changed no number.  ``ADCS_BENCH_ORBITS``
-shortens the run (default 3)."""
+same interpreter (an untimed 120 s run starting in DIODE_CAL first fills numba's cache in each
+tree, the filter's kernels included); without git
+history it is skipped with a note.  It says whether both give the same summary (every key but
+the wall time): the speed work itself changes no number (tests/twin/test_speed_paths.py and the
+twin's README), but flight-code changes made since the baseline do.  ``ADCS_BENCH_ORBITS``
+shortens the run (default 3); ``ADCS_BENCH_REPEATS`` sets the A B pairs (default 2): on a shared
+machine whose speed drifts by +-20 % between minutes, the median of the pairs' ratios is the
+steadier figure."""
 import json
 import os
 import subprocess
@@ -40,8 +44,9 @@ class Timed:
                     _inner(adcs)
         setattr(self._b, k, v)
 orbits = float(sys.argv[1])
+warm = {"config": {"start_mode": "DIODE_CAL"}, "duration_s": 120.0} if sys.argv[2:] == ["warm"] else {}
 c0 = time.process_time()
-res = run_mission("pycubed_1u", seed=1, orbits=orbits, board_wrapper=lambda b, cfg: Timed(b))
+res = run_mission("pycubed_1u", seed=1, orbits=orbits, board_wrapper=lambda b, cfg: Timed(b), **warm)
 cpu = time.process_time() - c0
 k = next((i for i, (_t, on) in enumerate(marks) if on), len(marks))
 t_start = marks[0][0] if marks else c0
@@ -54,11 +59,11 @@ print("PROBE " + json.dumps({"cpu_s": cpu, "cycles": len(marks), "pre_cycles": k
 '''
 
 
-def _probe(tree, orbits):
+def _probe(tree, orbits, warm=False):
     env = dict(os.environ)
     env.setdefault("ADCS_SHARED_DIR", os.path.join(os.path.dirname(REPO), "shared"))
-    p = subprocess.run([sys.executable, "-c", PROBE, str(orbits)], cwd=tree, env=env, capture_output=True,
-                       text=True)
+    p = subprocess.run([sys.executable, "-c", PROBE, str(orbits)] + (["warm"] if warm else []), cwd=tree, env=env,
+                       capture_output=True, text=True)
     for line in p.stdout.splitlines():
         if line.startswith("PROBE "):
             return json.loads(line[6:])
@@ -86,14 +91,15 @@ def _row(name, r):
 def run(args=None):
     orbits = float(os.environ.get("ADCS_BENCH_ORBITS", "3"))
     rev = os.environ.get("ADCS_BENCH_BASELINE", BASELINE)
+    repeats = max(1, int(os.environ.get("ADCS_BENCH_REPEATS", "2")))
     with tempfile.TemporaryDirectory(prefix="adcs_bench_speed_") as tmp:
         why = _export(rev, tmp)
         load0 = os.getloadavg()
         order = [("this tree", REPO)] + ([("baseline " + rev, tmp)] if why is None else [])
-        for _name, tree in order:                     # numba's caches of a fresh tree: compiled, not timed
-            _probe(tree, 0.01)
+        for _name, tree in order:     # numba's caches of a fresh tree, the filter's kernels too: compiled, not timed
+            _probe(tree, 0.01, warm=True)
         res = {}
-        for _ in range(2 if why is None else 1):      # interleaved: A B A B
+        for _ in range(repeats if why is None else 1):      # interleaved: A B A B ...
             for name, tree in order:
                 res.setdefault(name, []).append(_probe(tree, orbits))
         load1 = os.getloadavg()
@@ -118,5 +124,9 @@ def run(args=None):
             return "%.2fx" % ((a[n] / a[t]) / (b[n] / b[t]))
         print("  speed-up (best of %d each): whole run %.2fx, before the filter %s, with the filter %s" % (
             len(res["this tree"]), b["cpu_s"] / a["cpu_s"], ratio("pre"), ratio("filter")))
+        pairs = sorted(b_["cpu_s"] / a_["cpu_s"] for a_, b_ in zip(res["this tree"], res["baseline " + rev]))
+        med = pairs[len(pairs) // 2] if len(pairs) % 2 else 0.5 * (pairs[len(pairs) // 2 - 1] + pairs[len(pairs) // 2])
+        print("  whole run, each A B pair flown back to back: %s; median %.2fx (the machine's speed drifts "
+              "between pairs)" % (", ".join("%.2fx" % x for x in pairs), med))
         same = all(r["summary"] == res["this tree"][0]["summary"] for rs in res.values() for r in rs)
         print("  same summary from both trees (every key but wall_s): %s" % ("yes" if same else "NO"))
