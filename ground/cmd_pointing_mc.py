@@ -21,7 +21,9 @@ Per run (boards/twin/mission.py sun_pointing_metrics): time to acquire (error < 
 orbit (mean / p95 / max), re-acquisition after each eclipse exit, coil energy per orbit and duty
 cycle, and the final-orbit eclipse attitude RMS.  Prints a table over runs (means, p95, worst)
 and writes OUT/pointing_mc.json, OUT/pointing_mc.csv and, unless --no-plots, OUT/cdf.png (CDF of
-the per-run mean and p95 errors).  The issue's targets: mean <= 2 deg, p95 <= 5 deg, re-acquired
+the per-run mean and p95 errors).  Each run's row is appended to OUT/runs.jsonl as it finishes, so
+an interrupted campaign loses only the runs in flight: ``--resume`` flies only the runs missing
+from it (the same command; a line from other settings is refused by name).  The issue's targets: mean <= 2 deg, p95 <= 5 deg, re-acquired
 within 10 min of each eclipse exit, over 100 runs of both profiles.
 """
 import csv
@@ -55,6 +57,8 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="extra flight-config override")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plot")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the runs already in OUT/runs.jsonl (same settings) and fly only the missing ones")
 
 
 def run_seed(master, i):
@@ -192,19 +196,29 @@ def run(args):
         jobs.append({"run": i, "seed": sd, "scenario": args.scenario, "profile": args.profile,
                      "filter": args.filter, "start": args.start, "orbits": args.orbits, "residual": residual_for(sd, args.residual),
                      "set": sets})
-    workers = min(args.workers or os.cpu_count() or 1, len(jobs))
-    rows = []
-    if workers <= 1:
-        for j in jobs:
-            rows.append(one_run(j))
-            print("run %d done" % j["run"], file=sys.stderr)
-    else:
-        import multiprocessing as mp
+    path = os.path.join(args.out, "runs.jsonl")
+    rows = _resumed(path, jobs) if args.resume else []
+    done = {r["run"] for r in rows}
+    todo = [j for j in jobs if j["run"] not in done]
+    if rows:
+        print("resumed %d runs from %s; %d to fly" % (len(rows), path, len(todo)), file=sys.stderr)
+    workers = max(1, min(args.workers or os.cpu_count() or 1, len(todo)))
+    with open(path, "a" if args.resume else "w") as fout:
+        def keep(r):
+            rows.append(r)
+            fout.write(json.dumps(dict(r, key=_job_key(jobs[r["run"]])), default=str) + "\n")
+            fout.flush()
+            print("run %d done (%d of %d)" % (r["run"], len(rows), len(jobs)), file=sys.stderr)
 
-        with mp.get_context("spawn").Pool(workers) as pool:
-            for r in pool.imap_unordered(one_run, jobs):
-                rows.append(r)
-                print("run %d done" % r["run"], file=sys.stderr)
+        if workers <= 1:
+            for j in todo:
+                keep(one_run(j))
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(workers) as pool:
+                for r in pool.imap_unordered(one_run, todo):
+                    keep(r)
     rows.sort(key=lambda r: r["run"])
     table(rows, args)
     with open(os.path.join(args.out, "pointing_mc.json"), "w") as f:
@@ -220,6 +234,39 @@ def run(args):
         _plot(rows, os.path.join(args.out, "cdf.png"))
     print("wrote %s" % args.out)
     return 0 if all(r.get("ok") for r in rows) else 1
+
+
+def _job_key(job):
+    # What makes a stored run the run this command would fly (its seed, settings and residual).
+    return {k: job[k] for k in ("seed", "scenario", "profile", "filter", "start", "orbits", "residual", "set")}
+
+
+def _resumed(path, jobs):
+    """Rows of OUT/runs.jsonl that belong to this campaign (``--resume``).  A malformed line (a run
+    cut off while written) is skipped; a run flown with other settings is a UsageError naming them."""
+    from ground import validate as V
+
+    rows = {}
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        for n, line in enumerate(f, 1):
+            try:
+                r = json.loads(line)
+                i = int(r["run"])
+            except (ValueError, KeyError, TypeError):
+                print("%s line %d: not a complete run record, skipped (it is flown again)" % (path, n), file=sys.stderr)
+                continue
+            if not (0 <= i < len(jobs)):
+                continue
+            want = json.loads(json.dumps(_job_key(jobs[i]), default=str))
+            got = r.pop("key", None)
+            if got != want:
+                diff = sorted(k for k in want if (got or {}).get(k) != want[k])
+                raise V.UsageError("--resume: run %d in %s was flown with other settings (%s); use another --out "
+                                   "or drop --resume" % (i, path, ", ".join(diff) or "no settings recorded"))
+            rows[i] = r
+    return [rows[i] for i in sorted(rows)]
 
 
 def _plot(rows, path):

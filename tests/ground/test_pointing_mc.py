@@ -94,3 +94,46 @@ def test_start_pointing_closed_loop_meets_the_sunlit_target(tmp_path):
     assert r["n_lit"] > 300, r                                # sunlit cycles scored after entry + 1 orbit
     assert r["err_mean_deg"] <= 2.0 and r["err_p95_deg"] <= 5.0, r
     assert r["acquire_s"] is not None and r["acquire_s"] < 5400.0, r
+
+
+def _fake_run(flown):
+    def one_run(job):
+        flown.append(job["run"])
+        return {"run": job["run"], "seed": job["seed"], "ok": True, "n_lit": 10, "err_mean_deg": 1.0 + job["run"],
+                "err_p95_deg": 2.0, "err_max_deg": 3.0, "residual_Am2": job["residual"], "reacquire_s": [10.0]}
+    return one_run
+
+
+def test_runs_stored_one_by_one_and_resume_flies_only_the_missing(tmp_path, monkeypatch, capsys):
+    """OUT/runs.jsonl holds a line per finished run; --resume keeps them (even after a line cut off
+    mid-write) and flies only the rest; the same rows as one uninterrupted campaign."""
+    flown = []
+    monkeypatch.setattr(PM, "one_run", _fake_run(flown))
+    out = tmp_path / "o"
+    argv = ["pointing-mc", "--runs", "4", "--workers", "1", "--no-plots", "--seed", "3", "--out", str(out)]
+    assert cli.main(argv) == 0 and flown == [0, 1, 2, 3]
+    full = (out / "pointing_mc.json").read_text()
+    lines = (out / "runs.jsonl").read_text().splitlines()
+    assert len(lines) == 4
+    (out / "runs.jsonl").write_text("\n".join(lines[:2]) + "\n" + lines[2][:17])   # run 2 cut off mid-write
+    flown.clear()
+    assert cli.main(argv + ["--resume"]) == 0
+    assert flown == [2, 3]
+    assert "not a complete run record" in capsys.readouterr().err
+    import json
+    a, b = json.loads(full), json.loads((out / "pointing_mc.json").read_text())
+    assert a["runs"] == b["runs"]
+
+
+def test_resume_refuses_runs_of_other_settings(tmp_path, monkeypatch, capsys):
+    flown = []
+    monkeypatch.setattr(PM, "one_run", _fake_run(flown))
+    out = tmp_path / "o"
+    base = ["pointing-mc", "--runs", "2", "--workers", "1", "--no-plots", "--out", str(out)]
+    assert cli.main(base) == 0
+    before = (out / "runs.jsonl").read_text()
+    flown.clear()
+    rc = cli.main(base + ["--resume", "--filter", "simultaneous"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "other settings" in err and "filter" in err and flown == []
+    assert (out / "runs.jsonl").read_text() == before          # nothing lost
