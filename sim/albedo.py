@@ -140,14 +140,16 @@ def _cart2sph(v):
 
 class _Cells:
     """A set of grid cells as contiguous arrays (structure of arrays): flat index, polar-angle
-    terms, centre (3, n) in m, outward unit normal (3, n), area (m²) and reflectivity."""
+    terms, centre (3, n) in m, outward unit normal (3, n), area (m²) and reflectivity; ``cols``
+    (made when first asked, _columns) the distinct longitudes and each cell's index into them."""
 
-    __slots__ = ("idx", "sinphi", "cosphi", "theta", "xyz", "unit", "area", "refl")
+    __slots__ = ("idx", "sinphi", "cosphi", "theta", "xyz", "unit", "area", "refl", "cols")
 
     def take(self, pos):
         """The subset at positions ``pos`` of this set, as new contiguous arrays."""
         out = _Cells()
-        for k in self.__slots__:
+        out.cols = None
+        for k in self.__slots__[:-1]:
             v = getattr(self, k)
             if v is None:
                 setattr(out, k, None)
@@ -248,6 +250,95 @@ def _cap_mask_reference(theta0, phi0, r0, sinphi, cosphi, theta):
 
 def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
     """albedo.m on the cell set ``cs`` (a _Cells with refl).
+
+    ``bound`` = (u0, lim), optional: every cell of ``cs`` is known to lie within the angle ``lim``
+    of the unit vector ``u0``.  When that whole disc is inside (or outside) the sunlit cap by more
+    than 1e-6 rad, the per-cell sunlit test is skipped, because it would return all True (or all
+    False); this is exact, the test's rounding error being far below 1e-6 rad near the cap edge.
+
+    ``ein_cache``, optional: a 4-list [cells, (si, sj), e_in, e_in * refl] kept by the caller; the incident
+    irradiance per cell depends only on the cell set and the sub-solar grid cell (which moves one
+    cell in about 5 minutes), so it is reused while both are the same (the same numbers).
+
+    The per-cell work (both caps, the cell -> satellite geometry, P) runs in one pass of
+    sim/_albedo_kernel.py's numba kernels: the same operations in the same order as
+    ``_cell_kernel_reference`` (tests/sim/test_albedo.py compares them).
+
+    Returns None when no cell is both visible and sunlit, else (P, d, dist): P in W/m² per cell
+    of ``cs`` (0 for cells that do not count), the (3, n) satellite-minus-cell vectors and |d|."""
+    from sim import _albedo_kernel as AK
+
+    th_sat, ph_sat, r_sat = _cart2sph(sat)
+    th_sun, ph_sun, r_sun = _cart2sph(sun)
+    lit = None
+    if bound is not None:
+        u0, lim = bound
+        rho_sun = math.acos(EARTH_RADIUS_M / (r_sun if r_sun >= EARTH_RADIUS_M
+                                              else r_sun + EARTH_RADIUS_M))
+        ang = math.acos(max(-1.0, min(1.0, float(u0 @ sun) / r_sun)))
+        if ang - lim > rho_sun + 1e-6:
+            return None                     # the whole candidate disc is on the night side
+        if ang + lim < rho_sun - 1e-6:
+            lit = True                      # the whole candidate disc is sunlit
+    rho_a = _cap_rho(r_sat)
+    rho_b = _cap_rho(r_sun)
+    n = cs.theta.shape[0]
+    m = np.empty(n, dtype=bool)
+    ut, col = _columns(cs)
+    if AK.cap_masks(math.sin(ph_sat), math.cos(ph_sat), math.cos(rho_a), rho_a, th_sat, lit is None,
+                    math.sin(ph_sun), math.cos(ph_sun), math.cos(rho_b), rho_b, th_sun,
+                    cs.sinphi, cs.cosphi, ut, col, m) == 0:
+        return None
+    p0 = _incident(sun, th_sun, ph_sun, sy, sx, cs, ein_cache)[1]
+    p = np.empty(n)
+    d = np.empty((3, n))
+    dist = np.empty(n)
+    AK.cell_power(float(sat[0]), float(sat[1]), float(sat[2]), cs.xyz, cs.unit, p0, m, p, d, dist)
+    return p, d, dist
+
+
+def _columns(cs):
+    # (distinct longitudes, each cell's index into them) of a cell set: the caps' cos(θ0 - θ)
+    # is taken once per grid column (<= sx) instead of once per cell, on the very same θ values
+    c = getattr(cs, "cols", None)
+    if c is None:
+        u, inv = np.unique(cs.theta, return_inverse=True)
+        c = cs.cols = (np.ascontiguousarray(u), np.ascontiguousarray(inv.ravel(), dtype=np.int64))
+    return c
+
+
+def _cap_rho(r0):
+    # the cap radius acos(R/r0) of _cap_cos (earthfov.m, with the toolbox's LEO shortcut)
+    if r0 < EARTH_RADIUS_M:
+        r0 = r0 + EARTH_RADIUS_M
+    return math.acos(EARTH_RADIUS_M / r0)
+
+
+def _incident(sun, th_sun, ph_sun, sy, sx, cs, ein_cache):
+    """(e_in, e_in * refl) per cell: the incident irradiance from the centre of the sub-solar grid
+    cell (gridangle.m), clipped at 90°, reused from ``ein_cache`` while the cell set and the
+    sub-solar grid cell are the same."""
+    si, sj = _rad2idx(th_sun, ph_sun, sy, sx)
+    if ein_cache is not None and ein_cache[0] is cs and ein_cache[1] == (si, sj):
+        return ein_cache[2], ein_cache[3]
+    th2, ph2 = _idx2rad(si, sj, sy, sx)
+    c = np.cos(cs.theta - th2)
+    c *= cs.sinphi * math.sin(ph2)
+    c += cs.cosphi * math.cos(ph2)
+    _clip1(c)
+    np.arccos(c, out=c)
+    np.minimum(c, _HALF_PI, out=c)
+    np.cos(c, out=c)
+    e_in = (AM0_W_M2 * cs.area) * c
+    p0 = e_in * cs.refl
+    if ein_cache is not None:
+        ein_cache[:] = [cs, (si, sj), e_in, p0]
+    return e_in, p0
+
+
+def _cell_kernel_reference(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
+    """_cell_kernel in numpy array operations (the reference form; the same numbers): albedo.m
+    on the cell set ``cs`` (a _Cells with refl).
 
     ``bound`` = (u0, lim), optional: every cell of ``cs`` is known to lie within the angle ``lim``
     of the unit vector ``u0``.  When that whole disc is inside (or outside) the sunlit cap by more
@@ -384,6 +475,7 @@ def albedo_cells(r_sat_ecef_m, r_sun_ecef_m, refl):
     sat, sun = _check_sat_sun(r_sat_ecef_m, r_sun_ecef_m)
     refl = _check_refl(refl)
     geo = _Geometry.of(*refl.shape)
+    _columns(geo.cells)                     # kept with the grid's cells, copied by _with_refl
     cs = _with_refl(geo.cells, refl)
     res = _cell_kernel(sat, sun, geo.sy, geo.sx, cs)
     if res is None:
@@ -394,7 +486,7 @@ def albedo_cells(r_sat_ecef_m, r_sun_ecef_m, refl):
 def _with_refl(cells, refl):
     out = _Cells()
     for k in _Cells.__slots__:
-        setattr(out, k, getattr(cells, k))
+        setattr(out, k, getattr(cells, k, None))
     out.refl = np.ascontiguousarray(refl, dtype=np.float64).ravel()
     return out
 

@@ -299,7 +299,8 @@ class Simulator:
 
     def warm_kernels(self):
         """Load the compiled attitude integrator (numba's cache) with the argument types a step
-        passes, integrating zero steps: nothing changes (no random draw, no state).  The twin's
+        passes, integrating zero steps, and the albedo model's kernels on one cell: nothing
+        changes (no random draw, no state).  The twin's
         mission runner calls it before it freezes the desktop's objects out of the garbage
         collector's scans."""
         sp = self.sc["spacecraft"]
@@ -307,6 +308,10 @@ class Simulator:
                              self.Jinv, self._knots, self._kt0, self.knot_s, self._dipole_total(np.zeros(3)),
                              self.faces, float(sp["cd"]), float(sp["specular"]), self._flags, np.empty((0, 3)),
                              self._walk_sigma, _EMPTY, _EMPTY, _EMPTY, _EMPTY)
+        if self.albedo_model is not None:
+            from sim import _albedo_kernel
+
+            _albedo_kernel.warm()               # the albedo model's per-cell kernels
 
     def step(self, dt_s, dipole_Am2=(0.0, 0.0, 0.0), exact=False):
         """Advance dt_s (a multiple of attitude.dt_s) holding the commanded dipole (body, A m^2).

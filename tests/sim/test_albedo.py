@@ -527,3 +527,74 @@ def test_simulator_albedo_path_equals_the_checked_one(model):
         a = model.diode_irradiance(sat, sun, normals)
         b = model._diode_irradiance(sat, sun, normals, False)
         assert np.array_equal(a, b)
+
+
+def test_cap_kernel_equals_arccos_on_every_cell():
+    """sim/_albedo_kernel.cap_masks (one pass, cos(θ0 - θ) once per distinct longitude, the arccos
+    only near the edge) gives earthfov.m's booleans for one cap and for the intersection of two,
+    with cells placed within 1e-12 .. 1e-8 rad of the edges and longitudes shared by many cells."""
+    from sim import _albedo_kernel as AK
+
+    rng = np.random.default_rng(11)
+    n = 20000
+    for _ in range(20):
+        caps = []
+        for _c in range(2):
+            r0 = EARTH_RADIUS_M + rng.uniform(200e3, 3000e3) if _c == 0 else 1.496e11
+            caps.append((rng.uniform(-math.pi, math.pi), rng.uniform(0.0, math.pi), r0))
+        cols = rng.uniform(-math.pi, math.pi, 288)
+        theta = cols[rng.integers(0, 288, n)]                  # a grid's shared longitudes
+        phi = rng.uniform(0.0, math.pi, n)
+        th0, ph0, r0 = caps[0]
+        rho = math.acos(EARTH_RADIUS_M / r0)
+        k = n // 4                                             # a share of the cells on cap 0's edge
+        off = rng.choice([-1e-8, -1e-10, -1e-12, 0.0, 1e-12, 1e-10, 1e-8], k)
+        az = rng.uniform(0, 2 * math.pi, k)
+        p0 = np.array([math.sin(ph0) * math.cos(th0), math.sin(ph0) * math.sin(th0), math.cos(ph0)])
+        e1 = _unit(np.cross(p0, [0.3, 0.5, 0.8]))
+        e2 = np.cross(p0, e1)
+        a = rho + off
+        v = (np.cos(a)[:, None] * p0 + np.sin(a)[:, None] * (np.cos(az)[:, None] * e1 + np.sin(az)[:, None] * e2))
+        theta[:k] = np.arctan2(v[:, 1], v[:, 0])
+        phi[:k] = np.arccos(np.clip(v[:, 2], -1, 1))
+        sp, cp = np.sin(phi), np.cos(phi)
+        ut, inv = np.unique(theta, return_inverse=True)
+        refs = [alb._cap_mask_reference(t0, f0, rr, sp, cp, theta) for t0, f0, rr in caps]
+        args = []
+        for t0, f0, rr in caps:
+            rh = alb._cap_rho(rr)
+            args.append((math.sin(f0), math.cos(f0), math.cos(rh), rh, t0))
+        for both in (False, True):
+            m = np.empty(n, dtype=bool)
+            cnt = AK.cap_masks(*args[0], both, *args[1], sp, cp, ut, inv.astype(np.int64), m)
+            want = refs[0] & refs[1] if both else refs[0]
+            assert np.array_equal(m, want) and cnt == int(want.sum())
+        assert 0 < refs[0][:k].sum() < k                       # both sides of the edge were tried
+
+
+def test_cell_kernel_equals_its_numpy_reference(model):
+    """albedo.m's per-cell work in sim/_albedo_kernel's numba kernels gives the numpy form's numbers
+    (P, d, |d|) on the TOMS grid, with and without the candidate disc's bound, day and night."""
+    rng = np.random.default_rng(5)
+    compared = 0
+    for _ in range(150):
+        sat = _unit(rng.normal(size=3)) * (EARTH_RADIUS_M + rng.uniform(300e3, 900e3))
+        sun = _unit(rng.normal(size=3)) * 1.496e11
+        u0, _, cs, lim = model._candidates(sat)
+        for bound in (None, (u0, lim)):
+            a = alb._cell_kernel(sat, sun, model.shape[0], model.shape[1], cs, bound, None)
+            b = alb._cell_kernel_reference(sat, sun, model.shape[0], model.shape[1], cs, bound, None)
+            assert (a is None) == (b is None)
+            if a is not None:
+                compared += 1
+                for x, y in zip(a, b):
+                    np.testing.assert_allclose(x, y, rtol=1e-13, atol=0.0)
+                    # bit for bit where the platform's libm cos/acos are numpy's (checked here)
+                    if _libm_is_numpys():
+                        assert np.array_equal(x, y)
+    assert compared > 100
+
+
+def _libm_is_numpys():
+    x = np.linspace(-1.0, 1.0, 1001)
+    return all(math.cos(math.acos(v)) == c for v, c in zip(x, np.cos(np.arccos(x))))

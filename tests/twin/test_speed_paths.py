@@ -5,7 +5,7 @@ mission, reset included, with the collector and with the old rule (freeze once b
 boot) gives the same summary, arrays and flight log; and it still finds cyclic garbage, new at
 the next flight collection, old at the next deep one.  The summary's grouped Sun-vector solve
 equals the row-by-row one; the simulator's truth_state() and integer sample index equal truth()
-and the numpy index."""
+and the numpy index.  The shim's float32-buffer s30 equals the struct form bit for bit."""
 import gc
 import json
 
@@ -101,3 +101,28 @@ def test_simulator_fast_paths_match_the_general_ones():
         for k in ("t_ns", "q", "omega_rad_s", "gyro_bias_rad_s", "B_body_uT", "sun_body", "lit_fraction",
                   "albedo", "dipole_Am2"):
             assert np.array_equal(getattr(a, k), getattr(b, k)), k
+
+
+def test_s30_buffer_form_equals_the_struct_form():
+    """ulab._core.s30 (one float32 buffer seen as its uint32 bits) returns what the struct form
+    returns for every kind of input: float32 and float64 values over the whole exponent range,
+    subnormals, +-0, +-inf, nan, values beyond float32's range (+-inf on the device), ints and
+    numpy scalars; sign bits and the 2 dropped low bits included."""
+    import math
+
+    from ulab import _core as C
+
+    rng = np.random.default_rng(4)
+    x = rng.standard_normal(40000) * np.exp(rng.uniform(-110.0, 110.0, 40000))
+    vals = list(x) + [float(v) for v in x[:5000].astype(np.float32)]
+    vals += [math.inf, -math.inf, math.nan, 0.0, -0.0, 1e-40, -1e-39, 1e-46, -1e-46, 5e-324, 3.4028235e38,
+             3.40282356e38, 3.4028236e38, 1e39, -1e39, 1e300, -1e300, 3, -7, 2 ** 40, True,
+             np.float32(1.1), np.float64(-2.2), np.float32(np.inf)]
+
+    def bits(v):
+        return np.float64(v).tobytes() if not math.isnan(v) else b"nan"
+
+    assert all(bits(C.s30(v)) == bits(C._s30_struct(v)) for v in vals)
+    # the rounding really happens: 2 low bits dropped from the float32 pattern, magnitude down
+    v = float(np.float32(1.0) + np.float32(2.0 ** -23) * 3)
+    assert C.s30(v) == 1.0 and C.s30(-v) == -1.0

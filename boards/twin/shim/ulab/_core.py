@@ -20,6 +20,7 @@ it.  Behaviour choices (documented in boards/twin/README.md):
   ``ADCS_SHIM_SCALAR30=0`` before import to keep full float32 scalars.
 """
 
+import array as _array
 import dis as _dis
 import os as _os
 import struct as _struct
@@ -94,6 +95,25 @@ _unpack_I = _struct.Struct("<I").unpack
 
 def s30(x):
     """A float32 value as the device's Python float (REPR_C: 2 low bits dropped)."""
+    # One float32 buffer seen also as its uint32 bits: the store rounds to float32 (beyond its
+    # range: +-inf, as the device holds), the bits lose their 2 low ones unless inf/nan, the load
+    # is the Python float.  ~0.6x the time of the struct form (_s30_struct, its reference), and
+    # not reentrant across threads: no switch can fall inside (no call, no backward jump), and
+    # the twin flies one flight per process (ground.mc_engines).
+    _S30_F[0] = x
+    if SCALAR30:
+        u = _S30_U[0]
+        if (u & 0x7F800000) != 0x7F800000:   # inf/nan keep their meaning
+            _S30_U[0] = u & 0xFFFFFFFC
+    return _S30_F[0]
+
+
+_S30_F = _array.array("f", [0.0])
+_S30_U = memoryview(_S30_F).cast("B").cast("I")
+
+
+def _s30_struct(x):
+    """s30 by struct packing (the reference form of s30; the same values)."""
     try:
         b = _pack_f(x)
     except OverflowError:          # beyond float32 range: the device holds inf
