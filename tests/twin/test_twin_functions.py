@@ -188,6 +188,41 @@ def test_compiled_triangular_solve_equals_the_reference_loop_bit_for_bit():
                 assert k.dtype == onp.float32 and k.tobytes() == r.tobytes()
 
 
+def test_compiled_inverse_equals_the_reference_gauss_jordan_bit_for_bit():
+    """inv() runs ulab's Gauss-Jordan compiled (numba): the same float32 inverse as the numpy
+    reference _invert, for well-conditioned and badly scaled matrices, for pivots below eps that
+    need a row swap (and one exactly at float32(eps)), and the same refusal of a singular one."""
+    import numpy as onp
+
+    from ulab import _linalg
+
+    def both(A):
+        a1, a2 = A.astype(onp.float32), A.astype(onp.float32)
+        u = onp.eye(A.shape[0], dtype=onp.float32)
+        ok = _linalg._kernels.gauss_jordan(a1, u, _linalg._EPS32)
+        with onp.errstate(all="ignore"):
+            ref = _linalg._invert(a2)
+        assert ok == (ref is not None)
+        if ok:
+            assert u.tobytes() == ref.tobytes()
+        return ok
+
+    rng = onp.random.default_rng(13)
+    for n in (1, 2, 3, 6, 9, 12):
+        for _ in range(20):
+            G = rng.standard_normal((n, n)) * 10.0 ** rng.uniform(-3, 3)
+            assert both(onp.eye(n) + G @ G.T)               # the MEKF's I + R^T R kind
+            assert both(G) or n == 1 and G[0, 0] == 0.0
+        if n >= 2:
+            G = rng.standard_normal((n, n))
+            G[0, 0] = 1e-9                                    # swap needed at the first pivot
+            assert both(G)
+            G[0, 0] = float(_linalg._EPS32)                   # the threshold itself
+            both(G)
+            G[:, 0] = 0.0
+            assert not both(G)                                # singular: refused by both
+
+
 def test_compiled_cholesky_equals_the_reference_loop_bit_for_bit():
     """cholesky runs ulab's loop compiled (numba): the same float32 factor as the numpy-scalar
     reference, and the same failure (not positive definite) on an indefinite matrix."""

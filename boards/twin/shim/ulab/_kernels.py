@@ -61,6 +61,17 @@ def tri_solve(a, b, lower):
 
 
 @njit(cache=True)
+def tri_solve_checked(a, b, lower, eps):
+    """solve_triangular's singular check (some |a[i, i]| < eps, float32) then tri_solve; a
+    zero-length result when singular."""
+    n = a.shape[0]
+    for i in range(n):
+        if abs(a[i, i]) < eps:
+            return _np.zeros(0, _np.float32)
+    return tri_solve(a, b, lower)
+
+
+@njit(cache=True)
 def cholesky_lower(La):
     """ulab cholesky's loop, in place on the float32 ``La`` (upper triangle already zeroed):
     row by row, sum = L[i, j] - L[i, k] L[j, k] (k < j, in order), sqrt on the diagonal, else
@@ -129,6 +140,46 @@ def s30_bits(u):
     return out
 
 
+@njit(cache=True, error_model="numpy")
+def gauss_jordan(data, unit, eps):
+    """ulab's linalg_invert_matrix on the float32 ``data`` (N x N, overwritten) with ``unit`` the
+    float32 identity: Gauss-Jordan, a row swap only when |pivot| < eps (with the first later row
+    whose entry is not < eps), for each pivot m every other row r gets ratio = data[r, m] /
+    data[m, m] and data[r] -= ratio * data[m], unit[r] -= ratio * unit[m] (each product and
+    difference a float32), then unit /= the diagonal.  Returns False (singular) or True, the
+    inverse in ``unit`` (the reference is _linalg._invert)."""
+    N = data.shape[0]
+    for m in range(N):
+        if abs(data[m, m]) < eps:
+            m1 = m + 1
+            while m1 < N:
+                if not abs(data[m1, m]) < eps:
+                    for j in range(N):
+                        t = data[m, j]
+                        data[m, j] = data[m1, j]
+                        data[m1, j] = t
+                        t = unit[m, j]
+                        unit[m, j] = unit[m1, j]
+                        unit[m1, j] = t
+                    break
+                m1 += 1
+            if m1 >= N:
+                return False
+        p = data[m, m]
+        for r in range(N):
+            if r == m:
+                continue
+            ratio = data[r, m] / p
+            for j in range(N):
+                data[r, j] = data[r, j] - ratio * data[m, j]
+                unit[r, j] = unit[r, j] - ratio * unit[m, j]
+    for r in range(N):
+        d = data[r, r]
+        for j in range(N):
+            unit[r, j] = unit[r, j] / d
+    return True
+
+
 def warm():
     """Load every compiled form the shim calls (from numba's cache; compiled once per machine)
     with throw-away arguments of the types and layouts the shim passes.  The mission runner does
@@ -145,6 +196,8 @@ def warm():
     run_mean_sq(v)
     welford_rows(c2, True)
     tri_solve(_np.eye(3, dtype=f), v, True)
+    tri_solve_checked(_np.eye(3, dtype=f), v, True, f(1.2e-7))
     cholesky_lower(_np.eye(3, dtype=f))
     asym_zero_upper(_np.eye(3, dtype=f), f(1.2e-7))
     s30_bits(v.view(_np.uint32))
+    gauss_jordan(_np.eye(3, dtype=f), _np.eye(3, dtype=f), 1.2e-7)

@@ -105,8 +105,12 @@ def qr(A, mode="reduced"):
 
 
 # --- inv / det -----------------------------------------------------------------
+_EPS32 = _np.float32(EPS)      # |pivot| < eps is a float32 comparison in _invert (numpy scalars)
+
+
 def _invert(data):
-    """linalg_invert_matrix: Gauss–Jordan, swap only when |pivot| < eps. Returns None if singular."""
+    """linalg_invert_matrix: Gauss–Jordan, swap only when |pivot| < eps. Returns None if singular.
+    The reference of the compiled _kernels.gauss_jordan that inv() calls (the same numbers)."""
     N = data.shape[0]
     unit = _np.eye(N, dtype=_np.float32)
     for m in range(N):
@@ -136,8 +140,8 @@ def inv(A):
     N = a.shape[0]
     tok = _heap.charge(_heap.block_round(4 * N * N))       # the m_new'd unit matrix
     try:
-        with _np.errstate(all="ignore"):
-            res = _invert(out._a)
+        unit = _np.eye(N, dtype=_np.float32)
+        res = unit if _kernels.gauss_jordan(out._a, unit, _EPS32) else None   # compiled _invert
     finally:
         _heap.free(tok, _heap.block_round(4 * N * N))
     if res is None:
@@ -346,10 +350,12 @@ def solve_triangular(A, b, lower=True):
         raise ValueError("shapes do not match: A is %dx%d, b has length %d" % (n, n, b._a.shape[0]))
     a = a.astype(_np.float32, copy=False)
     bb = b._a.astype(_np.float32, copy=False)
-    if (_np.abs(a.diagonal()) < EPS).any():
-        raise ValueError("input matrix is singular")
+    # the singular check (|a[i, i]| < eps, float32) and the substitution in one compiled call;
     # the result is the kernel's new dense vector (charged as the zeros(n) ulab allocates)
-    return _W(_kernels.tri_solve(a, bb, bool(lower)), FLOAT)
+    x = _kernels.tri_solve_checked(a, bb, bool(lower), _EPS32)
+    if x.shape[0] != n:
+        raise ValueError("input matrix is singular")
+    return _W(x, FLOAT)
 
 
 def _tri_solve_loop(a, bb, lower):

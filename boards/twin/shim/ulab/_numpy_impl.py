@@ -540,15 +540,16 @@ not_equal = _binary_fn("ne", "not_equal")
 
 
 def _minmax2(npf, name):
+    from ._core import _result_code
+
     def f(x, y):
         xa, cx = (x._a, x._code) if isinstance(x, ndarray) else _operand(
             x, y._code if isinstance(y, ndarray) else FLOAT)
         ya, cy = (y._a, y._code) if isinstance(y, ndarray) else _operand(y, cx)
-        from ._core import _result_code
         code = _result_code(cx, cy)
         dt = _NP_OF[code]
-        try:
-            return _W(_np.ascontiguousarray(npf(xa.astype(dt), ya.astype(dt))), code)
+        try:       # (astype without a copy: npf makes the new array)
+            return _W(_np.ascontiguousarray(npf(xa.astype(dt, copy=False), ya.astype(dt, copy=False))), code)
         finally:
             _release()
     f.__name__ = name
