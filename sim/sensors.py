@@ -58,7 +58,8 @@ def tsl2561_scale(integration_ms, saturation_402):
 
 def quantise(x, lsb, lo, hi):
     """Round to the LSB and clip to the range (device realism)."""
-    return np.clip(np.round(np.asarray(x) / lsb) * lsb, lo, hi)
+    # (np.minimum(np.maximum(.)): np.clip's numbers without its Python-level dispatch)
+    return np.minimum(np.maximum(np.round(np.asarray(x) / lsb) * lsb, lo), hi)
 
 
 class CoilSet:
@@ -98,7 +99,7 @@ class CoilSet:
         return m
 
     def _command(self, m_cmd):
-        if not np.all(np.isfinite(m_cmd)):
+        if not np.isfinite(m_cmd).all():
             raise ValueError("dipole command must be finite, got %r" % (m_cmd,))
         if self.driver == "ideal":
             m = np.clip(m_cmd, -self.m_max, self.m_max)

@@ -327,8 +327,18 @@ class ndarray:
         a = self._a
         if a.ndim == 1:
             if self._code == FLOAT:            # element by element, as ulab's iterator reads
-                for i in range(a.shape[0]):
-                    yield s30(a.item(i))       # (a Python float of the same float32 value)
+                # s30(a.item(i)) inline (the same buffer steps; no switch between store and load)
+                F, U = _S30_F, _S30_U
+                if SCALAR30:
+                    for i in range(a.shape[0]):
+                        F[0] = a.item(i)
+                        u = U[0]
+                        if (u & 0x7F800000) != 0x7F800000:
+                            U[0] = u & 0xFFFFFFFC
+                        yield F[0]
+                else:
+                    for i in range(a.shape[0]):
+                        yield s30(a.item(i))
             else:
                 for v in a:
                     yield _scalar_out(v, self._code)
@@ -355,7 +365,7 @@ class ndarray:
                 if len(sh) == 1:
                     _transient(_HDR)           # ulab builds a view, then reads the item
                     if self._code == FLOAT:
-                        return s30(a[key])
+                        return s30(a.item(key))
                     return _scalar_out(a[key], self._code)
                 return _wrap(a[key], self._code, True, self)
         elif tk is slice:
@@ -372,7 +382,7 @@ class ndarray:
                         if -n1 <= k1 < n1:
                             _transient(_HDR)
                             if self._code == FLOAT:
-                                return s30(a[key])
+                                return s30(a.item(k0, k1))
                             return _scalar_out(a[key], self._code)
                     elif t1 is slice and _plain_slice(k1):
                         return _wrap(a[key], self._code, True, self)

@@ -34,7 +34,7 @@ def _square(x, name):
 
 
 def _finite(a, name):
-    if not _np.all(_np.isfinite(a)):
+    if not _np.isfinite(a).all():
         raise ValueError("%s: input contains inf or nan" % name)
 
 
