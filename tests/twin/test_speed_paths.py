@@ -126,3 +126,30 @@ def test_s30_buffer_form_equals_the_struct_form():
     # the rounding really happens: 2 low bits dropped from the float32 pattern, magnitude down
     v = float(np.float32(1.0) + np.float32(2.0 ** -23) * 3)
     assert C.s30(v) == 1.0 and C.s30(-v) == -1.0
+
+
+def test_tuple_slice_assignment_fast_path_equals_the_general_path():
+    """v[s] = (x, y, z) of floats takes the shim's fast path: the same float32 values as the
+    general path (float64 array, then the cast), and the general path still gets ints, nan,
+    values beyond float32 and bad shapes (its errors unchanged)."""
+    import pytest
+    from ulab import _core as C
+    from ulab import numpy as unp
+
+    rng = np.random.default_rng(8)
+    vals = tuple(float(x) for x in rng.standard_normal(3) * 1e3) + (1e-40, 3.3e38)
+    a = unp.zeros(5)
+    a[0:5] = vals
+    ref = np.asarray(vals, dtype=np.float64).astype(np.float32)
+    assert a._a.tobytes() == ref.tobytes()
+    m = unp.zeros((2, 3))
+    m[1, 0:3] = [0.1, 0.2, 0.3]
+    assert m._a[1].tobytes() == np.asarray([0.1, 0.2, 0.3]).astype(np.float32).tobytes()
+    b = unp.zeros(3)
+    b[0:3] = (1, 2.5, float("nan"))                 # int and nan: the general path
+    assert b._a[0] == 1.0 and b._a[1] == 2.5 and np.isnan(b._a[2])
+    b[0:3] = (1e39, -1e39, 0.0)                     # beyond float32: inf, as the general path
+    assert np.isinf(b._a[0]) and np.isinf(b._a[1])
+    with pytest.raises(ValueError):
+        b[0:3] = (1.0, 2.0)
+    assert C.ndarray is type(b)

@@ -427,6 +427,16 @@ class ndarray:
                 elif _fast_key(a, key):
                     a[key] = value
                     return
+            elif tv is tuple or tv is list:
+                # v[0:3] = (x, y, z) of float32-range floats: numpy casts each double to float32
+                # as the float64 array of the path below does (no cast warning possible)
+                if _fast_key(self._a, key):
+                    for x in value:
+                        if type(x) is not float or not -3.0e38 < x < 3.0e38:
+                            break
+                    else:
+                        self._a[key] = value
+                        return
         kind, k = _index(self, key)
         if isinstance(value, ndarray):
             v = value._a
