@@ -25,11 +25,11 @@ import time
 from collections import deque
 
 # Wall time of a cycle with the estimator running over one before it.  Measured after issue 16's
-# speed work: `ADCS_BENCH_REPEATS=4 adcs bench --only mission_speed` on 2026-12-17 at acab00b, 999
-# cycles per CPU-second before the filter against 212 with it (4.7; 801 against 194, 4.1, at the
-# morning's commit; 390 against 50, 7.8, before the speed work).  Only the prior until the first
-# filter cycles are timed.
-POST_FILTER_COST_RATIO = 4.7
+# speed work: `ADCS_BENCH_REPEATS=4 adcs bench --only mission_speed` on 2026-12-17 at f750378, 1,329
+# cycles per CPU-second before the filter against 316 with it (4.2; 999 against 212, 4.7, at
+# acab00b; 390 against 50, 7.8, before the speed work).  Only the prior until the first filter
+# cycles are timed.
+POST_FILTER_COST_RATIO = 4.2
 WINDOW = 200               # cycles in the moving mean of each class
 MODE_DETUMBLE, MODE_MAG_CAL, MODE_DIODE_CAL = 1, 2, 3
 

@@ -99,7 +99,7 @@ def test_eta_follows_the_measured_filter_cost():
 def test_fraction_done_tracks_time_not_cycles():
     _p, out = _fly(CFG, diode_s=0.002 * POST_FILTER_COST_RATIO, mekf_s=0.002 * POST_FILTER_COST_RATIO)
     fr = [(f, tf, k / len(out)) for k, _m, _r, _e, _l, _n, f, tf in out]
-    k = 600        # the end of MAG_CAL: a third of the cycles, 1 / (1 + 2 x 4.7) = about a tenth of the time
+    k = 600        # the end of MAG_CAL: a third of the cycles, 1 / (1 + 2 x 4.2) = about a tenth of the time
     f, tf, cyc = fr[k]
     assert cyc > 0.3 and tf < 1.2 / (1.0 + 2.0 * POST_FILTER_COST_RATIO) and f == pytest.approx(tf, abs=0.01)
     assert fr[-1][0] == pytest.approx(1.0)
