@@ -15,6 +15,17 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def _inside(cd, s0, c0, sinphi, cosphi, cr, rho):
+    # one cell, one cap: c = cos(θ0 - θ) (s0 sin φ) + c0 cos φ; inside where acos(clip(c)) <= rho,
+    # the acos taken only within 1e-9 of cos(rho)
+    c = cd * (s0 * sinphi)
+    c = c + c0 * cosphi
+    if abs(c - cr) <= 1e-9:
+        return math.acos(min(max(c, -1.0), 1.0)) <= rho
+    return c > cr
+
+
 @njit(cache=True, fastmath=False)
 def cap_masks(s0a, c0a, cra, rhoa, tha, both, s0b, c0b, crb, rhob, thb, sinphi, cosphi, ut, col, out):
     """out[j] = cell j inside cap a (and, if ``both``, inside cap b); -> the count of True.
@@ -33,19 +44,9 @@ def cap_masks(s0a, c0a, cra, rhoa, tha, both, s0b, c0b, crb, rhob, thb, sinphi, 
             cb[i] = math.cos(thb - ut[i])
     k = 0
     for j in range(col.size):
-        c = ca[col[j]] * (s0a * sinphi[j])
-        c = c + c0a * cosphi[j]
-        if abs(c - cra) <= 1e-9:
-            inside = math.acos(min(max(c, -1.0), 1.0)) <= rhoa
-        else:
-            inside = c > cra
+        inside = _inside(ca[col[j]], s0a, c0a, sinphi[j], cosphi[j], cra, rhoa)
         if inside and both:
-            c = cb[col[j]] * (s0b * sinphi[j])
-            c = c + c0b * cosphi[j]
-            if abs(c - crb) <= 1e-9:
-                inside = math.acos(min(max(c, -1.0), 1.0)) <= rhob
-            else:
-                inside = c > crb
+            inside = _inside(cb[col[j]], s0b, c0b, sinphi[j], cosphi[j], crb, rhob)
         out[j] = inside
         if inside:
             k += 1

@@ -270,16 +270,9 @@ def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
 
     th_sat, ph_sat, r_sat = _cart2sph(sat)
     th_sun, ph_sun, r_sun = _cart2sph(sun)
-    lit = None
-    if bound is not None:
-        u0, lim = bound
-        rho_sun = math.acos(EARTH_RADIUS_M / (r_sun if r_sun >= EARTH_RADIUS_M
-                                              else r_sun + EARTH_RADIUS_M))
-        ang = math.acos(max(-1.0, min(1.0, float(u0 @ sun) / r_sun)))
-        if ang - lim > rho_sun + 1e-6:
-            return None                     # the whole candidate disc is on the night side
-        if ang + lim < rho_sun - 1e-6:
-            lit = True                      # the whole candidate disc is sunlit
+    lit = _disc_lit(sun, r_sun, bound)
+    if lit is False:
+        return None                         # the whole candidate disc is on the night side
     rho_a = _cap_rho(r_sat)
     rho_b = _cap_rho(r_sun)
     n = cs.theta.shape[0]
@@ -295,6 +288,22 @@ def _cell_kernel(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
     dist = np.empty(n)
     AK.cell_power(float(sat[0]), float(sat[1]), float(sat[2]), cs.xyz, cs.unit, p0, m, p, d, dist)
     return p, d, dist
+
+
+def _disc_lit(sun, r_sun, bound):
+    """With ``bound`` = (u0, lim) (every cell within ``lim`` of ``u0``): False when that whole disc
+    is on the night side by more than 1e-6 rad, True when it is all inside the sunlit cap by as
+    much, else (and without a bound) None: the per-cell sunlit test decides."""
+    if bound is None:
+        return None
+    u0, lim = bound
+    rho_sun = math.acos(EARTH_RADIUS_M / (r_sun if r_sun >= EARTH_RADIUS_M else r_sun + EARTH_RADIUS_M))
+    ang = math.acos(max(-1.0, min(1.0, float(u0 @ sun) / r_sun)))
+    if ang - lim > rho_sun + 1e-6:
+        return False
+    if ang + lim < rho_sun - 1e-6:
+        return True
+    return None
 
 
 def _columns(cs):
@@ -337,56 +346,19 @@ def _incident(sun, th_sun, ph_sun, sy, sx, cs, ein_cache):
 
 
 def _cell_kernel_reference(sat, sun, sy, sx, cs, bound=None, ein_cache=None):
-    """_cell_kernel in numpy array operations (the reference form; the same numbers): albedo.m
-    on the cell set ``cs`` (a _Cells with refl).
-
-    ``bound`` = (u0, lim), optional: every cell of ``cs`` is known to lie within the angle ``lim``
-    of the unit vector ``u0``.  When that whole disc is inside (or outside) the sunlit cap by more
-    than 1e-6 rad, the per-cell sunlit test is skipped, because it would return all True (or all
-    False); this is exact, the test's rounding error being far below 1e-6 rad near the cap edge.
-
-    ``ein_cache``, optional: a 4-list [cells, (si, sj), e_in, e_in * refl] kept by the caller; the incident
-    irradiance per cell depends only on the cell set and the sub-solar grid cell (which moves one
-    cell in about 5 minutes), so it is reused while both are the same (the same numbers).
-
-    Returns None when no cell is both visible and sunlit, else (P, d, dist): P in W/m² per cell
-    of ``cs`` (0 for cells that do not count), the (3, n) satellite-minus-cell vectors and |d|."""
+    """_cell_kernel in numpy array operations: the reference form (the same arguments and
+    returns, the same numbers; albedo.m's per-cell work as ~25 array operations)."""
     th_sat, ph_sat, r_sat = _cart2sph(sat)
     th_sun, ph_sun, r_sun = _cart2sph(sun)
-    # satellite field of view and sunlit cap
-    lit = None
-    if bound is not None:
-        u0, lim = bound
-        rho_sun = math.acos(EARTH_RADIUS_M / (r_sun if r_sun >= EARTH_RADIUS_M
-                                              else r_sun + EARTH_RADIUS_M))
-        ang = math.acos(max(-1.0, min(1.0, float(u0 @ sun) / r_sun)))
-        if ang - lim > rho_sun + 1e-6:
-            return None                     # the whole candidate disc is on the night side
-        if ang + lim < rho_sun - 1e-6:
-            lit = True                      # the whole candidate disc is sunlit
+    lit = _disc_lit(sun, r_sun, bound)      # satellite field of view and sunlit cap
+    if lit is False:
+        return None
     m = _cap_mask(th_sat, ph_sat, r_sat, cs.sinphi, cs.cosphi, cs.theta)
     if lit is None:
         m &= _cap_mask(th_sun, ph_sun, r_sun, cs.sinphi, cs.cosphi, cs.theta)
     if not m.any():
         return None
-    # incident angle from the centre of the sub-solar grid cell (gridangle.m), clipped at 90°
-    si, sj = _rad2idx(th_sun, ph_sun, sy, sx)
-    if ein_cache is not None and ein_cache[0] is cs and ein_cache[1] == (si, sj):
-        e_in = ein_cache[2]
-        p0 = ein_cache[3]
-    else:
-        th2, ph2 = _idx2rad(si, sj, sy, sx)
-        c = np.cos(cs.theta - th2)
-        c *= cs.sinphi * math.sin(ph2)
-        c += cs.cosphi * math.cos(ph2)
-        _clip1(c)
-        np.arccos(c, out=c)
-        np.minimum(c, _HALF_PI, out=c)
-        np.cos(c, out=c)
-        e_in = (AM0_W_M2 * cs.area) * c
-        p0 = e_in * cs.refl
-        if ein_cache is not None:
-            ein_cache[:] = [cs, (si, sj), e_in, p0]
+    p0 = _incident(sun, th_sun, ph_sun, sy, sx, cs, ein_cache)[1]
     # cell -> satellite geometry
     d = sat[:, None] - cs.xyz
     dist = np.sqrt(np.einsum("ij,ij->j", d, d))

@@ -489,6 +489,23 @@ def test_bench_runs_and_reports(capsys, small_model):
     assert "us/call" in out and us > 0
 
 
+def _on_the_edge(rng, th0, ph0, r0, theta, phi):
+    """Move the first quarter of the cells (theta, phi in place) onto the edge of the cap about
+    (th0, ph0) seen from r0: great-circle angle acos(R/r0) + offsets of 0 .. +-1e-8 rad. -> their count."""
+    k = theta.shape[0] // 4
+    rho = math.acos(EARTH_RADIUS_M / r0)
+    off = rng.choice([-1e-8, -1e-10, -1e-12, 0.0, 1e-12, 1e-10, 1e-8], k)
+    az = rng.uniform(0, 2 * math.pi, k)
+    p0 = np.array([math.sin(ph0) * math.cos(th0), math.sin(ph0) * math.sin(th0), math.cos(ph0)])
+    e1 = _unit(np.cross(p0, [0.3, 0.5, 0.8]))
+    e2 = np.cross(p0, e1)
+    a = rho + off
+    v = (np.cos(a)[:, None] * p0 + np.sin(a)[:, None] * (np.cos(az)[:, None] * e1 + np.sin(az)[:, None] * e2))
+    theta[:k] = np.arctan2(v[:, 1], v[:, 0])
+    phi[:k] = np.arccos(np.clip(v[:, 2], -1, 1))
+    return k
+
+
 def test_cap_mask_equals_arccos_on_every_cell():
     """_cap_mask takes the arccos only near the cap's edge: the same booleans as earthfov.m's
     arccos on every cell, including cells placed within 1e-12 .. 1e-8 rad of the edge."""
@@ -497,20 +514,9 @@ def test_cap_mask_equals_arccos_on_every_cell():
     for _ in range(30):
         r0 = EARTH_RADIUS_M + rng.uniform(200e3, 3000e3)
         th0, ph0 = rng.uniform(-math.pi, math.pi), rng.uniform(0.0, math.pi)
-        rho = math.acos(EARTH_RADIUS_M / r0)
         theta = rng.uniform(-math.pi, math.pi, n)
         phi = rng.uniform(0.0, math.pi, n)
-        # a share of the cells on the edge: great-circle angle rho + tiny offsets
-        k = n // 4
-        off = rng.choice([-1e-8, -1e-10, -1e-12, 0.0, 1e-12, 1e-10, 1e-8], k)
-        az = rng.uniform(0, 2 * math.pi, k)
-        p0 = np.array([math.sin(ph0) * math.cos(th0), math.sin(ph0) * math.sin(th0), math.cos(ph0)])
-        e1 = _unit(np.cross(p0, [0.3, 0.5, 0.8]))
-        e2 = np.cross(p0, e1)
-        a = rho + off
-        v = (np.cos(a)[:, None] * p0 + np.sin(a)[:, None] * (np.cos(az)[:, None] * e1 + np.sin(az)[:, None] * e2))
-        theta[:k] = np.arctan2(v[:, 1], v[:, 0])
-        phi[:k] = np.arccos(np.clip(v[:, 2], -1, 1))
+        k = _on_the_edge(rng, th0, ph0, r0, theta, phi)
         args = (th0, ph0, r0, np.sin(phi), np.cos(phi), theta)
         m_fast, m_ref = alb._cap_mask(*args), alb._cap_mask_reference(*args)
         assert m_fast.dtype == bool and np.array_equal(m_fast, m_ref)
@@ -545,18 +551,7 @@ def test_cap_kernel_equals_arccos_on_every_cell():
         cols = rng.uniform(-math.pi, math.pi, 288)
         theta = cols[rng.integers(0, 288, n)]                  # a grid's shared longitudes
         phi = rng.uniform(0.0, math.pi, n)
-        th0, ph0, r0 = caps[0]
-        rho = math.acos(EARTH_RADIUS_M / r0)
-        k = n // 4                                             # a share of the cells on cap 0's edge
-        off = rng.choice([-1e-8, -1e-10, -1e-12, 0.0, 1e-12, 1e-10, 1e-8], k)
-        az = rng.uniform(0, 2 * math.pi, k)
-        p0 = np.array([math.sin(ph0) * math.cos(th0), math.sin(ph0) * math.sin(th0), math.cos(ph0)])
-        e1 = _unit(np.cross(p0, [0.3, 0.5, 0.8]))
-        e2 = np.cross(p0, e1)
-        a = rho + off
-        v = (np.cos(a)[:, None] * p0 + np.sin(a)[:, None] * (np.cos(az)[:, None] * e1 + np.sin(az)[:, None] * e2))
-        theta[:k] = np.arctan2(v[:, 1], v[:, 0])
-        phi[:k] = np.arccos(np.clip(v[:, 2], -1, 1))
+        k = _on_the_edge(rng, *caps[0], theta, phi)              # a share of the cells on cap 0's edge
         sp, cp = np.sin(phi), np.cos(phi)
         ut, inv = np.unique(theta, return_inverse=True)
         refs = [alb._cap_mask_reference(t0, f0, rr, sp, cp, theta) for t0, f0, rr in caps]
