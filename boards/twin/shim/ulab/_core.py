@@ -327,18 +327,8 @@ class ndarray:
         a = self._a
         if a.ndim == 1:
             if self._code == FLOAT:            # element by element, as ulab's iterator reads
-                # s30(a.item(i)) inline (the same buffer steps; no switch between store and load)
-                F, U = _S30_F, _S30_U
-                if SCALAR30:
-                    for i in range(a.shape[0]):
-                        F[0] = a.item(i)
-                        u = U[0]
-                        if (u & 0x7F800000) != 0x7F800000:
-                            U[0] = u & 0xFFFFFFFC
-                        yield F[0]
-                else:
-                    for i in range(a.shape[0]):
-                        yield s30(a.item(i))
+                for i in range(a.shape[0]):
+                    yield s30(a.item(i))       # (a Python float of the same float32 value)
             else:
                 for v in a:
                     yield _scalar_out(v, self._code)
