@@ -87,12 +87,39 @@ class FlightOut:
         self._arr(c, 6)
         self._arr(None if c is None else adcs.alpha_est, 6)
         self._arr(None if c is None else adcs.eps_est, 6)
-        tl = [] if adcs is None else [[int(t), int(m)] for t, m in adcs.timeline]
-        ev = [] if adcs is None else [[int(e[0]), int(e[1]), str(e[2])] for e in adcs.events]
-        js = json.dumps({"timeline": tl, "events": ev}).encode()
+        # The JSON, item by item: the harness shares the flight's heap, and the whole document
+        # (a few KB in one block) could find no hole after a run that had flown in it.  The
+        # length is the sum of the pieces' lengths, counted in a first pass.
+        tl = () if adcs is None else adcs.timeline
+        ev = () if adcs is None else adcs.events
         f.write(b"F")                      # marks the JSON part (a truncated file is seen)
-        f.write(struct.pack("<I", len(js)))
-        f.write(js)
+        f.write(struct.pack("<I", self._json(tl, ev, None)))
+        self._json(tl, ev, f)
+
+    @staticmethod
+    def _json(tl, ev, f):
+        # {"timeline": [[t_ns, mode], ...], "events": [[t_ns, id, text], ...]} written to f
+        # (None: not written); -> its length in bytes.
+        n = 0
+        parts = ((b'{"timeline": [', tl, 2), (b'], "events": [', ev, 3))
+        for head, items, k in parts:
+            if f is not None:
+                f.write(head)
+            n += len(head)
+            first = True
+            for e in items:
+                if not first:
+                    if f is not None:
+                        f.write(b", ")
+                    n += 2
+                first = False
+                b = json.dumps([int(e[0]), int(e[1])] if k == 2 else [int(e[0]), int(e[1]), str(e[2])]).encode()
+                if f is not None:
+                    f.write(b)
+                n += len(b)
+        if f is not None:
+            f.write(b"]}")
+        return n + 2
 
     def stop(self, text):
         b = str(text).encode()[:60000]

@@ -122,8 +122,10 @@ def test_campaign_bar_moves_while_a_run_flies(tmp_path, capsys):
 
     from ground import cli
 
+    # A 30-min run (a few s of wall time): the worker reports every 0.5 s, so a 2-min run could
+    # finish between two reports on a fast machine (CI's did: 0.01 then 1.00).
     rc = cli.main(["montecarlo", "--runs", "1", "--seed", "7", "--out", str(tmp_path), "--no-plots",
-                   "--duration-s", "120", "--workers", "1", "--set", "start_mode=DIODE_CAL"])
+                   "--duration-s", "1800", "--workers", "1", "--set", "start_mode=DIODE_CAL"])
     assert rc == 0
     err = capsys.readouterr().err
     fr = [float(x) for x in re.findall(r"\| (\d\.\d\d)/1 runs", err)]

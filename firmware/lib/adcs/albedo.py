@@ -61,6 +61,10 @@ class Albedo:
         self.k = k
         self._G = np.zeros((3, k))       # view directions, local frame (z = zenith)
         self._PT = np.zeros((k, 3))      # surface normals at the hit points, local frame
+        # (n_max, K) diode-to-view cosines, filled row by row: a (6, 32) float32 transient is
+        # 768 B in one block, which a fragmented heap can lack with 15 KB free (device replays
+        # in 104-111 KiB heaps failed on exactly that); a row is 128 B.
+        self._cd = np.zeros((n_max, k))
         self._w = 0.0                    # solid angle per point (equal weights)
         self._r = -1.0e9
         self.n_max = n_max
@@ -146,10 +150,12 @@ class Albedo:
             cs *= np.interp(sl, self._zx, self._zf)
             sl = None
         rf = 1.0 if self.zonal else self.reflectivity
-        cd = np.dot(np.dot(normals, E), self._G)  # (n, K) cos between diode normal and view direction
-        cd = np.clip(cd, 0.0, 1.0)
-        e = np.dot(cd, cs)                       # (n,)
-        cd = None
+        nE = np.dot(normals, E)                  # (n, 3) diode normals, local frame
+        cd = self._cd
+        G = self._G
+        for i in range(n):                       # cos between diode normal i and view direction k
+            cd[i, :] = np.clip(np.dot(nE[i], G), 0.0, 1.0)
+        e = np.dot(cd[0:n], cs)                  # (n,)
         e *= rf / math.pi * self._w
         out[0:n] = e
         return out

@@ -88,15 +88,20 @@ def _key(name):
 
 
 def encode(name, version, seq, data):
-    # One framed copy (bytes).  name: str; version 0..255; seq 0..2**32-1; data: bytes.
+    # One framed copy (a bytearray).  name: str; version 0..255; seq 0..2**32-1; data: bytes.
     nb = _key(name)
     if len(nb) > MAX_NAME:
         raise ValueError("persist: record name longer than %d bytes" % MAX_NAME)
     if len(data) > MAX_PAYLOAD:
         raise ValueError("persist: record %s of %d bytes, more than %d" % (name, len(data), MAX_PAYLOAD))
-    head = struct.pack(_HDR, MAGIC, FORMAT, version & 0xFF, seq & 0xFFFFFFFF, len(data), len(nb))
-    body = head + nb + bytes(data)
-    return body + struct.pack("<I", _crc(body))
+    # one buffer of the copy's size (concatenating head + name + data + CRC made four)
+    end = _HDR_N + len(nb) + len(data)
+    rec = bytearray(end + 4)
+    struct.pack_into(_HDR, rec, 0, MAGIC, FORMAT, version & 0xFF, seq & 0xFFFFFFFF, len(data), len(nb))
+    rec[_HDR_N:_HDR_N + len(nb)] = nb
+    rec[_HDR_N + len(nb):end] = data
+    struct.pack_into("<I", rec, end, _crc(memoryview(rec)[0:end]))
+    return rec
 
 
 def decode(buf, name=None, version=None):
@@ -118,7 +123,7 @@ def decode(buf, name=None, version=None):
         if n < end + 4:
             return -1, 0, None, "truncated (%d of %d bytes)" % (n, end + 4)
         (crc,) = struct.unpack_from("<I", buf, end)
-        if crc != _crc(bytes(buf[0:end])):
+        if crc != _crc(memoryview(buf)[0:end]):
             return -1, 0, None, "bad CRC"
         if name is not None and bytes(buf[_HDR_N:_HDR_N + nl]) != _key(name):
             return -1, 0, None, "another record's name"
@@ -129,13 +134,21 @@ def decode(buf, name=None, version=None):
         return -1, 0, None, "unreadable (%s)" % type(e).__name__
 
 
+# The slot reads' buffer, made once at import while the heap is whole: f.read(n) allocated the
+# largest copy's size (1,084 B in one block) for every slot read, twice a save, and a save at
+# the end of DIODE_CAL then failed in a fragmented heap with 15 KB free (device replays).
+_RBUF = bytearray(_HDR_N + MAX_NAME + MAX_PAYLOAD + 8)
+
+
 def _read_file(path):
-    # -> bytes, or None when the file does not exist or cannot be read.
+    # -> a memoryview of the file's bytes in _RBUF (valid until the next read), or None when the
+    # file does not exist or cannot be read.  A file longer than any copy reads truncated.
     try:
         with open(path, "rb") as f:
-            return f.read(MAX_PAYLOAD + MAX_NAME + _HDR_N + 8)
+            n = f.readinto(_RBUF)
     except OSError:
         return None
+    return memoryview(_RBUF)[0:n or 0]
 
 
 def _nvm_slots():
