@@ -49,6 +49,7 @@ MAX_NAME = 40
 NVM_SLOT = 512
 _HDR = "<2sBBIHB"       # magic, format, version, seq, length, name length (11 bytes)
 _HDR_N = 11
+_MAX_COPY = _HDR_N + MAX_NAME + MAX_PAYLOAD + 4
 
 _nvm = False            # False: not looked up yet; None: no NVM on this port
 
@@ -134,21 +135,19 @@ def decode(buf, name=None, version=None):
         return -1, 0, None, "unreadable (%s)" % type(e).__name__
 
 
-# The slot reads' buffer, made once at import while the heap is whole: f.read(n) allocated the
-# largest copy's size (1,084 B in one block) for every slot read, twice a save, and a save at
-# the end of DIODE_CAL then failed in a fragmented heap with 15 KB free (device replays).
-_RBUF = bytearray(_HDR_N + MAX_NAME + MAX_PAYLOAD + 8)
-
-
 def _read_file(path):
-    # -> a memoryview of the file's bytes in _RBUF (valid until the next read), or None when the
-    # file does not exist or cannot be read.  A file longer than any copy reads truncated.
+    # -> the file's bytes (at most one copy's length), or None when the file does not exist or
+    # cannot be read.  Read at its own size: f.read(max) allocated the largest copy's size
+    # (1,084 B in one block) for every slot read, and a save at the end of DIODE_CAL then failed
+    # in a fragmented heap with 15 KB free (device replays).
     try:
+        n = os.stat(path)[6]
+        if n > _MAX_COPY:
+            n = _MAX_COPY                 # longer than any copy: decode() refuses what it reads
         with open(path, "rb") as f:
-            n = f.readinto(_RBUF)
+            return f.read(n)
     except OSError:
         return None
-    return memoryview(_RBUF)[0:n or 0]
 
 
 def _nvm_slots():
