@@ -88,38 +88,28 @@ class FlightOut:
         self._arr(None if c is None else adcs.alpha_est, 6)
         self._arr(None if c is None else adcs.eps_est, 6)
         # The JSON, item by item: the harness shares the flight's heap, and the whole document
-        # (a few KB in one block) could find no hole after a run that had flown in it.  The
-        # length is the sum of the pieces' lengths, counted in a first pass.
-        tl = () if adcs is None else adcs.timeline
-        ev = () if adcs is None else adcs.events
+        # (a few KB in one block) could find no hole after a run that had flown in it.  Its
+        # length goes in front, patched once the pieces are written.
         f.write(b"F")                      # marks the JSON part (a truncated file is seen)
-        f.write(struct.pack("<I", self._json(tl, ev, None)))
-        self._json(tl, ev, f)
-
-    @staticmethod
-    def _json(tl, ev, f):
-        # {"timeline": [[t_ns, mode], ...], "events": [[t_ns, id, text], ...]} written to f
-        # (None: not written); -> its length in bytes.
+        at = f.tell()
+        f.write(struct.pack("<I", 0))
         n = 0
-        parts = ((b'{"timeline": [', tl, 2), (b'], "events": [', ev, 3))
-        for head, items, k in parts:
-            if f is not None:
-                f.write(head)
+        for head, items, k in ((b'{"timeline": [', () if adcs is None else adcs.timeline, 2),
+                               (b'], "events": [', () if adcs is None else adcs.events, 3)):
+            f.write(head)
             n += len(head)
-            first = True
-            for e in items:
-                if not first:
-                    if f is not None:
-                        f.write(b", ")
-                    n += 2
-                first = False
+            for i, e in enumerate(items):
                 b = json.dumps([int(e[0]), int(e[1])] if k == 2 else [int(e[0]), int(e[1]), str(e[2])]).encode()
-                if f is not None:
-                    f.write(b)
+                if i:
+                    f.write(b", ")
+                    n += 2
+                f.write(b)
                 n += len(b)
-        if f is not None:
-            f.write(b"]}")
-        return n + 2
+        f.write(b"]}")
+        end = f.tell()
+        f.seek(at)
+        f.write(struct.pack("<I", n + 2))
+        f.seek(end)
 
     def stop(self, text):
         b = str(text).encode()[:60000]

@@ -37,10 +37,10 @@ def test_33_state_mission_flies_in_the_110_kib_target_heap(tmp_path):
     r = interp.replay(tape, dev_out, form="frozen", heap=TARGET_HEAP)
     assert r.ok, "replay in %d KiB ended %s:\n%s" % (TARGET_HEAP // 1024, r.status, r.stdout[-2000:])
     dev = rc.read(dev_out)
-    diff = rc.compare(rc.read(twin_out), dev)
+    twin = rc.read(twin_out)
+    diff = rc.compare(twin, dev)
     assert diff is None, "in a %d KiB heap: %s" % (TARGET_HEAP // 1024, diff)
     assert int(dev.mem_errors[-1]) == 0
-    twin = rc.read(twin_out)
     for shift in LAYOUT_SHIFTS:
         r = interp.replay(tape, dev_out, form="frozen", heap=TARGET_HEAP - shift)
         assert r.ok, "replay in %d B (110 KiB - %d) ended %s:\n%s" % (
