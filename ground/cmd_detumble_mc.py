@@ -37,7 +37,13 @@ from ground import validate as V
 NAME = "detumble-mc"
 HELP = "Monte Carlo of the DETUMBLE laws from a fast tumble: time to tau_1 and to 1 deg/s, CDF per law"
 
-LAWS = ("bdot", "bcross", "projection")
+LAWS = ("bdot", "bcross", "projection", "dnm", "dnm-truth-rate")
+# Study laws (not flight code, ground/dnm_law.py): Willis et al. 2024's discrete non-monotonic law
+# in place of the flight's DETUMBLE law (the flight flies "projection" and its command is replaced
+# from the first cycle on; the bias tracker, the B-dot fallback, the coil chain stay the flight's),
+# with its own estimate of the orbital field rate ("dnm") or with the TRUE one ("dnm-truth-rate":
+# the simulator's dB_eci/dt rotated by the true attitude, i.e. a perfect field prediction).
+STUDY_LAWS = ("dnm", "dnm-truth-rate")
 PROFILES = ("thesis-stated", "thesis-effective")
 
 
@@ -163,7 +169,8 @@ def one_run(job):
         sc = load_scenario(job["scenario"], job["sim_over"])
         sim = Simulator(sc, seed=job["seed"])
         cap_s = float(job["cap_s"])
-        cfg = fconfig.Config(flight_config_for(sc, job["law"], cap_s, job.get("extra")))
+        study = job["law"] in STUDY_LAWS
+        cfg = fconfig.Config(flight_config_for(sc, "projection" if study else job["law"], cap_s, job.get("extra")))
         if cfg.errors:
             raise ValueError("flight config rejected: %s" % "; ".join(cfg.errors))
         board = Board(sim, duration_s=cap_s)
@@ -174,8 +181,33 @@ def one_run(job):
 
         collector = FlightCollector()
 
+        def install_study_law(adcs):
+            # the flight's DETUMBLE law object keeps its place; its command becomes the study law's
+            from ground.dnm_law import DnmLaw
+            from sim.simulator import rot_n2b_rows
+
+            dr = adcs.ctl.detumbler_rough
+            law = DnmLaw(cfg.inertia_kg_m2, adcs.ctl.dipole_limits(), float(cfg.coil_deadband_Am2),
+                         cycle_s=int(cfg.cycle_ms) / 1000.0)
+            truth_rate = job["law"] == "dnm-truth-rate"
+
+            def command(omega, B, out, dt_s=None):
+                ob = None
+                if truth_rate:
+                    t, hk = sim.t_s, sim.knot_s          # the truth field's knots (inside the chunk)
+                    e = sim._env_at([t - hk, t + hk])
+                    dB = (e[1, 6:9] - e[0, 6:9]) / (2.0 * hk)
+                    ob = [float(x) for x in rot_n2b_rows(np.asarray(sim.truth_state().q)[None, :], dB[None, :])[0]]
+                ok = law.command(omega, B, out, dt_s, bdot_orb=ob)
+                dr.saturated = law.saturated
+                return ok
+            dr.command = command
+            dr.reset = law.reset
+
         def hook(adcs):
             collector.cycle()
+            if st["adcs"] is None and study:
+                install_study_law(adcs)
             i = st["i"]
             if i >= n:
                 return
