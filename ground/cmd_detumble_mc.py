@@ -18,6 +18,13 @@ the run stops once below 1 deg/s for --settle-s.  Also the flight's exit test re
 flight computed each cycle (|g - beta^| and |db/dt|, adcs.modes._detumbled's condition, held
 detumble_hold_s): when it would have left DETUMBLE and the true rate then.
 
+Study laws (``--laws dnm,dnm-truth-rate``, ground/dnm_law.py, not flight code): Willis et al.
+2024's discrete non-monotonic law flies in place of the flight's DETUMBLE law (the flight is
+configured with "projection" and that law object's command is replaced before its first use; the
+bias tracker, the B-dot fallback until the bias estimate exists, the dead-band modulator and the
+coil chain stay the flight's), with its own estimate of the orbital field rate ("dnm") or the
+simulator's true one ("dnm-truth-rate", a perfect field prediction).
+
 The diodes are not used by any DETUMBLE law, so the simulator's albedo model is switched off
 (sensors.sun.albedo = false) to save time; everything else is the scenario's.
 

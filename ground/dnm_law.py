@@ -5,7 +5,7 @@ Not flight code.  The law is written as flight code would be (plain floats, noth
 call, the flight's dead-band modulator), but it is not on the drive: on the twin it beats the
 flight's projection law only when it is given a good prediction of the field (below), which the
 uncalibrated magnetometer of DETUMBLE cannot give, and the frozen flight image has no room for it
-(``tests/device/test_frozen_flash.py``: 1.6 KB compiled, the image about 1 KB from its margin).
+(``tests/device/test_frozen_flash.py``: 1.3 KB compiled, the image about 1 KB from its margin).
 
 The law.  The field T_S from now is predicted from its orbital rate in the present body axes,
 B2 = B1 + T_S dB_orb/dt, with b1 = B1/|B1| and b2 = B2/|B1| (so a field that will be stronger
@@ -34,7 +34,8 @@ K = 3.0e3           # A m^2 per N m s: the paper's gain
 ALPHA = 100.0       # weight of the two-step term
 T_S = 600.0         # derivative horizon (10 min)
 TAU_S = 300.0       # low-pass of the estimated orbital field rate (a 150 s double smoothing, less
-                    # lag, did worse on the twin: 94 % against 96 % of 100 1U runs below 1 deg/s)
+                    # lag, did worse on the twin: 80 % against 95 % of 100 1U runs below 1 deg/s
+                    # within 1.5 h)
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
