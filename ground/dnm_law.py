@@ -1,11 +1,11 @@
 """Discrete non-monotonic detumbling (Willis, Fisch, Seletskiy & Manchester 2024, arXiv 2407.02724,
 "Building a Better B-Dot"; anchors.md §3.2), for the ``adcs detumble-mc`` study of issue 14.
 
-Not flight code.  The law is written as flight code would be (plain floats, nothing allocated per
-call, the flight's dead-band modulator), but it is not on the drive: on the twin it beats the
-flight's projection law only when it is given a good prediction of the field (below), which the
-uncalibrated magnetometer of DETUMBLE cannot give, and the frozen flight image has no room for it
+Not flight code: desktop numpy.  On the twin it beats the flight's projection law only when it is
+given a good prediction of the field (below), which the uncalibrated magnetometer of DETUMBLE
+cannot give, and the frozen flight image has no room for a port of it
 (``tests/device/test_frozen_flash.py``: 1.3 KB compiled, the image about 1 KB from its margin).
+It drives the coils through the flight's own dead-band modulator (``adcs.deadband``).
 
 The law.  The field T_S from now is predicted from its orbital rate in the present body axes,
 B2 = B1 + T_S dB_orb/dt, with b1 = B1/|B1| and b2 = B2/|B1| (so a field that will be stronger
@@ -30,63 +30,30 @@ Units: omega rad/s, B uT (body), dB_orb/dt uT/s (body), h N m s, m A m^2.
 """
 import math
 
+import numpy as np
+from scipy.spatial.transform import Rotation
+
 K = 3.0e3           # A m^2 per N m s: the paper's gain
 ALPHA = 100.0       # weight of the two-step term
 T_S = 600.0         # derivative horizon (10 min)
 TAU_S = 300.0       # low-pass of the estimated orbital field rate (a 150 s double smoothing, less
                     # lag, did worse on the twin: 80 % against 95 % of 100 1U runs below 1 deg/s
                     # within 1.5 h)
-_ZERO3 = (0.0, 0.0, 0.0)
 
 
-def rotate_by_rate(v, w, dt, out):
-    """out = R(-w dt) v: a vector fixed in inertial space, in body axes dt later (Rodrigues about
-    -w by |w| dt); out may be v."""
-    w0, w1, w2 = w[0], w[1], w[2]
-    wn = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-    v0, v1, v2 = v[0], v[1], v[2]
-    phi = wn * dt
-    if not (phi > 1e-12):
-        out[0], out[1], out[2] = v0, v1, v2
-        return
-    kx, ky, kz = -w0 / wn, -w1 / wn, -w2 / wn
-    c, s = math.cos(phi), math.sin(phi)
-    kv = (kx * v0 + ky * v1 + kz * v2) * (1.0 - c)
-    out[0] = v0 * c + (ky * v2 - kz * v1) * s + kx * kv
-    out[1] = v1 * c + (kz * v0 - kx * v2) * s + ky * kv
-    out[2] = v2 * c + (kx * v1 - ky * v0) * s + kz * kv
+def _hat(v):
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def dnm_solve(b1, b2, h, A, out):
-    """The two-step least squares (module docstring): (I + Q) [m1; m2] = q with
-    Q = [[(1 + ALPHA) P11, ALPHA P12], [ALPHA P21, ALPHA P22]], Pij = [bi]x^T [bj]x
-    = (bi . bj) I - bj bi^T, q = [(1 + ALPHA) h x b1; ALPHA h x b2]  ([b]x^T y = y x b).
-    A: 42 floats (the 6x7 augmented matrix, reused); out[0:3] = m1 (N m s).  Gauss-Jordan without
-    pivoting: the matrix is I plus a Gram matrix, so every pivot is at least 1."""
-    al = ALPHA
-    for i in range(6):
-        bi = b1 if i < 3 else b2
-        r = i % 3
-        for j in range(6):
-            bj = b1 if j < 3 else b2
-            c = j % 3
-            p = -bj[r] * bi[c]
-            if r == c:
-                p += bi[0] * bj[0] + bi[1] * bj[1] + bi[2] * bj[2]
-            wt = (1.0 + al) if (i < 3 and j < 3) else al
-            A[7 * i + j] = wt * p + (1.0 if i == j else 0.0)
-        r1, r2 = (r + 1) % 3, (r + 2) % 3
-        A[7 * i + 6] = ((1.0 + al) if i < 3 else al) * (h[r1] * bi[r2] - h[r2] * bi[r1])
-    for k in range(6):
-        d = A[7 * k + k]
-        for j in range(k, 7):
-            A[7 * k + j] /= d
-        for i in range(6):
-            f = A[7 * i + k]
-            if i != k and f != 0.0:
-                for j in range(k, 7):
-                    A[7 * i + j] -= f * A[7 * k + j]
-    out[0], out[1], out[2] = A[6], A[13], A[20]
+def dnm_solve(b1, b2, h):
+    """m1 (N m s) of the two-step least squares (module docstring), from its normal equations
+    (I + Q) [m1; m2] = q, Q = [[(1 + ALPHA) P11, ALPHA P12], [ALPHA P21, ALPHA P22]],
+    Pij = [bi]x^T [bj]x, q = [(1 + ALPHA) [b1]x^T h; ALPHA [b2]x^T h]."""
+    X1, X2 = _hat(b1), _hat(b2)
+    a = ALPHA
+    Q = np.block([[(1.0 + a) * X1.T @ X1, a * X1.T @ X2], [a * X2.T @ X1, a * X2.T @ X2]])
+    q = np.concatenate([(1.0 + a) * X1.T @ h, a * X2.T @ h])
+    return np.linalg.solve(np.eye(6) + Q, q)[:3]
 
 
 class DnmLaw:
@@ -105,25 +72,18 @@ class DnmLaw:
         shimpath.activate()
         from adcs.deadband import Deadband
 
-        try:
-            J = [[float(inertia[i][j]) for j in range(3)] for i in range(3)]
-        except TypeError:
-            J = [[float(inertia[i]) if i == j else 0.0 for j in range(3)] for i in range(3)]
-        if not all(J[i][i] > 0.0 and math.isfinite(J[i][i]) for i in range(3)):
-            raise ValueError("DnmLaw: inertia must be positive (kg m^2), got %r" % (inertia,))
-        mm = [float(m_max_Am2[i]) for i in range(3)]
-        if not all(v > 0.0 and math.isfinite(v) for v in mm):
+        J = np.asarray(inertia, float)
+        J = np.diag(J) if J.shape == (3,) else J
+        if J.shape != (3, 3) or not np.all(np.isfinite(J)) or not np.all(np.diag(J) > 0.0):
+            raise ValueError("DnmLaw: inertia must be 3 positive values or a 3x3 matrix (kg m^2), got %r" % (inertia,))
+        mm = np.asarray(m_max_Am2, float)
+        if mm.shape != (3,) or not np.all(np.isfinite(mm)) or not np.all(mm > 0.0):
             raise ValueError("DnmLaw: m_max_Am2 must be 3 positive limits (A m^2), got %r" % (m_max_Am2,))
         self.J = J
         self.m_max = mm
-        self._mod = Deadband(deadband_Am2, mm, leak, cycle_s) if deadband_Am2 > 0.0 else None
-        self._A = [0.0] * 42            # the 6x7 augmented system (dnm_solve)
-        self._Bp = [0.0, 0.0, 0.0]      # previous field (uT)
-        self.ob = [0.0, 0.0, 0.0]       # the estimated orbital field rate, body axes (uT/s)
-        self._v = [0.0, 0.0, 0.0]
-        self._h = [0.0, 0.0, 0.0]
-        self._b1 = [0.0, 0.0, 0.0]
-        self._b2 = [0.0, 0.0, 0.0]
+        self._mod = Deadband(deadband_Am2, mm.tolist(), leak, cycle_s) if deadband_Am2 > 0.0 else None
+        self._Bp = np.zeros(3)          # previous field (uT)
+        self.ob = np.zeros(3)           # the estimated orbital field rate, body axes (uT/s)
         self.n_ob = 0                   # samples in the field-rate filter
         self.saturated = False
         self.n_invalid = 0
@@ -134,21 +94,18 @@ class DnmLaw:
             self._mod.reset()
 
     def _update_orbit_rate(self, w, B, dt_s):
-        # r = (B_k - R(-w dt) B_{k-1}) / dt, low-passed over TAU_S in inertial space -> True once
-        # the estimate has 10 samples
-        Bp, v, n = self._Bp, self._v, self.n_ob
+        # r = (B_k - R(-w dt) B_{k-1}) / dt, low-passed over TAU_S in inertial space (the state
+        # turned by R(-w dt) each cycle) -> True once the estimate has 10 samples
+        n = self.n_ob
         ok = n > 0 and dt_s is not None and 0.0 < dt_s <= 10.0
         if ok:
-            rotate_by_rate(Bp, w, dt_s, v)
-            ob = self.ob
-            rotate_by_rate(ob, w, dt_s, ob)
+            R = Rotation.from_rotvec(-w * dt_s)
             a = 1.0 / n if n < TAU_S / dt_s else dt_s / TAU_S
-            for i in range(3):
-                ob[i] += a * ((B[i] - v[i]) / dt_s - ob[i])
+            self.ob = R.apply(self.ob)
+            self.ob += a * ((B - R.apply(self._Bp)) / dt_s - self.ob)
         elif n > 0:
             n = 0                       # a gap: start the filter again
-        for i in range(3):
-            Bp[i] = B[i]
+        self._Bp = B
         self.n_ob = n + 1
         return ok and n >= 10
 
@@ -159,33 +116,23 @@ class DnmLaw:
         return False
 
     def command(self, omega_rad_s, B_uT, out, dt_s=None, bdot_orb=None):
-        bx, by, bz = B_uT[0], B_uT[1], B_uT[2]
-        bn = math.sqrt(bx * bx + by * by + bz * bz)
+        B = np.array([float(B_uT[i]) for i in range(3)])
+        bn = float(np.linalg.norm(B))
         if not math.isfinite(bn) or bn < 1.0:
             self.n_ob = 0
             return self._zero(out)
         if omega_rad_s is None:
             return self._zero(out)
-        wx, wy, wz = omega_rad_s[0], omega_rad_s[1], omega_rad_s[2]
-        if not (math.isfinite(wx) and math.isfinite(wy) and math.isfinite(wz)):
+        w = np.array([float(omega_rad_s[i]) for i in range(3)])
+        if not np.all(np.isfinite(w)):
             return self._zero(out)
-        have = self._update_orbit_rate(omega_rad_s, B_uT, dt_s)
-        ob = bdot_orb if bdot_orb is not None else (self.ob if have else _ZERO3)
-        J, h, b1, b2 = self.J, self._h, self._b1, self._b2
+        have = self._update_orbit_rate(w, B, dt_s)
+        ob = np.asarray(bdot_orb, float) if bdot_orb is not None else (self.ob if have else np.zeros(3))
+        m = np.tanh(K * dnm_solve(B / bn, (B + T_S * ob) / bn, self.J @ w))
+        self.saturated = bool(np.any(np.abs(m) > self.m_max))
+        m = np.clip(m, -self.m_max, self.m_max)
         for i in range(3):
-            h[i] = J[i][0] * wx + J[i][1] * wy + J[i][2] * wz
-            b1[i] = B_uT[i] / bn
-            b2[i] = (B_uT[i] + T_S * ob[i]) / bn
-        dnm_solve(b1, b2, h, self._A, out)
-        mm = self.m_max
-        self.saturated = False
-        for i in range(3):
-            e = math.exp(-2.0 * min(abs(K * out[i]), 40.0))
-            v = math.copysign((1.0 - e) / (1.0 + e), out[i])          # tanh(K m1)
-            if abs(v) > mm[i]:
-                v = math.copysign(mm[i], v)
-                self.saturated = True
-            out[i] = v
+            out[i] = float(m[i])
         if self._mod is not None:
             self._mod.apply(out, 1.0, omega_rad_s, out)
         return True

@@ -40,8 +40,7 @@ def test_solve_is_the_two_step_least_squares_of_willis_2024():
         M = np.block([[np.eye(3), Z], [Z, np.eye(3)], [_hat(b1), Z], [sa * _hat(b1), sa * _hat(b2)]])
         y = np.concatenate([np.zeros(6), h, sa * h])
         ref = np.linalg.lstsq(M, y, rcond=None)[0][:3]
-        A, out = [0.0] * 42, [0.0] * 3
-        dnm_solve(b1.tolist(), b2.tolist(), h.tolist(), A, out)
+        out = dnm_solve(b1, b2, h)
         np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12 * np.linalg.norm(h))
 
 
