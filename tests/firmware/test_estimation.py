@@ -57,7 +57,7 @@ def spun_about_the_sun(seed, rate_deg_s=5.8):
     return tr
 
 
-def fly(tr, hold_sigma, out=(150, 450), end=600):
+def fly(tr, hold_sigma, out=(150, 450), end=600, **mekf_cfg):
     """Fly the estimator 1 Hz from t = 0 to ``end`` s with the gyro lost over ``out``; -> (errors
     per second, event texts, filter)."""
     lines = []
@@ -66,6 +66,7 @@ def fly(tr, hold_sigma, out=(150, 450), end=600):
     est = Estimation(cfg, mekf, log, Health(log), False)
     est.new("mekf", None, None, None, None)
     est.filter.cfg["hold_sigma_rad_s"] = hold_sigma
+    est.filter.cfg.update(mekf_cfg)
     est.bias_init = None
     env = Env()
     m = Meas()
@@ -104,14 +105,23 @@ def test_gyro_outage_in_spin_pointing_holds_the_rate_and_reacquires(monkeypatch)
 
 
 def test_without_the_held_rate_the_spin_phase_is_lost_for_good(monkeypatch):
-    # The behaviour the fix replaced (hold_sigma 0: no predict while the gyro is out): the
-    # diodes agree with any spin phase, the magnetometer block is gated, the Sun block is used,
-    # so no TRIAD re-init ever fires and the error stays large.  This is what makes the test
-    # above meaningful.
+    # The behaviour the fix replaced (hold_sigma 0: no predict while the gyro is out) with the
+    # magnetometer-lockout rule off (lockout_norm_frac < 0): the diodes agree with any spin
+    # phase, the magnetometer block is gated, the Sun block is used, so no TRIAD re-init ever
+    # fires and the error stays large.  This is what makes the test above meaningful.
+    _skip_bias_init(monkeypatch)
+    tr = spun_about_the_sun(1)
+    err, lines, f = fly(tr, hold_sigma=0.0, lockout_norm_frac=-1.0)
+    assert err[560:600].mean() > 20.0 and f.reinits == 0
+
+
+def test_the_magnetometer_lockout_rule_alone_recovers_the_spin_phase(monkeypatch):
+    # The same lockout (no held rate) with the lockout rule on: 30 magnetometer gatings whose |B|
+    # agrees with the model flag a TRIAD re-init, and the phase comes back.
     _skip_bias_init(monkeypatch)
     tr = spun_about_the_sun(1)
     err, lines, f = fly(tr, hold_sigma=0.0)
-    assert err[560:600].mean() > 20.0 and f.reinits == 0
+    assert f.reinits >= 1 and err[560:600].mean() < 2.0, err[440:600:10]
 
 
 def test_a_short_outage_keeps_the_estimate_without_a_reinit(monkeypatch):

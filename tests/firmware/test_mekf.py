@@ -786,3 +786,51 @@ def test_triad_waits_for_a_usable_sun_field_geometry():
     assert err_deg(f64(f.q), tr.q(0.0)) < 12.0
     with pytest.raises(ValueError, match="triad_min_sep_deg"):
         mekf.MEKF({"triad_min_sep_deg": 120.0})
+
+
+def _turn_about_the_sun_line(f, tr, t, deg):
+    # the estimate turned about the body Sun direction: the diodes still fit, the field does not
+    R = q2R(tr.q(t))                                   # body -> inertial
+    s_B = R.inv().apply(onp.asarray(tr.s, float))
+    s_B /= onp.linalg.norm(s_B)
+    f.q[:] = u(R2q(R * Rotation.from_rotvec(math.radians(deg) * s_B)))
+
+
+def test_magnetometer_lockout_triggers_triad_reinit():
+    """Run 55 of the thesis-effective simultaneous pointing campaign: the attitude wrong about the
+    Sun line, the magnetometer block gated at every update while the diode block kept being
+    applied, so 'every block gated' never happened and the filter never re-initialised.  Now
+    ``reinit_after`` consecutive magnetometer gatings whose |B| agrees with the model flag a
+    TRIAD re-init too; the estimate comes back."""
+    f, tr = _lit_filter()
+    f.cfg["reinit_after"] = 5
+    _turn_about_the_sun_line(f, tr, 20.0, 60.0)
+    assert err_deg(f64(f.q), tr.q(20.0)) > 50.0
+    codes = []
+    for k in range(5):
+        g, m, cur, lit = tr.meas(20.0 + k)
+        if k:
+            f.predict(u(g), 1.0)
+        codes.append(f.update(u(m), u(cur), u(tr.BN(20.0 + k)), u(tr.s), lit))
+    assert f.rejected["gate_mag"] == 5 and f.needs_init
+    assert codes.count(mekf.UPD_OK) >= 3               # the diodes kept applying: 'all gated' never 5 in a row
+    g, m, cur, lit = tr.meas(25.0)
+    assert f.update(u(m), u(cur), u(tr.BN(25.0)), u(tr.s), lit) == mekf.UPD_INIT
+    assert f.reinits == 1 and err_deg(f64(f.q), tr.q(25.0)) < 12.0
+
+
+def test_a_magnetometer_that_disagrees_with_the_field_model_is_only_gated():
+    """A magnetometer reading 3 |B| (the attitude right): gated at every update while the diodes
+    apply, but the sensor, not the attitude, is suspect, so its gating never asks for a re-init
+    (TRIAD would trust it)."""
+    f, tr = _lit_filter()
+    f.cfg["reinit_after"] = 5
+    codes = []
+    for k in range(12):
+        g, m, cur, lit = tr.meas(20.0 + k)
+        if k:
+            f.predict(u(g), 1.0)
+        codes.append(f.update(u(3.0 * onp.asarray(m, float)), u(cur), u(tr.BN(20.0 + k)), u(tr.s), lit))
+    assert f.rejected["gate_mag"] == 12 and codes.count(mekf.UPD_OK) == 12
+    assert not f.needs_init and f.reinits == 0
+    assert err_deg(f64(f.q), tr.q(31.0)) < 10.0          # diodes only: the rotation about the Sun drifts

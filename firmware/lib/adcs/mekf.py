@@ -272,6 +272,7 @@ class MEKF:
         self.last_chi2_sun = 0.0
         self.last_rows = 0
         self._gated_run = 0
+        self._mag_gated_run = 0          # consecutive lockout-like magnetometer gatings
         self._w2_k = 0                   # predicts since the last calibration-noise step
         self._w2_c = 0                   # the block of six calibration states it does next
         self._w2_acc = [0.0] * ((self.n_max - 1) // 6)   # s of walk not yet added, per block

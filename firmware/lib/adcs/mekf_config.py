@@ -72,7 +72,11 @@ DEFAULTS = {
                              # helped one seed and let biased diode rows in on another)
     "max_dt_s": 60.0,        # predict rejects dt outside (0, max_dt_s]
     "max_rate_rad_s": 10.0,  # predict rejects |gyro| above this
-    "reinit_after": 30,      # consecutive gated updates before a TRIAD re-init (0 = never)
+    "reinit_after": 30,      # consecutive gated updates before a TRIAD re-init (0 = never); also
+                             # consecutive updates whose magnetometer block alone was gated while
+                             # |B| agreed with the model (a lockout: the attitude is wrong, not
+                             # the sensor; the diodes alone cannot see the rotation about the Sun)
+    "lockout_norm_frac": 0.1,   # |B| agrees: | |y| - |h| | <= this x |h| + 1 uT
     # gyro outage (estimation.py): the filter propagates with the last good rate, whose error
     # (1 sigma, rad/s) grows the attitude uncertainty linearly, sigma_att = hold_sigma t; past
     # hold_reinit_rad it re-initialises by TRIAD at the next sunlit update (a spin-stabilised

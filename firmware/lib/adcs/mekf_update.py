@@ -85,6 +85,7 @@ def init_triad(flt, mag_uT, sun, B_eci_uT, s_eci_unit, albedo=None):
     flt.initialized = True
     flt.needs_init = False
     flt._gated_run = 0
+    flt._mag_gated_run = 0
     return True
 
 
@@ -160,9 +161,9 @@ def update(flt, mag_uT, sun, B_eci_uT, s_eci_unit, lit_fraction, albedo=None):
         flt.n_update += 1
     elif gated:
         flt._gated_run += 1
-        lim = int(flt.cfg["reinit_after"])
-        if lim > 0 and flt._gated_run >= lim:
-            flt.needs_init = True
+    lim = int(flt.cfg["reinit_after"])
+    if lim > 0 and (flt._gated_run >= lim or flt._mag_gated_run >= lim):
+        flt.needs_init = True
     return UPD_OK if applied else UPD_NONE
 
 
@@ -226,6 +227,16 @@ def _batch(flt, mag_ok, mag_uT, B_eci_uT, sun_ok, sun, s_eci_unit, lit, albedo):
         if _gate(flt, chi2, 0, mm, "gate_mag", "mag", True):
             a = mm
             gated = True
+            # gated although |B| agrees with the model: counted towards a re-init (lockout)
+            y, h = flt._y, flt._h
+            hn = math.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
+            yn = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+            if abs(yn - hn) <= float(flt.cfg["lockout_norm_frac"]) * hn + 1.0:
+                flt._mag_gated_run += 1
+            else:
+                flt._mag_gated_run = 0
+        else:
+            flt._mag_gated_run = 0
     if ms:
         chi2 = _block_chi2(flt, mm, ms)
         if ms >= 3 and not (mm and a) and _over(flt, chi2, ms) > float(flt.cfg["gate_hard"]):
