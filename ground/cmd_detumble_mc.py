@@ -18,19 +18,24 @@ the run stops once below 1 deg/s for --settle-s.  Also the flight's exit test re
 flight computed each cycle (|g - beta^| and |db/dt|, adcs.modes._detumbled's condition, held
 detumble_hold_s): when it would have left DETUMBLE and the true rate then.
 
-Study laws (``--laws dnm,dnm-truth-rate``, ground/dnm_law.py, not flight code): Willis et al.
+Flight law "dnm" (adcs.detumble: Willis et al. 2024's discrete non-monotonic law with the field
+prediction of adcs.detumble.FieldPredictor, the on-board model field rotated by a coarse TRIAD
+attitude; the projection law whenever there is no prediction).
+
+Study laws (``--laws dnm-own-rate,dnm-truth-rate,dnm-triad``, ground/dnm_law.py, not flight code): Willis et al.
 2024's discrete non-monotonic law flies in place of the flight's DETUMBLE law (the flight is
 configured with "projection" and that law object's command is replaced before its first use; the
 bias tracker, the B-dot fallback until the bias estimate exists, the dead-band modulator and the
-coil chain stay the flight's), with its own estimate of the orbital field rate ("dnm") or the
+coil chain stay the flight's), with its own estimate of the orbital field rate ("dnm-own-rate") or the
 simulator's true one ("dnm-truth-rate", a perfect field prediction), or the one a flight could
 make without an estimator ("dnm-triad", ground/dnm_law.py TriadFieldRate: the rate of the flight's
 own model field, adcs.environment at the board's position fix, rotated into the body by a TRIAD on
 the raw magnetometer and the diode Sun vector whenever sunlit, propagated by g - beta^ for up to
 300 s; the flight's projection law flies whenever there is no such prediction, e.g. in eclipse).
 
-The diodes are not used by any DETUMBLE law, so the simulator's albedo model is switched off
-(sensors.sun.albedo = false) to save time; everything else is the scenario's.
+Only "dnm" and "dnm-triad" use the diodes (for their TRIAD); when neither is flown the
+simulator's albedo model is switched off (sensors.sun.albedo = false) to save time; everything
+else is the scenario's.
 
 Prints a table per law and writes OUT/detumble_mc.json (per run), OUT/detumble_mc.csv,
 OUT/cdf_<law>.png (CDF of the two times per law) and OUT/cdf_all.png.
@@ -48,16 +53,17 @@ from ground import validate as V
 NAME = "detumble-mc"
 HELP = "Monte Carlo of the DETUMBLE laws from a fast tumble: time to tau_1 and to 1 deg/s, CDF per law"
 
-LAWS = ("bdot", "bcross", "projection", "dnm", "dnm-truth-rate", "dnm-triad")
+LAWS = ("bdot", "bcross", "projection", "dnm", "dnm-own-rate", "dnm-truth-rate", "dnm-triad")
 # Study laws (not flight code, ground/dnm_law.py): Willis et al. 2024's discrete non-monotonic law
 # in place of the flight's DETUMBLE law (the flight flies "projection" and its command is replaced
 # from the first cycle on; the bias tracker, the B-dot fallback, the coil chain stay the flight's),
-# with its own estimate of the orbital field rate ("dnm") or with the TRUE one ("dnm-truth-rate":
+# with its own estimate of the orbital field rate ("dnm-own-rate") or with the TRUE one ("dnm-truth-rate":
 # the simulator's dB_eci/dt rotated by the true attitude, i.e. a perfect field prediction), or with
 # the prediction a flight could make ("dnm-triad": the flight's own IGRF/Sun/position models rotated
 # by a TRIAD on the raw magnetometer and diodes when sunlit, dnm_law.TriadFieldRate; the flight's
 # projection law whenever that has no prediction).
-STUDY_LAWS = ("dnm", "dnm-truth-rate", "dnm-triad")
+STUDY_LAWS = ("dnm-own-rate", "dnm-truth-rate", "dnm-triad")
+DIODE_LAWS = ("dnm", "dnm-triad")     # laws that use the diode Sun vector (albedo stays on)
 PROFILES = ("thesis-stated", "thesis-effective")
 
 
@@ -211,7 +217,7 @@ def one_run(job):
                 tfr = TriadFieldRate()
                 env, m = adcs.env, adcs.meas
 
-                def command(omega, B, out, dt_s=None):
+                def command(omega, B, out, dt_s=None, _ob=None):
                     ok_env = env.update(m)
                     sun = m.sun_body if (m.in_sun and m.sun_valid) else None
                     ob = tfr.update(m.t_ns / 1e9, [float(omega[i]) for i in range(3)], dt_s, [float(B[i]) for i in range(3)],
@@ -228,7 +234,7 @@ def one_run(job):
                 dr.reset = law.reset
                 return
 
-            def command(omega, B, out, dt_s=None):
+            def command(omega, B, out, dt_s=None, _ob=None):
                 ob = None
                 if truth_rate:
                     t, hk = sim.t_s, sim.knot_s          # the truth field's knots (inside the chunk)
@@ -444,7 +450,7 @@ def run(args):
         return _fail(str(e))
     sim_over = {"attitude.initial": "dispersed", "attitude.omega0_min_deg_s": float(lo),
                 "attitude.omega0_max_deg_s": float(args.omega0_deg_s), "sensors.profile": args.profile,
-                "sensors.sun.albedo": False}
+                "sensors.sun.albedo": any(law in DIODE_LAWS for law in laws)}
     sim_over.update(sim_extra)
     # validate once here (one clear error), not in every worker
     try:

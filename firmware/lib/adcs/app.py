@@ -142,7 +142,7 @@ class ADCS:
         self.env = Environment(cfg, mods["igrf"], mods["sun"], mods["orbit"], mods["albedo"], mods["quat"],
                                self.log, h)
         self.cal = Calibration(cfg, mods["magcal"], mods["sunsensor"], self.log, h)
-        self.ctl = Control(cfg, mods["detumble"], mods["pointing"], h)
+        self.ctl = Control(cfg, mods["detumble"], mods["pointing"], h, mods["triad"], mods["quat"])
         self.env.init_albedo(h)
         self.est = Estimation(cfg, mods["mekf"], self.log, h, self.env.albedo is not None)
         self.beacon = Beacon(cfg, self.log)
@@ -378,7 +378,7 @@ class ADCS:
             cal.simcal_sample(m, self.env)
         # 4. control
         if mode == DETUMBLE:
-            ctl.detumble(m, dt_s, dip)
+            ctl.detumble(m, dt_s, dip, self.env)
         elif mode == FINE_DETUMBLE:
             if m.ok_gyro and m.ok_mag:
                 ctl.damp(m.omega_est, m.mag_body, dip)

@@ -282,8 +282,8 @@ def cross_check(cfg):
         cfg.errors.append("config: key 'settle_ms' (%d) must be below cycle_ms (%d); default used"
                           % (cfg.settle_ms, cfg.cycle_ms))
         cfg.settle_ms = min(spec("settle_ms")[0], cfg.cycle_ms // 2)
-    if cfg.detumble_law not in ("bdot", "bcross", "projection"):
-        cfg.errors.append("config: key 'detumble_law' must be 'bdot', 'bcross' or 'projection', got %r; default used"
+    if cfg.detumble_law not in ("bdot", "bcross", "projection", "dnm"):
+        cfg.errors.append("config: key 'detumble_law' must be 'bdot', 'bcross', 'projection' or 'dnm', got %r; default used"
                           % cfg.detumble_law)
         cfg.detumble_law = spec("detumble_law")[0]
     if cfg.pointing_law not in ("spin", "pd"):

@@ -25,13 +25,14 @@ R2D = 180.0 / math.pi
 class Control:
     # Record: ``pointer`` (the pointing law or None), ``pointing_err_deg`` (axis to Sun, last
     # POINTING command; NaN while only damping).
-    def __init__(self, cfg, detumble_mod, pointing_mod, health):
+    def __init__(self, cfg, detumble_mod, pointing_mod, health, triad_mod=None, quat_mod=None):
         self.cfg = cfg
         self.pointing_mod = pointing_mod
         self.detumbler = None            # B-cross with the bias-corrected gyro (FINE_DETUMBLE)
         self.detumbler_rough = None      # the DETUMBLE law
         self.detumbler_bdot = None       # DETUMBLE's gyro-free fallback (filtered B-dot)
         self.bias_tracker = None         # DETUMBLE's gyro-bias estimate
+        self.predictor = None            # the "dnm" law's field prediction (adcs.detumble.FieldPredictor)
         self.det_rate_deg_s = -1.0       # |g - beta^| in DETUMBLE (-1: no bias estimate yet)
         self._w = np.zeros(3)            # g - beta^ (rad/s)
         self._m2 = np.zeros(3)           # scratch dipole
@@ -47,6 +48,8 @@ class Control:
             else:
                 self.detumbler_rough = health.call(lambda: self._make_detumbler(detumble_mod, law, True, True),
                                                    "detumble init")
+            if law == "dnm" and triad_mod is not None and quat_mod is not None:
+                self.predictor = health.call(lambda: detumble_mod.FieldPredictor(triad_mod, quat_mod), "detumble init")
             tr = getattr(detumble_mod, "BiasTracker", None)
             if tr is not None:
                 self.bias_tracker = health.call(lambda: tr(float(cfg.detumble_bias_tau_s)), "detumble init")
@@ -78,13 +81,14 @@ class Control:
     def start_detumble(self):
         # DETUMBLE entry: a fresh bias estimate and fresh field-rate filters.
         self.det_rate_deg_s = -1.0
-        for d in (self.bias_tracker, self.detumbler_bdot, self.detumbler_rough):
+        for d in (self.bias_tracker, self.detumbler_bdot, self.detumbler_rough, self.predictor):
             if d is not None:
                 d.reset()
 
-    def detumble(self, meas, dt_s, out):
+    def detumble(self, meas, dt_s, out, env=None):
         # DETUMBLE: track the gyro bias from the field-direction rate; the configured law on
-        # g - beta^ once the estimate exists, else filtered B-dot (needs no gyro).
+        # g - beta^ once the estimate exists, else filtered B-dot (needs no gyro).  "dnm" also
+        # takes the field prediction from ``env`` (adcs.environment, evaluated here only for it).
         if not meas.ok_mag:
             self.det_rate_deg_s = -1.0
             return
@@ -106,7 +110,13 @@ class Control:
             # the fallback's filter runs every cycle, so it is warm when needed
             fb.command(None, meas.mag_body, out if (dr is fb or not have_w) else self._m2, dt_s)
         if dr is not None and dr is not fb and have_w:
-            dr.command(self._w, meas.mag_body, out, dt_s)
+            ob = None
+            p = self.predictor
+            if p is not None and env is not None:
+                ok = env.update(meas)
+                ob = p.update(meas.t_ns, self._w, meas.mag_body, meas.sun_body if (meas.in_sun and meas.sun_valid) else None,
+                              env.B_eci if ok else None, env.s_eci)
+            dr.command(self._w, meas.mag_body, out, dt_s, ob)
 
     def damp(self, omega, B, out):
         # Thesis Eq. 5.1 as a dipole: m = (k/|B|) (w x b^), so that tau = m x B =

@@ -15,6 +15,17 @@
 #   falls when h lies along B; the law's own fixed gains k1 = 5e-2 1/s, k2 = 4 (the paper's
 #   Monte Carlo), per-axis clip as in the paper.  Its k acts on the momentum, so it scales with
 #   the inertia by itself.
+# Discrete non-monotonic ("dnm", Willis et al. 2024, the same paper's best law): the dipoles now and
+#   T_S from now, m1 and m2, minimise |m1|^2 + |m2|^2 + |b1 x m1 - h|^2 + ALPHA |b1 x m1 + b2 x m2 - h|^2
+#   with b1 = B/|B| and b2 = (B + T_S dB_orb/dt)/|B| the field predicted T_S ahead; m = tanh(K m1),
+#   clipped per axis (the paper's K = 3e3, ALPHA = 100, T_S = 600 s).  Momentum along the field is
+#   pushed off it towards where the field is going (|h| may grow for a while).  dB_orb/dt in body
+#   axes comes from FieldPredictor (below); without a prediction the law is the projection law.
+#   The 6x6 normal equations have a closed form (dnm_m1), so no matrix is built.
+# FieldPredictor: the field's orbital rate in body axes without an estimator: the on-board model
+#   field's inertial rate (adcs.environment: IGRF at the position fix) rotated into the body by a
+#   coarse attitude, a TRIAD on the raw magnetometer (primary) and the diode Sun vector whenever
+#   sunlit, carried by g - beta^ between TRIADs and given up PRED_T_FIX_S after the last one.
 # B-dot's field rate is filtered: a first-order low-pass on d(b)/dt whose time constant follows the
 #   rate, tau_f = min(bdot_tau_max_s, lag_rad / |d(b)/dt|): a fixed lag ANGLE (lag_rad of body
 #   rotation, cos(0.3) = 0.96 of the dissipation kept) at any rate, strong smoothing when slow, where
@@ -96,9 +107,17 @@ def _inertia3x3(inertia):
     return [[float(inertia[i, j]) for j in range(3)] for i in range(3)]
 
 
-MODES = ("bcross", "bdot", "projection")
+MODES = ("bcross", "bdot", "projection", "dnm")
 PROJ_K1 = 5.0e-2        # 1/s, Willis et al. 2024's projection-based gain k1
 PROJ_K2 = 4.0           # Willis et al. 2024's k2
+DNM_K = 3.0e3           # A m^2 per N m s: Willis et al. 2024's non-monotonic gain
+DNM_ALPHA = 100.0       # weight of the two-step term
+DNM_T_S = 600.0         # s: the horizon of the field prediction
+PRED_T_FIX_S = 300.0    # s: a TRIAD attitude is used this long (the desktop study: 60-300 s alike,
+                        # 900 s of gyro-carried attitude through eclipse slower)
+PRED_SPAN_S = 60.0      # s: the model field's rate is its change over this span (GPS noise moves
+                        # it ~0.3 uT per fix; the orbital rate is ~0.07 uT/s)
+PRED_MIN_SIN = 0.2      # field and Sun at least 11.5 deg apart for a TRIAD
 
 
 class Detumbler:
@@ -118,7 +137,7 @@ class Detumbler:
         if mode not in MODES:
             raise ValueError("Detumbler: mode must be one of %s, got %r" % (", ".join(MODES), mode))
         if saturation is None:
-            saturation = "clip" if mode == "projection" else "scale"
+            saturation = "clip" if mode in ("projection", "dnm") else "scale"
         if saturation not in ("scale", "clip"):
             raise ValueError("Detumbler: saturation must be 'scale' or 'clip'")
         self.mode = mode
@@ -209,7 +228,8 @@ class Detumbler:
         self.saturated = False
         return False
 
-    def command(self, omega_rad_s, B_uT, out, dt_s=None):
+    def command(self, omega_rad_s, B_uT, out, dt_s=None, bdot_orb=None):
+        # bdot_orb: the field's orbital rate dB_orb/dt (uT/s, body) for "dnm" (None: projection)
         bx, by, bz = B_uT[0], B_uT[1], B_uT[2]
         bn = math.sqrt(bx * bx + by * by + bz * bz)
         if not math.isfinite(bn) or bn < self.min_field_uT:
@@ -231,12 +251,20 @@ class Detumbler:
             if not (math.isfinite(wx) and math.isfinite(wy) and math.isfinite(wz)):
                 self.n_invalid += 1
                 return self._zero(out)
-            if self.mode == "projection":
+            if self.mode == "projection" or self.mode == "dnm":
                 # h = J omega; k = k1 exp(-k2 |b.h| / (|h| + eps)); m = (k/|B|) (h x b)
                 J = self.J
                 hx = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
                 hy = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
                 hz = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
+                c = DNM_T_S / bn
+                if bdot_orb is not None and self.mode == "dnm" and math.isfinite(
+                        c * (abs(bdot_orb[0]) + abs(bdot_orb[1]) + abs(bdot_orb[2]))):
+                    dnm_m1(ux, uy, uz, ux + c * bdot_orb[0], uy + c * bdot_orb[1], uz + c * bdot_orb[2],
+                           hx, hy, hz, out)
+                    for i in range(3):
+                        out[i] = math.tanh(DNM_K * out[i])
+                    return self._finish(out, omega_rad_s)
                 hn = math.sqrt(hx * hx + hy * hy + hz * hz)
                 k = self.k1 * math.exp(-self.k2 * abs(hx * ux + hy * uy + hz * uz) / (hn + 1e-12))
                 kb = k / (bn * _UT_TO_T)
@@ -245,11 +273,15 @@ class Detumbler:
             mx = kb * (wy * uz - wz * uy)
             my = kb * (wz * ux - wx * uz)
             mz = kb * (wx * uy - wy * ux)
-        mm = self.m_max
-        self.saturated = False
         out[0] = mx
         out[1] = my
         out[2] = mz
+        return self._finish(out, omega_rad_s)
+
+    def _finish(self, out, omega_rad_s):
+        # per-axis saturation, then the dead-band modulator
+        mm = self.m_max
+        self.saturated = False
         if self.saturation == "scale":
             s = 1.0
             for i in range(3):
@@ -272,6 +304,102 @@ class Detumbler:
         if self._mod is not None:
             self._mod.apply(out, 1.0, omega_rad_s, out)
         return True
+
+
+def dnm_m1(b1x, b1y, b1z, b2x, b2y, b2z, hx, hy, hz, out):
+    # m1 (N m s) of the non-monotonic two-step least squares (header), b1 unit.  Its normal
+    # equations [I + (1+a) P11, a P12; a P21, I + a P22] [m1; m2] = [(1+a) X1^T h; a X2^T h]
+    # (Xi = [bi]x, Pij = Xi^T Xj = (bi.bj) I - bj bi^T) reduce by the Schur complement (b2^T P21 = 0,
+    # so (I + a P22)^-1 acts on P21 and X2^T h as 1/c, c = 1 + a|b2|^2) to M m1 = r with
+    #   r = (1+a) h x b1 - (a^2/c) (b2 x (h x b2)) x b1                 (r is normal to b1)
+    #   M = p I - (p - 1) b1 b1^T + s w w^T,   w = b2 x b1 (normal to b1),
+    #   p = 2 + a - a^2 |b2|^2 / c,  s = a^2 / c,
+    # whose inverse on r is  m1 = r/p - s (w.r) w / (p (p + s|w|^2)).  -> out[0:3]
+    a = DNM_ALPHA
+    be = b2x * b2x + b2y * b2y + b2z * b2z
+    c = 1.0 + a * be
+    s = a * a / c
+    p = 2.0 + a - s * be
+    # t = h x b2, u = b2 x t
+    tx, ty, tz = hy * b2z - hz * b2y, hz * b2x - hx * b2z, hx * b2y - hy * b2x
+    ux, uy, uz = b2y * tz - b2z * ty, b2z * tx - b2x * tz, b2x * ty - b2y * tx
+    # r = (1+a) h x b1 - s u x b1
+    vx, vy, vz = (1.0 + a) * hx - s * ux, (1.0 + a) * hy - s * uy, (1.0 + a) * hz - s * uz
+    rx, ry, rz = vy * b1z - vz * b1y, vz * b1x - vx * b1z, vx * b1y - vy * b1x
+    wx, wy, wz = b2y * b1z - b2z * b1y, b2z * b1x - b2x * b1z, b2x * b1y - b2y * b1x
+    ww = wx * wx + wy * wy + wz * wz
+    k = s * (wx * rx + wy * ry + wz * rz) / (p * (p + s * ww))
+    out[0] = rx / p - k * wx
+    out[1] = ry / p - k * wy
+    out[2] = rz / p - k * wz
+    return out
+
+
+class FieldPredictor:
+    # FieldPredictor(triad_mod, quat_mod, t_fix_s=PRED_T_FIX_S, span_s=PRED_SPAN_S): dB_orb/dt in
+    # body axes for the "dnm" law (header).  update(t_ns, omega_rad_s, mag_body, sun_body, B_eci,
+    # s_eci) -> the rate (uT/s, body; a reused array) or None.  sun_body None: no Sun vector this
+    # cycle; B_eci None: no model field (no position).  Allocates no array after __init__.
+    def __init__(self, triad_mod, quat_mod, t_fix_s=PRED_T_FIX_S, span_s=PRED_SPAN_S):
+        self.triad = triad_mod
+        self.quat = quat_mod
+        self.t_fix_ns = int(t_fix_s * 1e9)
+        self.span_ns = int(span_s * 1e9)
+        self.q = np.zeros(4)             # body -> inertial, the coarse attitude
+        self._dq = np.zeros(4)
+        self._rv = np.zeros(3)
+        self._B0 = np.zeros(3)           # the model field at the start of the span (uT)
+        self.rate_eci = np.zeros(3)      # its rate over the last span (uT/s)
+        self.out = np.zeros(3)
+        self.n_fix = 0
+        self.reset()
+
+    def reset(self):
+        self.have_q = False
+        self._t_fix = self._t_q = self._t0 = None
+        self.have_rate = False
+
+    def update(self, t_ns, omega_rad_s, mag_body, sun_body, B_eci, s_eci):
+        q = self.q
+        Q = self.quat
+        if self.have_q:
+            dt = (t_ns - self._t_q) / 1e9
+            wx, wy, wz = omega_rad_s[0], omega_rad_s[1], omega_rad_s[2]
+            if 0.0 < dt <= 10.0 and math.isfinite(wx + wy + wz):
+                self._rv[0:3] = (wx * dt, wy * dt, wz * dt)
+                Q.normalize(Q.qmul(q, Q.exp_rv(self._rv, self._dq), q))    # q (x) exp(omega dt)
+            elif dt != 0.0:
+                self.have_q = False
+        self._t_q = t_ns
+        if B_eci is None:
+            self._t0 = None
+            self.have_rate = False
+            return None
+        if sun_body is not None and s_eci is not None:
+            bx, by, bz = mag_body[0], mag_body[1], mag_body[2]
+            sx, sy, sz = sun_body[0], sun_body[1], sun_body[2]
+            cx, cy, cz = by * sz - bz * sy, bz * sx - bx * sz, bx * sy - by * sx
+            bn = math.sqrt(bx * bx + by * by + bz * bz)
+            sn = math.sqrt(sx * sx + sy * sy + sz * sz)
+            if bn > 0.0 and sn > 0.0 and math.sqrt(cx * cx + cy * cy + cz * cz) > PRED_MIN_SIN * bn * sn:
+                if self.triad.triad(mag_body, sun_body, B_eci, s_eci, q) is not None:
+                    self.have_q = True
+                    self._t_fix = t_ns
+                    self.n_fix += 1
+        t0 = self._t0
+        if t0 is None or t_ns < t0:
+            self._B0[0:3] = B_eci
+            self._t0 = t_ns
+        elif t_ns - t0 >= self.span_ns:
+            dt = (t_ns - t0) / 1e9
+            for i in range(3):
+                self.rate_eci[i] = (B_eci[i] - self._B0[i]) / dt
+            self._B0[0:3] = B_eci
+            self._t0 = t_ns
+            self.have_rate = True
+        if not (self.have_q and self.have_rate) or t_ns - self._t_fix > self.t_fix_ns:
+            return None
+        return Q.rotate_inv(q, self.rate_eci, self.out)
 
 
 class BiasTracker:

@@ -27,9 +27,8 @@
 # SAMD51; about 6 significant digits, ample for unit quaternions).
 #
 # This module holds what the flight path calls (Q, qmul, conj, normalize, rotate, rotate_inv,
-# exp_rv).  L, R, G, H, skew, the axis-angle/Cayley/log maps, the error metrics and integrate
-# are in adcs/quat_ext.py, so the device neither compiles nor keeps them; ``adcs.quat.L`` etc.
-# still work (module __getattr__ below imports adcs.quat_ext on first use).
+# exp_rv); the thesis's other quaternion maps (L, R, G, the Cayley and log maps, the error
+# metrics) are not flight code here (the MEKF writes its Jacobians out, adcs/mekf_models.py).
 import math
 
 from ulab import numpy as np
@@ -206,15 +205,3 @@ def exp_rv(phi, out=None):
     out = _vec(out, 4)
     px, py, pz = phi
     return _exp_into(px, py, pz, out)
-
-
-_EXT = ("H", "skew", "L", "R", "G", "from_axis_angle", "to_axis_angle", "log_rv", "cayley", "inv_cayley",
-        "error_cayley", "error_deg", "cayley_norm_deg", "integrate")
-
-
-def __getattr__(name):
-    # adcs.quat.<name> for the functions that live in adcs/quat_ext.py (imported on first use)
-    if name in _EXT:
-        from adcs import quat_ext
-        return getattr(quat_ext, name)
-    raise AttributeError("module 'adcs.quat' has no attribute '%s'" % name)
