@@ -32,9 +32,11 @@ KEYS = (
     ("detumble_rate_err_frac", 0.2, 0.0, 1.0),
     ("detumble_hold_s", 30, 0, 86400),  # the rate must stay below the threshold this long
     ("detumble_max_s", 21600, 10, 10000000),  # time cap of DETUMBLE (then MAG_CAL anyway, logged)
-    # DETUMBLE law: 'bdot' (filtered field-direction rate, no gyro), 'bcross' (thesis Eq. 5.1) or 'projection'
-    # (Willis et al. 2024) on the bias-corrected gyro (filtered B-dot until the DETUMBLE bias estimate exists)
-    ("detumble_law", "projection", None, None),
+    # DETUMBLE law: 'bdot' (filtered field-direction rate, no gyro), 'bcross' (thesis Eq. 5.1), 'projection' or
+    # 'dnm' (Willis et al. 2024's projection-based and discrete non-monotonic laws; dnm predicts the field from the
+    # on-board models and a coarse TRIAD attitude, adcs.detumble.FieldPredictor, and is the projection law when it
+    # cannot) on the bias-corrected gyro (filtered B-dot until the DETUMBLE bias estimate exists)
+    ("detumble_law", "dnm", None, None),
     # DETUMBLE's B-cross/B-dot gain k (N m s); 0 = Avanzini-Giulietti k = 2 n (1 + sin xi_m) J_min
     ("detumble_gain", 0.0, 0.0, 1.0),
     # fading-memory time constant (s) of the DETUMBLE gyro-bias estimate (adcs.detumble.BiasTracker)
