@@ -31,7 +31,11 @@ modes.py 1.6 KiB and the application 1.6 KiB), then 22.1 and 26.0 KiB once the t
 built in RAM at import became constants that stay in flash: the config keys (3.4 -> 0.8 KiB),
 the mode transition table and the ADCS's ground-view names.  Then 24.3 and 30.3 KiB with this wave's flight additions: the persistent store, checkpoint and
 watchdog (issue 15), telecommands with SHA-256 (issue 15) and the lower-factor MEKF, which no
-longer imports adcs.sqrkf (issue 11).  FROZEN_RATCHET holds it (2 KiB of slack).
+longer imports adcs.sqrkf (issue 11).  FROZEN_RATCHET held it (2 KiB of slack), which later
+additions used up; at ff19138 26.7 and 30.5 KiB, after the non-monotonic DETUMBLE law and its
+field predictor (issue 14: adcs.detumble 1.45 KiB resident, 8 more module globals and the
+FieldPredictor class), so the ratchet moved to 27.5 KiB (0.8 KiB of slack), a deliberate step,
+far inside RESIDENT.
 """
 import pytest
 
@@ -52,7 +56,7 @@ OVER_RESIDENT = ("resident 138.5 KiB (device, bd4129e) of bytecode, qstrs and mo
                  "resident)")
 OVER_SEQUENCE = "the sequence needs about resident + one file's compile + holes: 179 KiB (device, bd4129e) > 138"
 # The frozen form must not grow: resident and sequence heap (KiB, 32-bit build), measured + 2 KiB.
-FROZEN_RATCHET = 26.5                     # KiB: measured after this wave's merges (see the docstring)
+FROZEN_RATCHET = 27.5                     # KiB: 26.7 measured at ff19138 (see the docstring)
 FROZEN_SEQUENCE_RATCHET = 32              # KiB: measured after this wave's merges
 
 
