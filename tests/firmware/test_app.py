@@ -582,7 +582,7 @@ def test_twin_detumble_reduces_rate():
 
 
 def test_twin_detumble_from_30_deg_s_exits_only_below_tau1():
-    """Closed loop on the twin, default flight config (projection law, bias-tolerant exit), from
+    """Closed loop on the twin, default flight config (non-monotonic law, bias-tolerant exit), from
     30 deg/s about a random axis with the thesis priors (gyro bias N(0, 5 deg/s) per axis,
     uncalibrated magnetometer): the true rate falls and DETUMBLE is never left while the TRUE
     rate is above tau_1."""
@@ -597,6 +597,22 @@ def test_twin_detumble_from_30_deg_s_exits_only_below_tau1():
     if not det.all():
         k = int(np.argmin(det))                    # first cycle after DETUMBLE
         assert det[:k].all() and w[k] < 15.0, (k, w[k])
+
+
+def test_twin_default_detumble_flies_the_non_monotonic_law_with_its_prediction():
+    """The default DETUMBLE law ("dnm") on the twin from 30 deg/s, albedo on: the field predictor
+    makes TRIAD attitudes from the raw magnetometer and the diodes when sunlit, and the true rate
+    falls (the law itself: tests/firmware/test_detumble_dnm.py; its Monte Carlo: adcs detumble-mc)."""
+    from boards.twin.mission import run_mission
+    r = run_mission("pycubed_1u", seed=2, duration_s=600, config={"status_every": 0, "beacon_every": 0},
+                    sim_overrides={"attitude.initial": "dispersed"})
+    adcs, a = r["adcs"], r["arrays"]
+    assert adcs.cfg.detumble_law == "dnm" and adcs.ctl.detumbler_rough.mode == "dnm"
+    assert a["lit_true"].mean() > 0.9                       # this seed starts in sunlight (seed 1: eclipse)
+    p = adcs.ctl.predictor
+    assert p is not None and p.n_fix > 100 and p.have_rate, p.n_fix
+    w = np.degrees(np.linalg.norm(a["omega_true"], axis=1))
+    assert w[-30:].mean() < 0.7 * w[:30].mean(), (w[:30].mean(), w[-30:].mean())
 
 
 def test_twin_runs_at_the_thesis_5hz_rate():
