@@ -22,20 +22,16 @@ Flight law "dnm" (adcs.detumble: Willis et al. 2024's discrete non-monotonic law
 prediction of adcs.detumble.FieldPredictor, the on-board model field rotated by a coarse TRIAD
 attitude; the projection law whenever there is no prediction).
 
-Study laws (``--laws dnm-own-rate,dnm-truth-rate,dnm-triad``, ground/dnm_law.py, not flight code): Willis et al.
+Study laws (``--laws dnm-own-rate,dnm-truth-rate``, ground/dnm_law.py, not flight code): Willis et al.
 2024's discrete non-monotonic law flies in place of the flight's DETUMBLE law (the flight is
 configured with "projection" and that law object's command is replaced before its first use; the
 bias tracker, the B-dot fallback until the bias estimate exists, the dead-band modulator and the
 coil chain stay the flight's), with its own estimate of the orbital field rate ("dnm-own-rate") or the
-simulator's true one ("dnm-truth-rate", a perfect field prediction), or the one a flight could
-make without an estimator ("dnm-triad", ground/dnm_law.py TriadFieldRate: the rate of the flight's
-own model field, adcs.environment at the board's position fix, rotated into the body by a TRIAD on
-the raw magnetometer and the diode Sun vector whenever sunlit, propagated by g - beta^ for up to
-300 s; the flight's projection law flies whenever there is no such prediction, e.g. in eclipse).
+simulator's true one ("dnm-truth-rate", a perfect field prediction).
 
-Only "dnm" and "dnm-triad" use the diodes (for their TRIAD); when neither is flown the
-simulator's albedo model is switched off (sensors.sun.albedo = false) to save time; everything
-else is the scenario's.
+Only "dnm" uses the diodes (for its TRIAD; each run records the predictor's TRIAD count,
+``triad_fixes``); when it is not flown the simulator's albedo model is switched off
+(sensors.sun.albedo = false) to save time; everything else is the scenario's.
 
 Prints a table per law and writes OUT/detumble_mc.json (per run), OUT/detumble_mc.csv,
 OUT/cdf_<law>.png (CDF of the two times per law) and OUT/cdf_all.png.
@@ -53,17 +49,14 @@ from ground import validate as V
 NAME = "detumble-mc"
 HELP = "Monte Carlo of the DETUMBLE laws from a fast tumble: time to tau_1 and to 1 deg/s, CDF per law"
 
-LAWS = ("bdot", "bcross", "projection", "dnm", "dnm-own-rate", "dnm-truth-rate", "dnm-triad")
+LAWS = ("bdot", "bcross", "projection", "dnm", "dnm-own-rate", "dnm-truth-rate")
 # Study laws (not flight code, ground/dnm_law.py): Willis et al. 2024's discrete non-monotonic law
 # in place of the flight's DETUMBLE law (the flight flies "projection" and its command is replaced
 # from the first cycle on; the bias tracker, the B-dot fallback, the coil chain stay the flight's),
 # with its own estimate of the orbital field rate ("dnm-own-rate") or with the TRUE one ("dnm-truth-rate":
-# the simulator's dB_eci/dt rotated by the true attitude, i.e. a perfect field prediction), or with
-# the prediction a flight could make ("dnm-triad": the flight's own IGRF/Sun/position models rotated
-# by a TRIAD on the raw magnetometer and diodes when sunlit, dnm_law.TriadFieldRate; the flight's
-# projection law whenever that has no prediction).
-STUDY_LAWS = ("dnm-own-rate", "dnm-truth-rate", "dnm-triad")
-DIODE_LAWS = ("dnm", "dnm-triad")     # laws that use the diode Sun vector (albedo stays on)
+# the simulator's dB_eci/dt rotated by the true attitude, i.e. a perfect field prediction).
+STUDY_LAWS = ("dnm-own-rate", "dnm-truth-rate")
+DIODE_LAWS = ("dnm",)                 # laws that use the diode Sun vector (albedo stays on)
 PROFILES = ("thesis-stated", "thesis-effective")
 
 
@@ -210,30 +203,6 @@ def one_run(job):
             law = DnmLaw(cfg.inertia_kg_m2, adcs.ctl.dipole_limits(), float(cfg.coil_deadband_Am2),
                          cycle_s=int(cfg.cycle_ms) / 1000.0)
             truth_rate = job["law"] == "dnm-truth-rate"
-            if job["law"] == "dnm-triad":
-                from ground.dnm_law import TriadFieldRate
-
-                proj = dr.command
-                tfr = TriadFieldRate()
-                env, m = adcs.env, adcs.meas
-
-                def command(omega, B, out, dt_s=None, _ob=None):
-                    ok_env = env.update(m)
-                    sun = m.sun_body if (m.in_sun and m.sun_valid) else None
-                    ob = tfr.update(m.t_ns / 1e9, [float(omega[i]) for i in range(3)], dt_s, [float(B[i]) for i in range(3)],
-                                    sun, env.B_eci if ok_env else None, env.s_eci if ok_env else None)
-                    cnt = st.setdefault("pred", [0, 0])
-                    cnt[1] += 1
-                    if ob is None:
-                        return proj(omega, B, out, dt_s)
-                    cnt[0] += 1
-                    ok = law.command(omega, B, out, dt_s, bdot_orb=[float(x) for x in ob])
-                    dr.saturated = law.saturated
-                    return ok
-                dr.command = command
-                dr.reset = law.reset
-                return
-
             def command(omega, B, out, dt_s=None, _ob=None):
                 ob = None
                 if truth_rate:
@@ -305,8 +274,9 @@ def one_run(job):
                    bias_true_deg_s=float(np.degrees(np.linalg.norm(sim.truth().gyro_bias_rad_s))))
         if ended == "settled":
             out["t_1deg_s"] = st["below"]
-        if "pred" in st:                    # dnm-triad: the share of law cycles with a prediction
-            out["pred_frac"] = st["pred"][0] / float(max(1, st["pred"][1]))
+        pred = st["adcs"].ctl.predictor if st["adcs"] is not None else None
+        if pred is not None:                # "dnm": TRIAD attitudes its field predictor made
+            out["triad_fixes"] = int(pred.n_fix)
         if job.get("trace_dir"):
             step = 10
             np.savez_compressed(os.path.join(job["trace_dir"], "trace_%s_run%d.npz" % (job["law"], job["run"])),

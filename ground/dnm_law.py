@@ -3,9 +3,9 @@
 
 Not flight code: desktop numpy.  On the twin it beats the flight's projection law only when it is
 given a good prediction of the field (below): its own estimate from the uncalibrated magnetometer
-of DETUMBLE is not one; the on-board model field rotated by a coarse TRIAD attitude
-(``TriadFieldRate``, at the end) is.  The frozen flight image has no room for a port yet
-(``tests/device/test_frozen_flash.py``: 1.3 KB compiled, the image about 1 KB from its margin).
+of DETUMBLE is not one.  The flight's version of the law (adcs.detumble, ``detumble_law = "dnm"``)
+takes the prediction from the on-board models and a coarse TRIAD attitude instead
+(adcs.detumble.FieldPredictor).
 It drives the coils through the flight's own dead-band modulator (``adcs.deadband``).
 
 The law.  The field T_S from now is predicted from its orbital rate in the present body axes,
@@ -137,69 +137,3 @@ class DnmLaw:
         if self._mod is not None:
             self._mod.apply(out, 1.0, omega_rad_s, out)
         return True
-
-
-# --- the field prediction a flight could make: on-board models and a coarse attitude ----------
-T_FIX_S = 300.0       # s: the coarse attitude is used this long after its last sunlit TRIAD (1U run
-                      # 77, the slowest: 60, 150 and 300 s gave 1.66 h; 900 and 1800 s, the gyro-
-                      # propagated attitude through eclipse, 1.95 and 1.97 h)
-TRIAD_MIN_SIN = 0.2   # field and Sun at least 11.5 deg apart for a TRIAD
-RATE_SPAN_S = 60.0    # s: the inertial field rate is the on-board field's change over this span
-                      # (a GPS fix with 20 km noise moves the model field by ~0.3 uT per fix; the
-                      # orbital rate is ~0.07 uT/s, so ~4 uT over the span)
-
-
-def _triad_frame(v1, v2):
-    a = v1 / np.linalg.norm(v1)
-    c = np.cross(a, v2)
-    c = c / np.linalg.norm(c)
-    return np.column_stack([a, c, np.cross(a, c)])
-
-
-class TriadFieldRate:
-    """The field's orbital rate in body axes without an estimator, as the flight could have it in
-    DETUMBLE: the inertial rate of the on-board model field (IGRF at the position fix), rotated
-    into the body by a coarse attitude, a TRIAD on the raw magnetometer (primary) and the diode Sun
-    vector (prior calibration) whenever the craft is sunlit, propagated by g - beta^ between
-    TRIADs and given up T_FIX_S after the last one (then the caller flies without a prediction).
-
-    update(t_s, omega_rad_s, dt_s, B_body_uT, sun_body, B_eci_uT, s_eci) -> dB_orb/dt (uT/s, body,
-    ndarray 3) or None.  sun_body None = no Sun vector this cycle; B_eci_uT None = no model field
-    (no position); all vectors are 3-sequences."""
-
-    def __init__(self, t_fix_s=T_FIX_S, span_s=RATE_SPAN_S):
-        self.t_fix_s = float(t_fix_s)
-        self.span_s = float(span_s)
-        self.R = None            # inertial -> body
-        self.t_fix = None
-        self.n_fix = 0
-        self._hist = []          # (t_s, B_eci) of the model field over the last span_s
-
-    def _rate_eci(self, t_s, B_eci):
-        h = self._hist
-        h.append((t_s, np.array(B_eci, float)))
-        while len(h) > 2 and t_s - h[1][0] >= self.span_s:
-            h.pop(0)
-        t0, B0 = h[0]
-        if t_s - t0 < 0.5 * self.span_s:
-            return None
-        return (h[-1][1] - B0) / (t_s - t0)
-
-    def update(self, t_s, omega_rad_s, dt_s, B_body_uT, sun_body, B_eci_uT, s_eci):
-        if self.R is not None and dt_s is not None and 0.0 < dt_s <= 10.0:
-            self.R = Rotation.from_rotvec(-np.asarray(omega_rad_s, float) * dt_s).as_matrix() @ self.R
-        if B_eci_uT is None:
-            self._hist = []
-            return None
-        yb = np.asarray(B_body_uT, float)
-        if sun_body is not None and s_eci is not None:
-            sb = np.asarray(sun_body, float)
-            if np.linalg.norm(np.cross(yb / np.linalg.norm(yb), sb)) > TRIAD_MIN_SIN:
-                self.R = _triad_frame(yb, sb) @ _triad_frame(np.asarray(B_eci_uT, float),
-                                                             np.asarray(s_eci, float)).T
-                self.t_fix = t_s
-                self.n_fix += 1
-        r = self._rate_eci(t_s, B_eci_uT)
-        if r is None or self.R is None or t_s - self.t_fix > self.t_fix_s:
-            return None
-        return self.R @ r

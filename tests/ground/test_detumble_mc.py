@@ -59,14 +59,14 @@ def test_tiny_monte_carlo_from_30_deg_s(tmp_path, capsys):
 def test_study_laws_replace_the_flight_law(tmp_path, capsys):
     """The non-monotonic study laws (ground/dnm_law.py) fly in place of the flight's DETUMBLE law:
     the same seed gives four different tumbles for projection, dnm-own-rate (its own field-rate estimate),
-    dnm-truth-rate (the simulator's field rate) and dnm-triad (the flight's models and a TRIAD
-    attitude: a prediction in most cycles of a sunlit start), each detumbling."""
-    rc = cli.main(["detumble-mc", "--runs", "1", "--laws", "projection,dnm-own-rate,dnm-truth-rate,dnm-triad", "--cap-h", "0.1",
+    dnm-truth-rate (the simulator's field rate) and the flight's own dnm (its predictor making
+    TRIAD attitudes through a sunlit start), each detumbling."""
+    rc = cli.main(["detumble-mc", "--runs", "1", "--laws", "projection,dnm-own-rate,dnm-truth-rate,dnm", "--cap-h", "0.1",
                    "--workers", "1", "--no-plots", "--out", str(tmp_path)])
     out = capsys.readouterr().out
-    assert rc == 0 and "dnm-truth-rate" in out and "dnm-triad" in out
+    assert rc == 0 and "dnm-truth-rate" in out and "dnm-own-rate" in out
     runs = {r["law"]: r for r in json.load(open(tmp_path / "detumble_mc.json"))["runs"]}
     assert all(r["ok"] and r["w_final_deg_s"] < 0.8 * r["w0_deg_s"] for r in runs.values()), runs
     finals = {round(r["w_final_deg_s"], 6) for r in runs.values()}
     assert len(finals) == 4, runs
-    assert runs["dnm-triad"]["pred_frac"] > 0.5 and "pred_frac" not in runs["dnm-own-rate"], runs
+    assert runs["dnm"]["triad_fixes"] > 100 and "triad_fixes" not in runs["dnm-own-rate"], runs

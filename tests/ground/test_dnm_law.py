@@ -1,8 +1,7 @@
 """The discrete non-monotonic detumbling law of the detumble-mc study (ground/dnm_law.py; Willis
 et al. 2024): its solve against the cost it minimises, closed-form cases (a still field, momentum
 along the field with the field about to turn), its orbital-field-rate estimate through a fast spin,
-a closed loop on the test-side rigid body of tests/firmware/test_detumble.py, and the field
-prediction from on-board models and a coarse TRIAD attitude (TriadFieldRate)."""
+and a closed loop on the test-side rigid body of tests/firmware/test_detumble.py."""
 import math
 
 import numpy as np
@@ -12,7 +11,7 @@ from boards.twin import shimpath
 
 shimpath.activate()
 
-from ground.dnm_law import ALPHA, K, T_S, DnmLaw, TriadFieldRate, dnm_solve  # noqa: E402
+from ground.dnm_law import ALPHA, K, T_S, DnmLaw, dnm_solve  # noqa: E402
 from tests.firmware.test_detumble import (DRV_DB, _drv_dead_band, _spin_field, mean_motion_rad_s,  # noqa: E402
                                           simulate)
 
@@ -140,74 +139,3 @@ def test_bad_input_gives_no_command_and_restarts_the_field_rate_filter():
         with pytest.raises(ValueError, match="DnmLaw"):
             DnmLaw(*bad)
     assert (K, ALPHA, T_S) == (3.0e3, 100.0, 600.0)          # the paper's gains
-
-
-def _rot(axis, ang):
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_rotvec(np.asarray(axis, float) / np.linalg.norm(axis) * ang).as_matrix()
-
-
-def _orbit_field(t):
-    # a model field turning at twice a 92-min orbit's rate (uT, inertial), and its exact rate
-    n2 = 2.0 * 2.0 * math.pi / 5520.0
-    B = 35.0 * np.array([math.cos(n2 * t), math.sin(n2 * t), 0.4])
-    return B, 35.0 * n2 * np.array([-math.sin(n2 * t), math.cos(n2 * t), 0.0])
-
-
-def test_triad_field_rate_is_the_model_rate_in_body_axes():
-    """Exact body vectors (body = R_bn inertial, spinning at a known rate): after one rate span the
-    prediction is R_bn dB/dt of the model field to the span's finite-difference error (< 1 %)."""
-    s_eci = np.array([0.3, -0.5, 0.81])
-    s_eci /= np.linalg.norm(s_eci)
-    w = np.array([0.02, -0.05, 0.08])                    # rad/s, body
-    R0 = _rot([1.0, 2.0, -0.5], 0.7)
-    tfr = TriadFieldRate()
-    ob = None
-    for k in range(200):
-        t = float(k)
-        R = _rot(w, -np.linalg.norm(w) * t) @ R0        # inertial -> body: the body turns by w t
-        B, dB = _orbit_field(t)
-        ob = tfr.update(t, w, 1.0 if k else None, R @ B, R @ s_eci, B, s_eci)
-        if k < 30:
-            assert ob is None                             # the model rate needs half a span first
-    assert ob is not None and tfr.n_fix == 200
-    want = R @ _orbit_field(199.0 - 30.0)[1]              # the span's mean rate is the midpoint's
-    assert np.linalg.norm(ob - want) < 0.01 * np.linalg.norm(want)
-
-
-def test_triad_field_rate_propagates_through_shadow_then_gives_up():
-    """No Sun vector: the last TRIAD attitude is carried by the gyro (the prediction still follows
-    the spinning body exactly with an exact gyro) for T_FIX_S, then there is no prediction; a Sun
-    vector along the field never makes a TRIAD."""
-    s_eci = np.array([0.0, 0.6, 0.8])
-    w = np.array([0.1, 0.0, -0.03])
-    tfr = TriadFieldRate(t_fix_s=300.0)
-    for k in range(400):
-        t = float(k)
-        R = _rot(w, -np.linalg.norm(w) * t)
-        B, dB = _orbit_field(t)
-        sun = R @ s_eci if k < 61 else None
-        ob = tfr.update(t, w, 1.0 if k else None, R @ B, sun, B, s_eci)
-        if 61 <= k <= 360:
-            assert ob is not None
-            want = R @ _orbit_field(t - 30.0)[1]
-            assert np.linalg.norm(ob - want) < 0.01 * np.linalg.norm(want), k
-        elif k > 360:
-            assert ob is None, k
-    aligned = TriadFieldRate()
-    B, _ = _orbit_field(0.0)
-    for k in range(100):
-        aligned.update(float(k), np.zeros(3), 1.0, B, B / np.linalg.norm(B), B, B / np.linalg.norm(B))
-    assert aligned.n_fix == 0 and aligned.R is None
-
-
-def test_triad_field_rate_without_a_model_field_restarts_its_span():
-    tfr = TriadFieldRate()
-    s_eci = np.array([0.0, 0.0, 1.0])
-    for k in range(100):
-        B, _ = _orbit_field(float(k))
-        tfr.update(float(k), np.zeros(3), 1.0, B, s_eci, B, s_eci)
-    assert tfr.update(100.0, np.zeros(3), 1.0, B, s_eci, None, None) is None
-    B, _ = _orbit_field(101.0)
-    assert tfr.update(101.0, np.zeros(3), 1.0, B, s_eci, B, s_eci) is None    # a new span

@@ -53,6 +53,7 @@ from ulab import numpy as np
 
 from adcs.deadband import Deadband
 from adcs.gyrobias import GyroBias
+from adcs.linalg import norm3
 
 MU_EARTH_KM3_S2 = 398600.4418   # EGM/WGS-84 GM
 R_EARTH_KM = 6378.137           # WGS-84 equatorial radius
@@ -257,14 +258,14 @@ class Detumbler:
                 hx = J[0][0] * wx + J[0][1] * wy + J[0][2] * wz
                 hy = J[1][0] * wx + J[1][1] * wy + J[1][2] * wz
                 hz = J[2][0] * wx + J[2][1] * wy + J[2][2] * wz
-                c = DNM_T_S / bn
-                if bdot_orb is not None and self.mode == "dnm" and math.isfinite(
-                        c * (abs(bdot_orb[0]) + abs(bdot_orb[1]) + abs(bdot_orb[2]))):
-                    dnm_m1(ux, uy, uz, ux + c * bdot_orb[0], uy + c * bdot_orb[1], uz + c * bdot_orb[2],
-                           hx, hy, hz, out)
-                    for i in range(3):
-                        out[i] = math.tanh(DNM_K * out[i])
-                    return self._finish(out, omega_rad_s)
+                if bdot_orb is not None and self.mode == "dnm":
+                    c = DNM_T_S / bn
+                    ox, oy, oz = bdot_orb[0], bdot_orb[1], bdot_orb[2]
+                    if math.isfinite(c * (abs(ox) + abs(oy) + abs(oz))):     # else: no prediction
+                        dnm_m1(ux, uy, uz, ux + c * ox, uy + c * oy, uz + c * oz, hx, hy, hz, out)
+                        for i in range(3):
+                            out[i] = math.tanh(DNM_K * out[i])
+                        return self._finish(out, omega_rad_s)
                 hn = math.sqrt(hx * hx + hy * hy + hz * hz)
                 k = self.k1 * math.exp(-self.k2 * abs(hx * ux + hy * uy + hz * uz) / (hn + 1e-12))
                 kb = k / (bn * _UT_TO_T)
@@ -376,12 +377,10 @@ class FieldPredictor:
             self.have_rate = False
             return None
         if sun_body is not None and s_eci is not None:
-            bx, by, bz = mag_body[0], mag_body[1], mag_body[2]
-            sx, sy, sz = sun_body[0], sun_body[1], sun_body[2]
-            cx, cy, cz = by * sz - bz * sy, bz * sx - bx * sz, bx * sy - by * sx
-            bn = math.sqrt(bx * bx + by * by + bz * bz)
-            sn = math.sqrt(sx * sx + sy * sy + sz * sz)
-            if bn > 0.0 and sn > 0.0 and math.sqrt(cx * cx + cy * cy + cz * cz) > PRED_MIN_SIN * bn * sn:
+            bx, by, bz = mag_body
+            sx, sy, sz = sun_body
+            # field and Sun far enough apart: |b x s| > PRED_MIN_SIN |b| |s|
+            if norm3((by * sz - bz * sy, bz * sx - bx * sz, bx * sy - by * sx)) > PRED_MIN_SIN * norm3(mag_body) * norm3(sun_body):
                 if self.triad.triad(mag_body, sun_body, B_eci, s_eci, q) is not None:
                     self.have_q = True
                     self._t_fix = t_ns
