@@ -509,6 +509,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "config_overrides": {k: v for k, v in (config or {}).items() if k != "cal_path"},
         "config_file": config_path, "sim_overrides": dict(sim_overrides or {}),
         "truth_cal": _truth_cal(sim),
+        # the DETUMBLE "dnm" law's field predictor: TRIAD attitudes made (0 for the other laws)
+        "detumble_triad_fixes": int(adcs.ctl.predictor.n_fix) if adcs and adcs.ctl.predictor is not None else 0,
     })
     if hasattr(board, "chip_counts"):            # the drivers board: transfers its fake chips answered
         summary["chip_transfers"] = board.chip_counts()

@@ -40,6 +40,11 @@ SHORT_MISSIONS = {
                                 diodecal_min_s=200, diodecal_max_s=500, magcal_sample_s=5, magcal_samples=24,
                                 detumble_hold_s=10, fine_hold_s=10),
                  "duration_s": 600, "sim_overrides": {"orbit.M_deg_mean": 20.0}},
+    # DETUMBLE only, from 30 deg/s in sunlight (the orbit shifted out of the first eclipse), the exit
+    # held off: the default non-monotonic law with its field predictor (TRIADs on the raw sensors,
+    # the model field's rate, the closed-form solve) on the predicted path for most of the run
+    "detumble-dnm": {"config": {"detumble_hold_s": 86400},
+                     "duration_s": 300, "sim_overrides": {"orbit.M_deg_mean": 20.0, "attitude.initial": "dispersed"}},
 }
 
 

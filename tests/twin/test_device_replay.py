@@ -90,6 +90,21 @@ def test_33_state_simultaneous_filter_replays_equal_on_the_device(tmp_path):
         assert dev.mag_params is not None and dev.C_est is not None
 
 
+def test_non_monotonic_detumble_replays_equal_on_the_device(tmp_path):
+    """The default DETUMBLE law on the device interpreter: 300 s from 30 deg/s in sunlight, where
+    its predictor makes TRIAD attitudes from the raw magnetometer and diodes and the law flies the
+    closed-form non-monotonic solve; the dipoles and every other flight output agree with the twin
+    cycle by cycle, in the .py and the frozen (flight) form, with no MemoryError."""
+    device_exe()
+    device_exe(frozen=True)
+    tape, twin_out, s = _record(tmp_path, "detumble-dnm")
+    assert [p["mode"] for p in s["timeline"]] == ["DETUMBLE"], s["timeline"]
+    assert s["config"]["detumble_law"] == "dnm" and s["detumble_triad_fixes"] > 150, s["detumble_triad_fixes"]
+    for form in ("py", "frozen"):
+        twin, dev = _replay(tmp_path, tape, twin_out, form)
+        assert len(dev) == s["cycles"] and int(dev.mem_errors[-1]) == 0
+
+
 # payload bytes after each tape tag (boards/replay/adcs_board.py); read_* carry data only when ok
 _FIXED = {b"t": 8, b"w": 8, b"d": 12, b"c": 0, b"E": 0}
 _READ = {b"g": 12, b"m": 12, b"p": 12, b"s": 24}
