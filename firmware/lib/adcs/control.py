@@ -33,6 +33,7 @@ class Control:
         self.detumbler_bdot = None       # DETUMBLE's gyro-free fallback (filtered B-dot)
         self.bias_tracker = None         # DETUMBLE's gyro-bias estimate
         self.predictor = None            # the "dnm" law's field prediction (adcs.detumble.FieldPredictor)
+        self.triad_bias = None           # the bias from its TRIADs (adcs.detumble.TriadBias)
         self.det_rate_deg_s = -1.0       # |g - beta^| in DETUMBLE (-1: no bias estimate yet)
         self._w = np.zeros(3)            # g - beta^ (rad/s)
         self._m2 = np.zeros(3)           # scratch dipole
@@ -50,6 +51,7 @@ class Control:
                                                    "detumble init")
             if law == "dnm" and triad_mod is not None and quat_mod is not None:
                 self.predictor = health.call(lambda: detumble_mod.FieldPredictor(triad_mod, quat_mod), "detumble init")
+                self.triad_bias = health.call(lambda: detumble_mod.TriadBias(quat_mod), "detumble init")
             tr = getattr(detumble_mod, "BiasTracker", None)
             if tr is not None:
                 self.bias_tracker = health.call(lambda: tr(float(cfg.detumble_bias_tau_s)), "detumble init")
@@ -81,7 +83,7 @@ class Control:
     def start_detumble(self):
         # DETUMBLE entry: a fresh bias estimate and fresh field-rate filters.
         self.det_rate_deg_s = -1.0
-        for d in (self.bias_tracker, self.detumbler_bdot, self.detumbler_rough, self.predictor):
+        for d in (self.bias_tracker, self.detumbler_bdot, self.detumbler_rough, self.predictor, self.triad_bias):
             if d is not None:
                 d.reset()
 
@@ -93,9 +95,10 @@ class Control:
             self.det_rate_deg_s = -1.0
             return
         bt = self.bias_tracker
+        tb = self.triad_bias
         have_w = False
         if bt is not None and meas.ok_gyro and bt.add(meas.mag_body, meas.gyro, meas.t_ns):
-            be = bt.beta
+            be = tb.beta if (tb is not None and tb.valid) else bt.beta
             w = self._w
             g = meas.gyro
             for i in range(3):
@@ -114,8 +117,11 @@ class Control:
             p = self.predictor
             if p is not None and env is not None:
                 ok = env.update(meas)
+                n_fix = p.n_fix
                 ob = p.update(meas.t_ns, self._w, meas.mag_body, meas.sun_body if (meas.in_sun and meas.sun_valid) else None,
                               env.B_eci if ok else None, env.s_eci)
+                if tb is not None:
+                    tb.step(meas.t_ns, meas.gyro, p.q if p.n_fix > n_fix else None, bt.beta)
             dr.command(self._w, meas.mag_body, out, dt_s, ob)
 
     def damp(self, omega, B, out):

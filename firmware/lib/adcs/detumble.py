@@ -457,3 +457,146 @@ class BiasTracker:
         self.rate_deg_s = math.sqrt(wx * wx + wy * wy + wz * wz) * (180.0 / math.pi)
         self.valid = True
         return True
+
+
+TB_WIN_S = 20.0         # s: the TRIADs compared are at least this far apart
+TB_LAMBDA = 0.97        # fading of the normal equations per window
+TB_MIN_EIG_S2 = 2000.0  # s^2: an estimate only while N - TB_MIN_EIG_S2 I is positive definite
+TB_GAP_S = 60.0         # s without a TRIAD: the propagation is given up
+
+
+class TriadBias:
+    # TriadBias(quat_mod): the gyro bias in DETUMBLE from the FieldPredictor's TRIAD attitudes,
+    #   which bound the error the field-direction rate (BiasTracker) leaves at slow rates.  From a
+    #   TRIAD q0 the attitude qp is propagated by g - beta_ref; a TRIAD q1 TB_WIN_S later gives the
+    #   body-frame error  phi = log(q1* (x) qp) = M (beta - beta_ref),
+    #   M = sum_j A(t_end) A(t_j)^T dt_j  (A = Q(qp)^T, inertial -> body; the small-angle error
+    #   phi' = -[w]x phi + (beta - beta_ref) carried to the window's end).  Least squares with
+    #   fading memory:  N = l N + M^T M,  y = l y + M^T phi + M^T M beta_ref,  beta = N^-1 y, solved
+    #   (by Cholesky) once N is well conditioned.  step(t_ns, g, q_fix, beta0) -> True while
+    #   ``beta`` (rad/s) holds an estimate; q_fix a TRIAD this cycle (body -> inertial) or None,
+    #   beta0 the reference while there is none.  Allocates no array after __init__.
+    def __init__(self, quat_mod):
+        self.quat = quat_mod
+        self.qp = np.zeros(4)
+        self._dq = np.zeros(4)
+        self._rv = np.zeros(3)
+        self._R = np.zeros((3, 3))
+        self.S = np.zeros((3, 3))       # sum_j A(t_j)^T dt_j
+        self.N = [0.0] * 6              # xx, xy, xz, yy, yz, zz
+        self.y = [0.0] * 3
+        self.beta = [0.0] * 3
+        self.bref = [0.0] * 3
+        self._M = [0.0] * 9
+        self._c = [0.0] * 9
+        self.n_sol = 0
+        self.reset()
+
+    def reset(self):
+        self.valid = False
+        self._t = self._t_fix = None
+        for i in range(6):
+            self.N[i] = 0.0
+        for i in range(3):
+            self.y[i] = 0.0
+
+    def step(self, t_ns, g, q_fix, beta0):
+        Q = self.quat
+        qp = self.qp
+        if self._t is not None:
+            dt = (t_ns - self._t) / 1e9
+            b = self.bref
+            if 0.0 < dt <= 10.0 and t_ns - self._t_fix <= TB_GAP_S * 1e9 and math.isfinite(g[0] + g[1] + g[2]):
+                self._rv[0:3] = ((g[0] - b[0]) * dt, (g[1] - b[1]) * dt, (g[2] - b[2]) * dt)
+                Q.normalize(Q.qmul(qp, Q.exp_rv(self._rv, self._dq), qp))
+                R = Q.Q(qp, self._R)
+                S = self.S
+                for i in range(3):
+                    for j in range(3):
+                        S[i, j] += R[i, j] * dt
+                self._t = t_ns
+            else:
+                self._t = None
+        if q_fix is None:
+            return self.valid
+        if self._t is not None and t_ns - self._t_fix < TB_WIN_S * 1e9:
+            return self.valid
+        if self._t is not None:
+            self._solve(q_fix)
+        qp[0:4] = q_fix
+        S = self.S
+        for i in range(3):
+            for j in range(3):
+                S[i, j] = 0.0
+        self._t = self._t_fix = t_ns
+        src = self.beta if self.valid else beta0
+        for i in range(3):
+            self.bref[i] = src[i]
+        return self.valid
+
+    def _solve(self, q1):
+        # phi = log(q1* (x) qp), full angle, body frame
+        s0, x0, y0, z0 = q1[0], -q1[1], -q1[2], -q1[3]
+        e, f, g, h = self.qp
+        w = s0 * e - x0 * f - y0 * g - z0 * h
+        vx = x0 * e + s0 * f - z0 * g + y0 * h
+        vy = y0 * e + z0 * f + s0 * g - x0 * h
+        vz = z0 * e - y0 * f + x0 * g + s0 * h
+        if w < 0.0:
+            w, vx, vy, vz = -w, -vx, -vy, -vz
+        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+        k = 2.0 * math.atan2(vn, w) / vn if vn > 1e-9 else 2.0
+        p = (k * vx, k * vy, k * vz)
+        # M = A(t_end) S = Q(qp)^T S, then c = M^T M (both flat, row-major)
+        R = self.quat.Q(self.qp, self._R)
+        S = self.S
+        M = self._M
+        c = self._c
+        for i in range(3):
+            for j in range(3):
+                M[3 * i + j] = R[0, i] * S[0, j] + R[1, i] * S[1, j] + R[2, i] * S[2, j]
+        for i in range(3):
+            for j in range(3):
+                c[3 * i + j] = M[i] * M[j] + M[3 + i] * M[3 + j] + M[6 + i] * M[6 + j]
+        N = self.N
+        y = self.y
+        b = self.bref
+        lam = TB_LAMBDA
+        k = 0
+        for i in range(3):
+            for j in range(i, 3):
+                N[k] = lam * N[k] + c[3 * i + j]
+                k += 1
+            y[i] = (lam * y[i] + M[i] * p[0] + M[3 + i] * p[1] + M[6 + i] * p[2]
+                    + c[3 * i] * b[0] + c[3 * i + 1] * b[1] + c[3 * i + 2] * b[2])
+        if _chol3_solve(N, y, TB_MIN_EIG_S2, None) and _chol3_solve(N, y, 0.0, self.beta):
+            self.valid = True
+            self.n_sol += 1
+
+
+def _chol3_solve(a, r, shift, out):
+    # Cholesky of the symmetric 3x3 a - shift I (a = xx, xy, xz, yy, yz, zz): False unless positive
+    # definite; then, with out given, out = (a - shift I)^-1 r.
+    l00 = a[0] - shift
+    if not (l00 > 0.0):
+        return False
+    l00 = math.sqrt(l00)
+    l10 = a[1] / l00
+    l20 = a[2] / l00
+    l11 = a[3] - shift - l10 * l10
+    if not (l11 > 0.0):
+        return False
+    l11 = math.sqrt(l11)
+    l21 = (a[4] - l20 * l10) / l11
+    l22 = a[5] - shift - l20 * l20 - l21 * l21
+    if not (l22 > 0.0):
+        return False
+    l22 = math.sqrt(l22)
+    if out is not None:
+        z0 = r[0] / l00
+        z1 = (r[1] - l10 * z0) / l11
+        z2 = (r[2] - l20 * z0 - l21 * z1) / l22
+        out[2] = z2 / l22
+        out[1] = (z1 - l21 * out[2]) / l11
+        out[0] = (z0 - l10 * out[1] - l20 * out[2]) / l00
+    return True
