@@ -277,6 +277,8 @@ def one_run(job):
         pred = st["adcs"].ctl.predictor if st["adcs"] is not None else None
         if pred is not None:                # "dnm": TRIAD attitudes its field predictor made
             out["triad_fixes"] = int(pred.n_fix)
+            tb = st["adcs"].ctl.triad_bias
+            out["triad_bias_solves"] = int(tb.n_sol) if tb is not None else 0
         if job.get("trace_dir"):
             step = 10
             np.savez_compressed(os.path.join(job["trace_dir"], "trace_%s_run%d.npz" % (job["law"], job["run"])),

@@ -131,7 +131,9 @@ def one_run(job):
                "n_lit": w.get("n", 0), "reacquire_s": sp.get("reacquire_s"),
                "coil_Wh_per_orbit": sp.get("coil_Wh_per_orbit"), "duty": sp.get("duty"),
                "eclipse_att_rms_deg_final_orbit": eclipse_rms_final_orbit(res["arrays"], s["orbit_period_s"]),
-               "att_err_deg_final": s.get("att_err_deg_final"), "wall_s": time.time() - t0}
+               "att_err_deg_final": s.get("att_err_deg_final"),
+               # DETUMBLE's TRIAD gyro-bias solves (adcs.detumble.TriadBias; 0: that estimate never flew)
+               "detumble_triad_bias_solves": s.get("detumble_triad_bias_solves"), "wall_s": time.time() - t0}
     except Exception as e:  # noqa: BLE001 - a failed run is recorded, not fatal to the set
         row = {"run": job["run"], "seed": job["seed"], "ok": False,
                "error": "%s: %s" % (type(e).__name__, e), "trace": traceback.format_exc()[-2000:]}

@@ -511,6 +511,8 @@ def run_mission(scenario="pycubed_1u", seed=1, duration_s=None, out_dir=None, co
         "truth_cal": _truth_cal(sim),
         # the DETUMBLE "dnm" law's field predictor: TRIAD attitudes made (0 for the other laws)
         "detumble_triad_fixes": int(adcs.ctl.predictor.n_fix) if adcs and adcs.ctl.predictor is not None else 0,
+        # ... and the gyro-bias solves its TRIADs gave (adcs.detumble.TriadBias)
+        "detumble_triad_bias_solves": int(adcs.ctl.triad_bias.n_sol) if adcs and adcs.ctl.triad_bias is not None else 0,
     })
     if hasattr(board, "chip_counts"):            # the drivers board: transfers its fake chips answered
         summary["chip_transfers"] = board.chip_counts()

@@ -45,6 +45,12 @@ SHORT_MISSIONS = {
     # the model field's rate, the closed-form solve) on the predicted path for most of the run
     "detumble-dnm": {"config": {"detumble_hold_s": 86400},
                      "duration_s": 300, "sim_overrides": {"orbit.M_deg_mean": 20.0, "attitude.initial": "dispersed"}},
+    # the same from 8 deg/s, slow enough for the TRIADs' gyro-bias estimate (adcs.detumble.TriadBias)
+    # to solve within the run (from 30 deg/s its normal matrix stays ill-conditioned)
+    "detumble-slow": {"config": {"detumble_hold_s": 86400},
+                      "duration_s": 300, "sim_overrides": {"orbit.M_deg_mean": 20.0, "attitude.initial": "dispersed",
+                                                           "attitude.omega0_min_deg_s": 8.0,
+                                                           "attitude.omega0_max_deg_s": 8.0}},
 }
 
 

@@ -140,8 +140,8 @@ class Difference:
     __repr__ = __str__
 
 
-def _close(field, a, b):
-    at, rt = TOL[field]
+def _close(field, a, b, tol=TOL):
+    at, rt = tol[field]
     a = np.asarray(a, float)
     b = np.asarray(b, float)
     both_nan = np.isnan(a) & np.isnan(b)
@@ -167,8 +167,7 @@ def compare(twin, dev, tol=None):
     """None when ``dev`` equals ``twin`` within tolerance, cycle by cycle and at the end, else
     the first :class:`Difference` (the earliest cycle; within it the first field in the order
     mode, counters, q_est, bias_est, dipole, sigma_att_deg)."""
-    if tol:
-        TOL.update(tol)
+    tol = dict(TOL, **(tol or {}))          # overrides for this comparison only
     n = min(len(twin), len(dev))
     for k in range(n):
         for f in ("cycle", "mode", "mem_errors", "faults"):
@@ -179,18 +178,18 @@ def compare(twin, dev, tol=None):
                 return Difference(k, f, a, b, "cycle %d: %s differs: twin %s, device %s%s"
                                   % (k, f, a, b, _where(twin, k)))
         ang = float(q_angle_deg(twin.q_est[k], dev.q_est[k]))
-        if not ang <= TOL["q_est"]:
+        if not ang <= tol["q_est"]:
             return Difference(k, "q_est", twin.q_est[k], dev.q_est[k],
                               "cycle %d: q_est differs by %.3g deg (> %.3g): twin %s, device %s%s"
-                              % (k, ang, TOL["q_est"], _fmt(twin.q_est[k]), _fmt(dev.q_est[k]), _where(twin, k)))
+                              % (k, ang, tol["q_est"], _fmt(twin.q_est[k]), _fmt(dev.q_est[k]), _where(twin, k)))
         for f in ("bias_est", "dipole", "sigma_att_deg"):
             a, b = getattr(twin, f)[k], getattr(dev, f)[k]
-            bad = _close(f, a, b)
+            bad = _close(f, a, b, tol)
             if np.any(bad):
                 j = int(np.nonzero(np.atleast_1d(bad))[0][0])
                 return Difference(k, f, a, b, "cycle %d: %s%s differs: twin %s, device %s (tolerance %g + %g |twin|)%s"
                                   % (k, f, "" if np.ndim(a) == 0 else "[%d]" % j, _fmt(a), _fmt(b),
-                                     TOL[f][0], TOL[f][1], _where(twin, k)))
+                                     tol[f][0], tol[f][1], _where(twin, k)))
     if len(twin) != len(dev):
         why = "; ".join(dev.stops) or "no reason recorded"
         return Difference(n, "length", len(twin), len(dev), "the twin ran %d cycles, the device %d (device: %s)"
@@ -203,12 +202,12 @@ def compare(twin, dev, tol=None):
     if (twin.mag_params is None) != (dev.mag_params is None):
         return Difference(None, "mag_params", twin.mag_params, dev.mag_params, "mag_params: twin %s, device %s"
                           % (_fmt(twin.mag_params), _fmt(dev.mag_params)))
-    if twin.mag_params is not None and np.any(_close("mag_params", twin.mag_params, dev.mag_params)):
+    if twin.mag_params is not None and np.any(_close("mag_params", twin.mag_params, dev.mag_params, tol)):
         return Difference(None, "mag_params", twin.mag_params, dev.mag_params, "mag_params differ: twin %s, device %s"
                           % (_fmt(twin.mag_params), _fmt(dev.mag_params)))
     for f in ("C_est", "alpha_est", "eps_est"):
         a, b = getattr(twin, f), getattr(dev, f)
-        if (a is None) != (b is None) or (a is not None and np.any(_close(f, a, b))):
+        if (a is None) != (b is None) or (a is not None and np.any(_close(f, a, b, tol))):
             return Difference(None, f, a, b, "%s differs at the end: twin %s, device %s" % (f, _fmt(a), _fmt(b)))
     if twin.timeline != dev.timeline:
         return Difference(None, "timeline", twin.timeline, dev.timeline, "mode timeline differs: twin %s, device %s"

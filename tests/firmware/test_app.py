@@ -615,6 +615,27 @@ def test_twin_default_detumble_flies_the_non_monotonic_law_with_its_prediction()
     assert w[-30:].mean() < 0.7 * w[:30].mean(), (w[:30].mean(), w[-30:].mean())
 
 
+def test_twin_detumble_triad_bias_beats_the_field_direction_tracker_at_slow_rates():
+    """DETUMBLE at 3 deg/s on the twin, sunlit, held for 600 s: the gyro bias from the predictor's
+    TRIADs (adcs.detumble.TriadBias) is within 0.05 deg/s of the simulator's bias (9.8 deg/s) and
+    at most half the field-direction tracker's error; the law then flies on it (seed 2: 0.018
+    against 0.16 deg/s)."""
+    from boards.twin.mission import run_mission
+    r = run_mission("pycubed_1u", seed=2, duration_s=600,
+                    config={"detumble_hold_s": 86400, "status_every": 0, "beacon_every": 0},
+                    sim_overrides={"orbit.M_deg_mean": 20.0, "attitude.initial": "dispersed",
+                                   "attitude.omega0_min_deg_s": 3.0, "attitude.omega0_max_deg_s": 3.0})
+    adcs, a = r["adcs"], r["arrays"]
+    tb, bt = adcs.ctl.triad_bias, adcs.ctl.bias_tracker
+    assert a["lit_true"].mean() > 0.99 and tb.valid and tb.n_sol >= 10, tb.n_sol
+    truth = a["bias_true"][-1]
+    e_tb = math.degrees(np.linalg.norm(np.array(tb.beta) - truth))
+    e_bt = math.degrees(np.linalg.norm(np.array(bt.beta) - truth))
+    assert math.degrees(np.linalg.norm(truth)) > 5.0
+    assert e_tb < 0.05 and e_tb < 0.5 * e_bt, (e_tb, e_bt)
+    assert r["summary"]["detumble_triad_bias_solves"] == tb.n_sol
+
+
 def test_twin_runs_at_the_thesis_5hz_rate():
     from boards.twin.mission import run_mission
     r = run_mission("pycubed_1u", seed=4, duration_s=40, config={"cycle_ms": 200, "settle_ms": 50,

@@ -8,6 +8,7 @@ magnetometer sampling, shorter phase caps; the 24-state one with a gyro outage);
 time in all.
 """
 import os
+import pytest
 
 from boards.micropython import interp
 from boards.twin import replay_compare as rc
@@ -22,13 +23,13 @@ S33 = SHORT_MISSIONS["33-state"]
 HEAP = {"py": 400 * 1024, "mpy": 400 * 1024, "frozen": 256 * 1024}
 
 
-def _replay(tmp_path, tape, twin_out, form, probe=0):
+def _replay(tmp_path, tape, twin_out, form, probe=0, tol=None):
     dev_out = str(tmp_path / ("device_%s.out" % form))
     r = interp.replay(tape, dev_out, form=form, heap=HEAP[form], probe_every=probe)
     assert r.ok, "replay on the device interpreter (%s) ended %s:\n%s\n%s" % (form, r.status, r.stdout[-2000:],
                                                                               r.stderr[-2000:])
     twin, dev = rc.read(twin_out), rc.read(dev_out)
-    diff = rc.compare(twin, dev)
+    diff = rc.compare(twin, dev, tol)
     assert diff is None, "%s form: %s" % (form, diff)
     if probe:
         _heap_calibrated(r, form)
@@ -90,18 +91,26 @@ def test_33_state_simultaneous_filter_replays_equal_on_the_device(tmp_path):
         assert dev.mag_params is not None and dev.C_est is not None
 
 
-def test_non_monotonic_detumble_replays_equal_on_the_device(tmp_path):
-    """The default DETUMBLE law on the device interpreter: 300 s from 30 deg/s in sunlight, where
-    its predictor makes TRIAD attitudes from the raw magnetometer and diodes and the law flies the
-    closed-form non-monotonic solve; the dipoles and every other flight output agree with the twin
-    cycle by cycle, in the .py and the frozen (flight) form, with no MemoryError."""
+@pytest.mark.parametrize("mission", ["detumble-dnm", "detumble-slow"])
+def test_non_monotonic_detumble_replays_equal_on_the_device(tmp_path, mission):
+    """The default DETUMBLE law on the device interpreter: 300 s in sunlight, where its predictor
+    makes TRIAD attitudes from the raw magnetometer and diodes and the law flies the closed-form
+    non-monotonic solve, from 30 deg/s and from 8 deg/s (there the TRIADs' gyro-bias estimate
+    solves, adcs.detumble.TriadBias); the dipoles and every other flight output agree with the
+    twin cycle by cycle, in the .py and the frozen (flight) form, with no MemoryError."""
     device_exe()
     device_exe(frozen=True)
-    tape, twin_out, s = _record(tmp_path, "detumble-dnm")
+    tape, twin_out, s = _record(tmp_path, mission)
     assert [p["mode"] for p in s["timeline"]] == ["DETUMBLE"], s["timeline"]
     assert s["config"]["detumble_law"] == "dnm" and s["detumble_triad_fixes"] > 150, s["detumble_triad_fixes"]
+    solves = s["detumble_triad_bias_solves"]
+    assert (solves == 0) if mission == "detumble-dnm" else (solves >= 5), solves
+    # at 8 deg/s the law (tanh gain 3e3 on the momentum) carries the 30-bit rounding of the
+    # gyro-carried attitude into the dipoles: up to 5e-5 A m^2 (same with the TriadBias off), so
+    # there the dipoles agree to 1e-4 A m^2, a tenth of a DRV8830 step (~1.1e-3 A m^2)
+    tol = {"dipole": (1e-4, 2e-3)} if mission == "detumble-slow" else None
     for form in ("py", "frozen"):
-        twin, dev = _replay(tmp_path, tape, twin_out, form)
+        twin, dev = _replay(tmp_path, tape, twin_out, form, tol=tol)
         assert len(dev) == s["cycles"] and int(dev.mem_errors[-1]) == 0
 
 

@@ -459,10 +459,11 @@ class BiasTracker:
         return True
 
 
-TB_WIN_S = 20.0         # s: the TRIADs compared are at least this far apart
+TB_WIN_S = 20           # s (an int: the ns comparisons stay exact on the device's 30-bit floats):
+                         # the TRIADs compared are at least this far apart
 TB_LAMBDA = 0.97        # fading of the normal equations per window
 TB_MIN_EIG_S2 = 2000.0  # s^2: an estimate only while N - TB_MIN_EIG_S2 I is positive definite
-TB_GAP_S = 60.0         # s without a TRIAD: the propagation is given up
+TB_GAP_S = 60           # s (int) without a TRIAD: the propagation is given up
 
 
 class TriadBias:
@@ -506,7 +507,7 @@ class TriadBias:
         if self._t is not None:
             dt = (t_ns - self._t) / 1e9
             b = self.bref
-            if 0.0 < dt <= 10.0 and t_ns - self._t_fix <= TB_GAP_S * 1e9 and math.isfinite(g[0] + g[1] + g[2]):
+            if 0.0 < dt <= 10.0 and t_ns - self._t_fix <= TB_GAP_S * 1000000000 and math.isfinite(g[0] + g[1] + g[2]):
                 self._rv[0:3] = ((g[0] - b[0]) * dt, (g[1] - b[1]) * dt, (g[2] - b[2]) * dt)
                 Q.normalize(Q.qmul(qp, Q.exp_rv(self._rv, self._dq), qp))
                 R = Q.Q(qp, self._R)
@@ -519,7 +520,7 @@ class TriadBias:
                 self._t = None
         if q_fix is None:
             return self.valid
-        if self._t is not None and t_ns - self._t_fix < TB_WIN_S * 1e9:
+        if self._t is not None and t_ns - self._t_fix < TB_WIN_S * 1000000000:
             return self.valid
         if self._t is not None:
             self._solve(q_fix)
