@@ -145,6 +145,8 @@ def test_triad_bias_gives_up_its_propagation_across_a_gap_and_restarts():
 
 
 def test_triad_bias_survives_non_finite_gyro_and_wild_triads():
+    """Non-finite gyro samples drop the propagation, a non-finite TRIAD is ignored (never raises
+    in the flight loop), a TRIAD 90 deg off is one bad window the fading memory outlives."""
     rows = tumble(300, 3.0, seed=7, beta_rad_s=np.radians([0.4, 0.4, 0.4]))
     tb = TriadBias(quat)
     for k, (t_ns, g, q, _w) in enumerate(rows):
@@ -152,6 +154,8 @@ def test_triad_bias_survives_non_finite_gyro_and_wild_triads():
             g = np.array([math.nan, 0.0, math.inf])
         if k % 41 == 0 and q is not None:
             q = -q[[0, 2, 1, 3]]                             # a TRIAD 90 deg off (a bad Sun vector)
+        if k % 43 == 0 and q is not None:
+            q = np.array([math.nan, 0.0, 0.0, 1.0])         # a non-finite TRIAD: ignored, not propagated
         tb.step(t_ns, unp.array(g), None if q is None else unp.array(q), [0.0, 0.0, 0.0])
     assert all(math.isfinite(b) for b in tb.beta)
     assert tb.valid

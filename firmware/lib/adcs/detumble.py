@@ -518,7 +518,7 @@ class TriadBias:
                 self._t = t_ns
             else:
                 self._t = None
-        if q_fix is None:
+        if q_fix is None or not math.isfinite(q_fix[0] + q_fix[1] + q_fix[2] + q_fix[3]):
             return self.valid
         if self._t is not None and t_ns - self._t_fix < TB_WIN_S * 1000000000:
             return self.valid
