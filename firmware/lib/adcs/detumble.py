@@ -537,19 +537,16 @@ class TriadBias:
 
     def _solve(self, q1):
         # phi = log(q1* (x) qp), full angle, body frame
-        s0, x0, y0, z0 = q1[0], -q1[1], -q1[2], -q1[3]
-        e, f, g, h = self.qp
-        w = s0 * e - x0 * f - y0 * g - z0 * h
-        vx = x0 * e + s0 * f - z0 * g + y0 * h
-        vy = y0 * e + z0 * f + s0 * g - x0 * h
-        vz = z0 * e - y0 * f + x0 * g + s0 * h
+        Q = self.quat
+        qe = Q.qmul(Q.conj(q1, self._dq), self.qp, self._dq)
+        w, vx, vy, vz = qe[0], qe[1], qe[2], qe[3]
         if w < 0.0:
             w, vx, vy, vz = -w, -vx, -vy, -vz
         vn = math.sqrt(vx * vx + vy * vy + vz * vz)
         k = 2.0 * math.atan2(vn, w) / vn if vn > 1e-9 else 2.0
         p = (k * vx, k * vy, k * vz)
         # M = A(t_end) S = Q(qp)^T S, then c = M^T M (both flat, row-major)
-        R = self.quat.Q(self.qp, self._R)
+        R = Q.Q(self.qp, self._R)
         S = self.S
         M = self._M
         c = self._c
