@@ -205,6 +205,13 @@ def run(args):
     if rows:
         print("resumed %d runs from %s; %d to fly" % (len(rows), path, len(todo)), file=sys.stderr)
     workers = max(1, min(args.workers or os.cpu_count() or 1, len(todo)))
+    if args.resume and os.path.exists(path):
+        # keep only the runs that count: a line cut off mid-write is dropped, so the next record
+        # is a line of its own (through a temporary file: an interruption here loses nothing)
+        with open(path + ".tmp", "w") as f:
+            for r in rows:
+                f.write(json.dumps(dict(r, key=_job_key(jobs[r["run"]])), default=str) + "\n")
+        os.replace(path + ".tmp", path)
     with open(path, "a" if args.resume else "w") as fout:
         def keep(r):
             rows.append(r)

@@ -123,6 +123,11 @@ def test_runs_stored_one_by_one_and_resume_flies_only_the_missing(tmp_path, monk
     import json
     a, b = json.loads(full), json.loads((out / "pointing_mc.json").read_text())
     assert a["runs"] == b["runs"]
+    # the store is whole again (the cut line dropped, each record a line of its own): a second
+    # resume flies nothing
+    assert [json.loads(x)["run"] for x in (out / "runs.jsonl").read_text().splitlines()] == [0, 1, 2, 3]
+    flown.clear()
+    assert cli.main(argv + ["--resume"]) == 0 and flown == []
 
 
 def test_resume_refuses_runs_of_other_settings(tmp_path, monkeypatch, capsys):
