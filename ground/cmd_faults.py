@@ -360,17 +360,13 @@ def run(args):
                        workers)
     os.makedirs(args.out, exist_ok=True)
     js = jobs(args, classes, runs)
-    recs = _resumed(path, js) if args.resume else []
-    done = {r["run"] for r in recs}
-    todo = [j for j in js if j["run"] not in done]
-    if recs:
-        print("resumed %d runs from %s; %d to fly" % (len(recs), path, len(todo)), file=sys.stderr)
-    if args.resume and os.path.exists(path):
-        _rewrite(path, [dict(r, key=_job_key(js[r["run"]])) for r in recs])
+    from ground import runstore
+
+    recs, todo = runstore.start(path, js, _job_key, args.resume)
     with open(path, "a" if args.resume else "w") as fout:
         def keep(r):
             recs.append(r)
-            fout.write(json.dumps(dict(r, key=_job_key(js[r["run"]])), default=str) + "\n")
+            fout.write(runstore.line(r, js[r["run"]], _job_key))
             fout.flush()
             _progress(r, len(recs), runs)
 
@@ -388,49 +384,9 @@ def run(args):
     return _report(args, recs, classes, runs, time.perf_counter() - t0, workers)
 
 
-def _rewrite(path, records):
-    # Keep only the runs that count (a line cut off mid-write is dropped, so the next record is a
-    # line of its own), through a temporary file: an interruption here loses nothing.
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        for r in records:
-            f.write(json.dumps(r, default=str) + "\n")
-    os.replace(tmp, path)
-
-
 def _job_key(job):
     # What makes a stored run the run this command would fly (its seed, class, start and length).
     return {k: job[k] for k in ("seed", "fault", "start", "orbits", "duration_s", "scenario")}
-
-
-def _resumed(path, js):
-    """Records of OUT/runs.jsonl that belong to this campaign (``--resume``).  A malformed line (a
-    run cut off while written) is skipped and flown again; a run flown with other settings is a
-    UsageError naming them, and nothing is flown or written."""
-    from ground import validate as V
-    recs = {}
-    if not os.path.exists(path):
-        return []
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                r = json.loads(line)
-                i = int(r["run"])
-            except (ValueError, KeyError, TypeError):
-                print("%s line %d: not a complete run record, skipped (it is flown again)" % (path, n), file=sys.stderr)
-                continue
-            if not (0 <= i < len(js)):
-                continue
-            want = json.loads(json.dumps(_job_key(js[i]), default=str))
-            got = r.pop("key", None)
-            if got != want:
-                diff = sorted(k for k in want if (got or {}).get(k) != want[k])
-                raise V.UsageError("--resume: run %d in %s was flown with other settings (%s); use another --out "
-                                   "or drop --resume" % (i, path, ", ".join(diff) or "no settings recorded"))
-            recs[i] = r
-    return [recs[i] for i in sorted(recs)]
 
 
 def _report(args, recs, classes, runs, wall, workers):

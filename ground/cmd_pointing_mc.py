@@ -199,23 +199,14 @@ def run(args):
                      "filter": args.filter, "start": args.start, "orbits": args.orbits, "residual": residual_for(sd, args.residual),
                      "set": sets})
     path = os.path.join(args.out, "runs.jsonl")
-    rows = _resumed(path, jobs) if args.resume else []
-    done = {r["run"] for r in rows}
-    todo = [j for j in jobs if j["run"] not in done]
-    if rows:
-        print("resumed %d runs from %s; %d to fly" % (len(rows), path, len(todo)), file=sys.stderr)
+    from ground import runstore
+
+    rows, todo = runstore.start(path, jobs, _job_key, args.resume)
     workers = max(1, min(args.workers or os.cpu_count() or 1, len(todo)))
-    if args.resume and os.path.exists(path):
-        # keep only the runs that count: a line cut off mid-write is dropped, so the next record
-        # is a line of its own (through a temporary file: an interruption here loses nothing)
-        with open(path + ".tmp", "w") as f:
-            for r in rows:
-                f.write(json.dumps(dict(r, key=_job_key(jobs[r["run"]])), default=str) + "\n")
-        os.replace(path + ".tmp", path)
     with open(path, "a" if args.resume else "w") as fout:
         def keep(r):
             rows.append(r)
-            fout.write(json.dumps(dict(r, key=_job_key(jobs[r["run"]])), default=str) + "\n")
+            fout.write(runstore.line(r, jobs[r["run"]], _job_key))
             fout.flush()
             print("run %d done (%d of %d)" % (r["run"], len(rows), len(jobs)), file=sys.stderr)
 
@@ -248,34 +239,6 @@ def run(args):
 def _job_key(job):
     # What makes a stored run the run this command would fly (its seed, settings and residual).
     return {k: job[k] for k in ("seed", "scenario", "profile", "filter", "start", "orbits", "residual", "set")}
-
-
-def _resumed(path, jobs):
-    """Rows of OUT/runs.jsonl that belong to this campaign (``--resume``).  A malformed line (a run
-    cut off while written) is skipped; a run flown with other settings is a UsageError naming them."""
-    from ground import validate as V
-
-    rows = {}
-    if not os.path.exists(path):
-        return []
-    with open(path) as f:
-        for n, line in enumerate(f, 1):
-            try:
-                r = json.loads(line)
-                i = int(r["run"])
-            except (ValueError, KeyError, TypeError):
-                print("%s line %d: not a complete run record, skipped (it is flown again)" % (path, n), file=sys.stderr)
-                continue
-            if not (0 <= i < len(jobs)):
-                continue
-            want = json.loads(json.dumps(_job_key(jobs[i]), default=str))
-            got = r.pop("key", None)
-            if got != want:
-                diff = sorted(k for k in want if (got or {}).get(k) != want[k])
-                raise V.UsageError("--resume: run %d in %s was flown with other settings (%s); use another --out "
-                                   "or drop --resume" % (i, path, ", ".join(diff) or "no settings recorded"))
-            rows[i] = r
-    return [rows[i] for i in sorted(rows)]
 
 
 def _plot(rows, path):
