@@ -393,7 +393,10 @@ def _report(args, recs, classes, runs, wall, workers):
     rows = table(recs, classes)
     durs = sorted({round(float(r["duration_s"])) for r in recs if r.get("duration_s")})
     length = ("%g orbit(s)" % args.orbits) if args.duration_s is None else ("%g s" % args.duration_s)
-    if durs:
+    if len(durs) > 3:
+        # an orbit-long campaign: each run's orbit is its own length
+        length = "%d-%d s (%s)" % (durs[0], durs[-1], length)
+    elif durs:
         length = "/".join("%d" % d for d in durs) + " s"
     crashed = sum(1 for r in recs if not r.get("ok"))
     nan = sum(1 for r in recs if r.get("ok") and not r.get("finite"))

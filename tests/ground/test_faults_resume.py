@@ -63,3 +63,23 @@ def test_resume_refuses_runs_of_other_settings_and_loses_nothing(tmp_path, monke
     err = capsys.readouterr().err
     assert rc == 2 and "other settings" in err and flown == [], err
     assert (out / "runs.jsonl").read_text() == before
+
+
+def test_orbit_long_campaign_header_gives_the_length_range(tmp_path, monkeypatch, capsys):
+    # one-orbit runs each last their own orbit: the header gives the range, not every length
+    flown = []
+    base = _fake_run(flown)
+
+    def one_run(job):
+        r = base(job)
+        r["duration_s"] = 5530.0 + 7.0 * job["run"]
+        return r
+
+    monkeypatch.setattr(F, "one_run", one_run)
+    out = tmp_path / "f"
+    argv = ["faults", "--classes", "brownout,nack_mag", "--runs", "5", "--orbits", "1", "--workers", "1",
+            "--seed", "5", "--out", str(out)]
+    assert cli.main(argv) == 0 and flown == [0, 1, 2, 3, 4]
+    header = json.loads((out / "table.json").read_text())["header"]
+    assert "5 runs of 5530-5558 s (1 orbit(s))" in header
+    assert "5537" not in header
