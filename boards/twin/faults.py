@@ -32,7 +32,8 @@ NACK or a bus timeout and returns False):
   and a reset at the middle of the window;
 * ``corrupt_cal``: at t_s one byte of the newest calibration copy on the drive is flipped, then
   a reset (the store must detect it and use the older copy);
-* ``memory_error``: the ulab heap is full (heap accountant limit at the live size + 2 KB) for dur_s.
+* ``memory_error``: the heap is full (heap accountant limit at the live size: no allocation, not
+  even the view an array read builds on the device, succeeds) for dur_s.
 
 ``log`` (a list of dicts) records what was injected and when (board time, s since the start).
 Desktop side; never imported by flight code.
@@ -115,7 +116,7 @@ class FaultBoard:
         if k == "memory_error":
             from boards.twin import heap
             if self._active() and self._heap_old is None:
-                self._heap_old = [heap.set_limit(heap.live_bytes() + 2048), True]
+                self._heap_old = [heap.set_limit(heap.live_bytes()), True]
                 self._note("heap limit")
             elif not self._active() and self._heap_old is not None and self._heap_old[1]:
                 heap.set_limit(self._heap_old[0])

@@ -159,6 +159,26 @@ def test_memory_error_drops_estimator_to_safe():
     assert any("MemoryError" in e[2] for e in adcs.events)
 
 
+def test_a_full_heap_escapes_no_stage_of_the_cycle():
+    """With the heap full (no allocation can succeed: on the device even reading an array item
+    builds a view) every stage of the cycle fails, and each is caught: the ADCS counts the
+    MemoryError, goes to SAFE and keeps cycling; once there is room again it runs on.  The
+    actuation stage reads the dipole array, so it is guarded too (it once let the MemoryError
+    out of step(), which on the board resets the microcontroller through code.py)."""
+    from boards.twin import heap
+    b = ScriptedBoard()
+    adcs = make(b, start_mode="FINE_DETUMBLE")
+    adcs.run(max_cycles=3)
+    old = heap.set_limit(heap.live_bytes())
+    try:
+        adcs.run(max_cycles=5)
+    finally:
+        heap.set_limit(old)
+    assert adcs.cycle == 8 and adcs.mem_errors >= 1 and adcs.mode == A.SAFE
+    adcs.run(max_cycles=3)
+    assert adcs.cycle == 11
+
+
 def test_a_step_the_mekf_skips_for_memory_is_not_silent():
     """The MEKF catches MemoryError itself (it keeps its last good state and counts
     rejected['memory']); the estimator raises it on, so it is counted in mem_errors, logged as a

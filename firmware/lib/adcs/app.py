@@ -241,7 +241,16 @@ class ADCS:
         tick = self.board.time_ns()
         n = 0
         while max_cycles is None or n < max_cycles:
-            self.step(tick)
+            try:
+                self.step(tick)
+            except MemoryError:
+                # a full heap where a stage has no guard of its own (reading an array item
+                # allocates on the device): the cycle ends there, counted, SAFE (the next
+                # cycle's settle switches the coils off)
+                d = self.dipole
+                d[0] = d[1] = d[2] = 0.0
+                self._on_memory_error("cycle")
+                self.cycle += 1
             n += 1
             tick += self.period_ns
             now = self.board.time_ns()

@@ -144,6 +144,7 @@ class MagCal:
         self._pz = np.zeros(n_max)
         self._pm = np.zeros(n_max)
         self._wt = np.ones(n_max)  # 1 = used, 0 = rejected as an outlier
+        self._abs = np.zeros(n_max)  # outlier rejection's residuals (magcal_solve.mark_outliers)
         self._n = 0
         self.n_rejected = 0
         # work arrays for the blocked normal equations

@@ -60,31 +60,46 @@ def gauss_newton(cal, p, s, squared, cost):
     return False, REASON_MAXITER, it
 
 
+def _abs_resid(cal, i0, i1, q, inv_s):
+    # |r_i| (scaled units) of samples i0..i1-1 (a chunk-sized transient), q = (T^-1 lower
+    # triangle, bias) from mark_outliers
+    i00, i10, i11, i20, i21, i22, x0, y0, z0 = q
+    dx = cal._mx[i0:i1] * inv_s - x0
+    dy = cal._my[i0:i1] * inv_s - y0
+    dz = cal._mz[i0:i1] * inv_s - z0
+    u0 = i00 * dx
+    u1 = i10 * dx + i11 * dy
+    u2 = i20 * dx + i21 * dy + i22 * dz
+    return abs(cal._pm[i0:i1] * inv_s - np.sqrt(u0 * u0 + u1 * u1 + u2 * u2))
+
+
 def mark_outliers(cal, p, s):
     # Robust outlier rejection: residuals |r_i| (scaled units) of the used samples, robust
     # sigma = 1.4826 * median |r|, and weight 0 for |r_i| > max(outlier_k * sigma, floor).
-    # Allocates one transient n-vector.  -> number newly rejected.
+    # Only chunk-sized transients (an n-sized one needs a hole that size in a fragmented heap):
+    # the residuals go to cal._abs, the rejected samples' and the unused tail's as 1e30 so that
+    # they sort last; sorted in place, the m used ones' median is read from the front; a second
+    # pass derives each chunk's residuals again for the weights.  -> number newly rejected.
     t00, t10, t11, t20, t21, t22 = _t_from_params(p)
-    i00, i10, i11, i20, i21, i22 = _lower_inv(t00, t10, t11, t20, t21, t22)
-    x0, y0, z0 = p[6], p[7], p[8]
+    q = _lower_inv(t00, t10, t11, t20, t21, t22) + (p[6], p[7], p[8])
     inv_s = 1.0 / s
     n = cal._n
     ch = cal.chunk
-    absr = np.zeros(n)
+    absr = cal._abs
+    absr[n:] = 1e30
     for i0 in range(0, n, ch):
         i1 = min(i0 + ch, n)
-        dx = cal._mx[i0:i1] * inv_s - x0
-        dy = cal._my[i0:i1] * inv_s - y0
-        dz = cal._mz[i0:i1] * inv_s - z0
-        u0 = i00 * dx
-        u1 = i10 * dx + i11 * dy
-        u2 = i20 * dx + i21 * dy + i22 * dz
-        absr[i0:i1] = abs(cal._pm[i0:i1] * inv_s - np.sqrt(u0 * u0 + u1 * u1 + u2 * u2))
-    used = cal._wt[:n] > 0.5
-    sigma = 1.4826 * float(np.median(absr[used]))
-    thr = max(cal.outlier_k * sigma, cal.outlier_floor_uT * inv_s)
+        absr[i0:i1] = np.where(cal._wt[i0:i1] > 0.5, _abs_resid(cal, i0, i1, q, inv_s), 1e30)
     before = n_eff(cal)
-    cal._wt[:n] = np.where(absr > thr, 0.0, cal._wt[:n])
+    m = int(before + 0.5)
+    if m < 1:
+        return 0
+    absr.sort()
+    med = float(absr[(m - 1) // 2]) if m % 2 else 0.5 * (float(absr[m // 2 - 1]) + float(absr[m // 2]))
+    thr = max(cal.outlier_k * 1.4826 * med, cal.outlier_floor_uT * inv_s)
+    for i0 in range(0, n, ch):
+        i1 = min(i0 + ch, n)
+        cal._wt[i0:i1] = np.where(_abs_resid(cal, i0, i1, q, inv_s) > thr, 0.0, cal._wt[i0:i1])
     return int(before - n_eff(cal) + 0.5)
 
 
