@@ -163,8 +163,8 @@ def test_a_full_heap_escapes_no_stage_of_the_cycle():
     """With the heap full (no allocation can succeed: on the device even reading an array item
     builds a view) every stage of the cycle fails, and each is caught: the ADCS counts the
     MemoryError, goes to SAFE and keeps cycling; once there is room again it runs on.  The
-    actuation stage reads the dipole array, so it is guarded too (it once let the MemoryError
-    out of step(), which on the board resets the microcontroller through code.py)."""
+    actuation stage reads the dipole array outside any guard of its own: run() ends such a cycle
+    (before, the MemoryError left run(), and on the board code.py reset the microcontroller)."""
     from boards.twin import heap
     b = ScriptedBoard()
     adcs = make(b, start_mode="FINE_DETUMBLE")
