@@ -94,6 +94,16 @@ def _spd_solve(nmat, rhs, n, damping, min_pivot):
     return x * d, (low, d)
 
 
+def model_u(cal, i0, i1, q, inv_s):
+    # u = T^-1 (B~ - beta) of samples i0..i1-1 (scaled units, chunk-sized arrays); q = the six
+    # lower entries of T^-1 and the bias (x0, y0, z0)
+    i00, i10, i11, i20, i21, i22, x0, y0, z0 = q
+    dx = cal._mx[i0:i1] * inv_s - x0
+    dy = cal._my[i0:i1] * inv_s - y0
+    dz = cal._mz[i0:i1] * inv_s - z0
+    return i00 * dx, i10 * dx + i11 * dy, i20 * dx + i21 * dy + i22 * dz
+
+
 def cost_pass(cal, p, s, want_jac, squared):
     # One sweep over the samples at parameters p (biases in units of s).  Returns the cost
     # 0.5*sum(r^2) (scaled units) and, if want_jac, fills cal._N2 = J^T J and cal._g2 = J^T r
@@ -106,7 +116,7 @@ def cost_pass(cal, p, s, want_jac, squared):
     sr, cr = math.sin(p[3]), math.cos(p[3])
     sl, cl = math.sin(p[4]), math.cos(p[4])
     sp, cp = math.sin(p[5]), math.cos(p[5])
-    x0, y0, z0 = p[6], p[7], p[8]
+    q = (i00, i10, i11, i20, i21, i22, p[6], p[7], p[8])
     inv_s = 1.0 / s
     n = cal._n
     ch = cal.chunk
@@ -119,13 +129,7 @@ def cost_pass(cal, p, s, want_jac, squared):
     for i0 in range(0, n, ch):
         i1 = min(i0 + ch, n)
         m = i1 - i0
-        dx = cal._mx[i0:i1] * inv_s - x0
-        dy = cal._my[i0:i1] * inv_s - y0
-        dz = cal._mz[i0:i1] * inv_s - z0
-        # u = T^-1 (B~ - beta)
-        u0 = i00 * dx
-        u1 = i10 * dx + i11 * dy
-        u2 = i20 * dx + i21 * dy + i22 * dz
+        u0, u1, u2 = model_u(cal, i0, i1, q, inv_s)
         nu = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
         e = cal._pm[i0:i1] * inv_s
         wt = cal._wt[i0:i1]

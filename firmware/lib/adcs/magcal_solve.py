@@ -9,7 +9,7 @@ from ulab import scipy as spy
 from adcs.magcal_model import (
     REASON_DIVERGED, REASON_FEW, REASON_IMPLAUSIBLE, REASON_MAXITER, REASON_NONFINITE, REASON_OK,
     REASON_RESIDUAL, REASON_UNOBSERVED, REASON_VARIATION, _ANGLE_MAX, _NP, _SCALE_MAX, _SCALE_MIN, _finite, _lower_inv,
-    _spd_solve, _t_from_params, cost_pass, guess_body, guess_ellipsoid, n_eff, scatter_ok)
+    _spd_solve, _t_from_params, cost_pass, guess_body, guess_ellipsoid, model_u, n_eff, scatter_ok)
 
 
 def gauss_newton(cal, p, s, squared, cost):
@@ -61,15 +61,8 @@ def gauss_newton(cal, p, s, squared, cost):
 
 
 def _abs_resid(cal, i0, i1, q, inv_s):
-    # |r_i| (scaled units) of samples i0..i1-1 (a chunk-sized transient), q = (T^-1 lower
-    # triangle, bias) from mark_outliers
-    i00, i10, i11, i20, i21, i22, x0, y0, z0 = q
-    dx = cal._mx[i0:i1] * inv_s - x0
-    dy = cal._my[i0:i1] * inv_s - y0
-    dz = cal._mz[i0:i1] * inv_s - z0
-    u0 = i00 * dx
-    u1 = i10 * dx + i11 * dy
-    u2 = i20 * dx + i21 * dy + i22 * dz
+    # |r_i| = ||B|/s - |u|| of samples i0..i1-1 (a chunk-sized transient; magcal_model.model_u)
+    u0, u1, u2 = model_u(cal, i0, i1, q, inv_s)
     return abs(cal._pm[i0:i1] * inv_s - np.sqrt(u0 * u0 + u1 * u1 + u2 * u2))
 
 
