@@ -140,6 +140,57 @@ def test_memory_error_and_a_hung_sensor_end_in_safe_with_the_coils_off(tmp_path)
     assert a3.mode == A.SAFE and any("reset cause WATCHDOG" in e[2] for e in a3.events)
 
 
+def _calibrated(path):
+    a = make(ScriptedBoard(), path)
+    a.cal.magcal_done = a.cal.diodecal_done = True
+    a.cal.mag_params = [1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.5, -0.5, 1.0]
+    a.cal.save(a.clock.t_ns)
+    return a
+
+
+def test_safe_goes_back_to_the_phase_it_interrupted_as_a_reset_would(tmp_path):
+    """SAFE's way back is DETUMBLE, then the phase a reset would resume: a SAFE that interrupted
+    POINTING or MEKF (the craft spinning for Sun pointing on purpose) goes on to MEKF once
+    detumbled, not to FINE_DETUMBLE, which would spend an orbit damping the pointing spin; one
+    that interrupted FINE_DETUMBLE goes back there; the rule holds for that one way back only."""
+    a = _calibrated(_store(tmp_path))
+    m = a.modes
+    assert m.next_phase() == A.FINE_DETUMBLE                   # a nominal DETUMBLE exit
+    for interrupted, back in ((A.POINTING, A.MEKF), (A.MEKF, A.MEKF), (A.FINE_DETUMBLE, A.FINE_DETUMBLE)):
+        m.set_mode(interrupted, "test")
+        m.enter_safe("MemoryError in read")
+        m.enter_safe("again")                                  # a second cause inside SAFE changes nothing
+        m.set_mode(A.DETUMBLE, "SAFE hold over")
+        assert m.next_phase() == back, A.MODE_NAMES[interrupted]
+        m.set_mode(back, "detumbled")
+        m.set_mode(A.DETUMBLE, "test")                         # a later DETUMBLE is a nominal one again
+        assert m.next_phase() == A.FINE_DETUMBLE
+    # a calibration still missing comes first, as it does after any DETUMBLE
+    m.set_mode(A.POINTING, "test")
+    m.enter_safe("test")
+    a.cal.diodecal_done = False
+    assert m.next_phase() == A.DIODE_CAL
+
+
+def test_a_watchdog_reset_in_pointing_comes_back_through_safe_to_mekf(tmp_path):
+    import microcontroller
+    path = _store(tmp_path)
+    a = _calibrated(path)
+    a.modes.set_mode(A.POINTING, "test")
+    a.ckpt.save(a, a.clock.t_ns)
+    microcontroller.cpu.reset_reason = microcontroller.ResetReason.WATCHDOG
+    b = make(ScriptedBoard(), path)
+    assert b.mode == A.SAFE
+    b.modes.set_mode(A.DETUMBLE, "SAFE hold over")
+    assert b.modes.next_phase() == A.MEKF
+    microcontroller.cpu.reset_reason = microcontroller.ResetReason.WATCHDOG
+    a.modes.set_mode(A.SAFE, "test")                           # a watchdog reset in SAFE: nothing to go back to
+    a.ckpt.save(a, a.clock.t_ns)
+    c = make(ScriptedBoard(), path)
+    c.modes.set_mode(A.DETUMBLE, "SAFE hold over")
+    assert c.mode == A.DETUMBLE and c.modes.next_phase() == A.FINE_DETUMBLE
+
+
 def test_watchdog_config_is_checked_against_the_cycle(tmp_path):
     p = tmp_path / "adcs_config.json"
     p.write_text(json.dumps({"cycle_ms": 5000, "watchdog_s": 8}))
@@ -216,6 +267,38 @@ def test_twin_reset_mid_diode_cal_resumes_there(tmp_path):
     assert "MAG_CAL" not in [t["mode"] for t in s["timeline"]]
     assert sorted(f for f in os.listdir(tmp_path / "m" / "drive") if f.startswith("adcs_")) == [
         "adcs_cal.a", "adcs_cal.b", "adcs_state.a", "adcs_state.b"]
+
+
+def test_twin_memory_error_in_pointing_is_back_in_pointing_without_fine_detumble(tmp_path):
+    """A full heap in POINTING (the craft spinning at the pointing rate): SAFE, coils off, then
+    DETUMBLE and straight on to MEKF and POINTING; before, the way back went through
+    FINE_DETUMBLE, which took longer than the rest of the orbit to damp the 5.7 deg/s spin in 7 of
+    the 14 such runs of the memory_error campaign."""
+    import math as _m
+
+    import numpy as np
+
+    from boards.twin.faults import Fault, FaultBoard
+    from boards.twin.mission import run_mission
+    from ground.cmd_faults import _seed_store
+    fb = {}
+
+    def wrap(board, cfg):
+        fb["b"] = FaultBoard(board, Fault("memory_error", t_s=900, dur_s=20, seed=1))
+        return fb["b"]
+
+    r = run_mission("pycubed_1u", seed=3, duration_s=1500, config={"status_every": 0, "safe_hold_s": 60},
+                    sim_overrides={"attitude.initial": "fixed", "attitude.q0": [1.0, 0.0, 0.0, 0.0],
+                                   "attitude.omega0_rad_s": [0.002, -0.003, 0.001]},
+                    board_wrapper=wrap, drive_init=_seed_store("pointing"))
+    tl = [(t["t_s"], t["mode"]) for t in r["summary"]["timeline"]]
+    i = [k for k, (_, mname) in enumerate(tl) if mname == "SAFE"]
+    assert len(i) == 1 and tl[i[0] - 1][1] == "POINTING" and 900 <= tl[i[0]][0] < 921, tl
+    assert [mname for _, mname in tl[i[0]:]] == ["SAFE", "DETUMBLE", "MEKF", "POINTING"], tl
+    a = r["arrays"]
+    k = int(np.searchsorted(a["t_s"], [t for t, mname in tl if mname == "MEKF"][-1]))
+    assert _m.degrees(float(np.linalg.norm(a["omega_true"][k]))) > 3.0       # it went on spinning
+    assert r["summary"]["final_mode"] == "POINTING" and int(a["mem_errors"][-1]) >= 1
 
 
 def test_small_fault_campaign(tmp_path, capsys):

@@ -5,7 +5,9 @@
 #        ^                      | spun up: back       | simultaneous result rejected:  | rate settled
 #        |                      v                     v  DIODE_CAL again / MAG_CAL     v
 #      SAFE <--- fault_limit faulted cycles / MemoryError (any mode)    MEKF --ready--> POINTING
-#        hold over -> DETUMBLE; calibrations already achieved are kept (NEXT_PHASE skips them)
+#        hold over -> DETUMBLE; calibrations already achieved are kept (NEXT_PHASE skips them),
+#        and a SAFE that interrupted MEKF or POINTING resumes in MEKF once detumbled, as a reset
+#        there does (ModeManager.resume), instead of damping the pointing spin in FINE_DETUMBLE
 #
 # Each cycle the application (adcs/app.py) runs the current mode's work in stages and asks
 # ``check(stage)`` after the estimator (GUARD rows: a spin-up aborts the phase before it
@@ -254,6 +256,7 @@ class ModeManager:
         self.pointing_aborts = 0
         self.pointing_failed = False
         self.bad_cycles = 0              # consecutive faulted cycles
+        self.safe_from = BOOT            # the phase the current SAFE interrupted (BOOT: none)
         self._hold_t0 = None
         self._hold_seen = 0              # clock of the hold's last confirming reading
 
@@ -282,12 +285,16 @@ class ModeManager:
         return (t - self._hold_t0) >= int(hold_s) * NS
 
     def next_phase(self):
-        # After DETUMBLE: the first calibration not yet achieved, else FINE_DETUMBLE.
+        # After DETUMBLE: the first calibration not yet achieved, else FINE_DETUMBLE; MEKF when
+        # SAFE interrupted MEKF or POINTING (the resume rule of a reset: the craft was spinning
+        # for POINTING on purpose, and FINE_DETUMBLE would take an orbit to damp that spin).
         cal = self.cal
         if not cal.magcal_done and not cal.magcal_failed and cal.magcal is not None:
             return MAG_CAL
         if not cal.diodecal_done and self.have_mekf:
             return DIODE_CAL
+        if MEKF <= self.safe_from <= POINTING and self.have_mekf:
+            return MEKF
         return FINE_DETUMBLE
 
     def set_mode(self, new, why):
@@ -304,6 +311,8 @@ class ModeManager:
         self._switch(self.mode)
 
     def _switch(self, new):
+        if new != SAFE and new != DETUMBLE:
+            self.safe_from = BOOT        # SAFE's way back is over
         self.mode = new
         self.mode_t0_ns = self.clock.t_ns
         self._hold_t0 = None
@@ -311,6 +320,8 @@ class ModeManager:
         self.on_enter(new)
 
     def enter_safe(self, why):
+        if self.mode != SAFE:
+            self.safe_from = self.mode
         self.log.event(EV_SAFE, "entering SAFE: %s" % why)
         self.set_mode(SAFE, why)
 
@@ -328,12 +339,16 @@ class ModeManager:
         # ``saved`` (None: no record), or None for the configured start mode.  POINTING
         # re-acquires through MEKF (a new filter, TRIAD); a phase whose result is in the store is
         # not repeated, a later phase whose magnetometer calibration is missing goes back to
-        # MAG_CAL; a watchdog reset (a hung bus or computation) goes to SAFE, coils off.
+        # MAG_CAL; a watchdog reset (a hung bus or computation) goes to SAFE, coils off, and
+        # SAFE's way back (next_phase) knows the saved phase.
         self.pointing_aborts = aborts
         self.pointing_failed = bool(failed)
-        if watchdog_reset:
-            return SAFE, "watchdog reset"
         if saved is None or saved <= BOOT or saved > SAFE:
+            saved = None
+        if watchdog_reset:
+            self.safe_from = saved or BOOT
+            return SAFE, "watchdog reset"
+        if saved is None:
             return None
         if saved == POINTING:
             saved = MEKF
