@@ -155,16 +155,29 @@ def test_safe_goes_back_to_the_phase_it_interrupted_as_a_reset_would(tmp_path):
     that interrupted FINE_DETUMBLE goes back there; the rule holds for that one way back only."""
     a = _calibrated(_store(tmp_path))
     m = a.modes
+    m.set_mode(A.DETUMBLE, "test")
+    a.ctl.det_rate_deg_s = 6.0                                 # DETUMBLE's bias-corrected rate, below tau_1
     assert m.next_phase() == A.FINE_DETUMBLE                   # a nominal DETUMBLE exit
     for interrupted, back in ((A.POINTING, A.MEKF), (A.MEKF, A.MEKF), (A.FINE_DETUMBLE, A.FINE_DETUMBLE)):
         m.set_mode(interrupted, "test")
         m.enter_safe("MemoryError in read")
         m.enter_safe("again")                                  # a second cause inside SAFE changes nothing
         m.set_mode(A.DETUMBLE, "SAFE hold over")
+        a.ctl.det_rate_deg_s = 6.0                             # (DETUMBLE's entry cleared it)
         assert m.next_phase() == back, A.MODE_NAMES[interrupted]
         m.set_mode(back, "detumbled")
         m.set_mode(A.DETUMBLE, "test")                         # a later DETUMBLE is a nominal one again
+        a.ctl.det_rate_deg_s = 6.0
         assert m.next_phase() == A.FINE_DETUMBLE
+    # DETUMBLE ended by its time cap (no bias estimate, or the rate still above tau_1): the full way
+    m.set_mode(A.POINTING, "test")
+    m.enter_safe("test")
+    m.set_mode(A.DETUMBLE, "SAFE hold over")
+    for w in (-1.0, 20.0):
+        a.ctl.det_rate_deg_s = w
+        assert m.next_phase() == A.FINE_DETUMBLE
+    a.ctl.det_rate_deg_s = 6.0
+    assert m.next_phase() == A.MEKF
     # a calibration still missing comes first, as it does after any DETUMBLE
     m.set_mode(A.POINTING, "test")
     m.enter_safe("test")
@@ -182,12 +195,14 @@ def test_a_watchdog_reset_in_pointing_comes_back_through_safe_to_mekf(tmp_path):
     b = make(ScriptedBoard(), path)
     assert b.mode == A.SAFE
     b.modes.set_mode(A.DETUMBLE, "SAFE hold over")
+    b.ctl.det_rate_deg_s = 6.0
     assert b.modes.next_phase() == A.MEKF
     microcontroller.cpu.reset_reason = microcontroller.ResetReason.WATCHDOG
     a.modes.set_mode(A.SAFE, "test")                           # a watchdog reset in SAFE: nothing to go back to
     a.ckpt.save(a, a.clock.t_ns)
     c = make(ScriptedBoard(), path)
     c.modes.set_mode(A.DETUMBLE, "SAFE hold over")
+    c.ctl.det_rate_deg_s = 6.0
     assert c.mode == A.DETUMBLE and c.modes.next_phase() == A.FINE_DETUMBLE
 
 

@@ -287,13 +287,15 @@ class ModeManager:
     def next_phase(self):
         # After DETUMBLE: the first calibration not yet achieved, else FINE_DETUMBLE; MEKF when
         # SAFE interrupted MEKF or POINTING (the resume rule of a reset: the craft was spinning
-        # for POINTING on purpose, and FINE_DETUMBLE would take an orbit to damp that spin).
+        # for POINTING on purpose, and FINE_DETUMBLE would take an orbit to damp that spin) and
+        # DETUMBLE got the bias-corrected rate below tau_1 (not its time cap).
         cal = self.cal
         if not cal.magcal_done and not cal.magcal_failed and cal.magcal is not None:
             return MAG_CAL
         if not cal.diodecal_done and self.have_mekf:
             return DIODE_CAL
-        if MEKF <= self.safe_from <= POINTING and self.have_mekf:
+        if (MEKF <= self.safe_from <= POINTING and self.have_mekf
+                and 0.0 <= self.ctl.det_rate_deg_s < float(self.cfg.detumble_exit_deg_s)):
             return MEKF
         return FINE_DETUMBLE
 
