@@ -16,12 +16,17 @@ FW = os.path.join(REPO, "boards", "pycubed", "firmware")
 
 
 def test_staged_frozen_set_is_the_whole_flight_code(tmp_path):
+    """...but the fallback modules the image has no use for: the pure-Python SHA-256
+    (adcs/sha256_soft.py) while adcs_frozen.mk turns hashlib on; --with-fallbacks (the QEMU
+    image's benchmarks) keeps it."""
     out = str(tmp_path / "frozen")
     files = FS.stage(out)
     want = {"adcs/" + f for f in os.listdir(os.path.join(REPO, "firmware", "lib", "adcs")) if f.endswith(".py")}
     want |= {f for f in os.listdir(os.path.join(REPO, "boards", "pycubed")) if f.endswith(".py")}
     want.add("adcs_main.py")
-    assert set(files) == want
+    assert FS.not_frozen() == ["sha256_soft.py"]
+    assert set(files) == want - {"adcs/sha256_soft.py"}
+    assert set(FS.stage(str(tmp_path / "all"), fallbacks=True)) == want
     assert not os.path.exists(os.path.join(out, "adcs", "igrf14.txt"))     # read from /lib/adcs on the drive
     with open(os.path.join(REPO, "firmware", "code.py")) as a, open(os.path.join(out, "adcs_main.py")) as b:
         assert a.read() == b.read()

@@ -5,8 +5,11 @@ instruction counting on the ports/qemu image (boards/micropython/qemu/README.md;
 device-qemu`).  Printed: instructions and bytes allocated per SHA-256 compression, per
 HMAC-SHA256 of a SET_MODE frame (23 bytes MACed), per whole frame verified and executed
 (CRC, MAC, counter, handler) and per rejected frame of each cheap class; the implied time at
-120 MHz; then flash (.mpy sizes from the build's mpy-cross) and the frozen resident heap of the
-modules (the 32-bit interpreter with the code frozen, `make device`).
+120 MHz; then flash (.mpy sizes from the build's mpy-cross), the frozen resident heap of the
+modules and a key (the 32-bit interpreter with the code frozen, `make device`: hashlib, no pure
+engine, as in the pycubed_adcs image) and the heap of the pure engine from .mpy files (the stock
+firmware's case).  The QEMU image freezes the pure engine too (adcs/sha256_soft.py, which the
+flight image leaves out: ground/firmware_stage.py --with-fallbacks).
 
 Figures only.  Run: ``adcs bench --only telecommand``.
 """
@@ -136,20 +139,37 @@ def run(args):
     cross = interp.mpy_cross()
     if cross:
         with tempfile.TemporaryDirectory() as d:
-            for name in ("sha256", "telecommand"):
+            for name in ("sha256", "sha256_soft", "telecommand"):
                 dst = os.path.join(d, name + ".mpy")
                 subprocess.run([cross, "-o", dst, os.path.join(REPO, "firmware", "lib", "adcs", name + ".py")],
                                check=True)
                 print("   flash: adcs/%s.mpy %d bytes" % (name, os.path.getsize(dst)))
+    free = "import gc\ndef free():\n    gc.collect()\n    gc.collect()\n    return gc.mem_free()\n"
     exe = interp.exe(frozen=True)
     if exe:
-        code = ("import gc\ndef free():\n    gc.collect()\n    gc.collect()\n    return gc.mem_free()\n"
-                "f0 = free()\nimport adcs.config, adcs.events, adcs.telemetry, adcs.calstore\nf1 = free()\n"
+        # the frozen image has hashlib and no pure engine (ground/firmware_stage.py leaves
+        # adcs/sha256_soft.py out): its keys are hashlib keys
+        code = (free + "f0 = free()\nimport adcs.config, adcs.events, adcs.telemetry, adcs.calstore\nf1 = free()\n"
                 "import adcs.telecommand\nf2 = free()\nimport adcs.sha256\nf3 = free()\n"
-                "h = adcs.sha256.HMAC(bytes(32), 'pure')\nf4 = free()\nh2 = adcs.sha256.HMAC(bytes(32), 'pure')\n"
-                "f5 = free()\nprint(f1 - f2, f2 - f3, f3 - f4, f4 - f5)\n")
+                "h = adcs.sha256.HMAC(bytes(32))\nf4 = free()\nh2 = adcs.sha256.HMAC(bytes(32))\n"
+                "f5 = free()\nprint(f1 - f2, f2 - f3, f3 - f4, f4 - f5, h.engine)\n")
         p = subprocess.run([exe, "-X", "heapsize=256k", "-c", code], capture_output=True, text=True, timeout=60)
-        a, b, c, e = (int(x) for x in p.stdout.split())
-        print("   heap (frozen, 32-bit): adcs.telecommand %d B resident; adcs.sha256 %d B (imported only with a key "
-              "file); first key %d B (the shared pure engine + its states), each further key %d B; the receiver's "
-              "buffer %d B" % (a, b, c, e, 2 * 230))
+        a, b, c, e, eng = p.stdout.split()
+        print("   heap (frozen, 32-bit): adcs.telecommand %s B resident; adcs.sha256 %s B (imported only with a key "
+              "file); first key %s B, each further key %s B (%s engine); the receiver's buffer %d B"
+              % (a, b, c, e, eng, 2 * 230))
+    exe = interp.exe()
+    if exe and cross:
+        # the stock firmware (no hashlib): the drive's .mpy files and the pure engine
+        with tempfile.TemporaryDirectory() as d:
+            os.makedirs(os.path.join(d, "adcs"))
+            for name in ("__init__", "sha256", "sha256_soft"):
+                subprocess.run([cross, "-o", os.path.join(d, "adcs", name + ".mpy"),
+                                os.path.join(REPO, "firmware", "lib", "adcs", name + ".py")], check=True)
+            code = (free + "f0 = free()\nimport adcs.sha256\nf1 = free()\nh = adcs.sha256.HMAC(bytes(32), 'pure')\n"
+                    "f2 = free()\nh2 = adcs.sha256.HMAC(bytes(32), 'pure')\nf3 = free()\nprint(f0 - f1, f1 - f2, f2 - f3)\n")
+            p = subprocess.run([exe, "-X", "heapsize=256k", "-c", code], capture_output=True, text=True, timeout=60,
+                               env=dict(os.environ, MICROPYPATH=d))
+            a, b, c = (int(x) for x in p.stdout.split())
+            print("   heap (.mpy on the drive, no hashlib, 32-bit): adcs.sha256 %d B; first key %d B (adcs.sha256_soft "
+                  "and the shared pure engine + its states), each further key %d B" % (a, b, c))

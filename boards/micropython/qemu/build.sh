@@ -73,11 +73,13 @@ ln -sfn "$ULAB/code" "$OUT/usermods/ulab"
 ln -sfn "$HERE/cmod/qclock" "$OUT/usermods/qclock"
 
 # ---- frozen content ------------------------------------------------------------------------------
-# flight code exactly as the PyCubed firmware stages it, plus this build's Python (time shim,
-# synthetic board, driver) and a ROMFS image holding /lib/adcs/igrf14.txt (the port has no
-# writable filesystem; frozen adcs.igrf reads /lib/adcs/igrf14.txt, see adcs/igrf.py).
+# flight code exactly as the PyCubed firmware stages it, plus the fallback it leaves out
+# (adcs/sha256_soft.py, the pure-Python SHA-256 for firmware without hashlib, which `adcs bench
+# --only telecommand` counts here), this build's Python (time shim, synthetic board, driver) and
+# a ROMFS image holding /lib/adcs/igrf14.txt (the port has no writable filesystem; frozen
+# adcs.igrf reads /lib/adcs/igrf14.txt, see adcs/igrf.py).
 STAGE=$OUT/stage.tmp
-(cd "$REPO" && "$PYTHON" -m ground.firmware_stage "$STAGE") >/dev/null
+(cd "$REPO" && "$PYTHON" -m ground.firmware_stage --with-fallbacks "$STAGE") >/dev/null
 "$PYTHON" "$HERE/sync_tree.py" "$STAGE" "$OUT/frozen/flight"
 rm -rf "$STAGE"
 mkdir -p "$OUT/romfs/lib/adcs" "$OUT/frozen/gen"
