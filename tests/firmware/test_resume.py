@@ -312,7 +312,9 @@ def test_twin_memory_error_in_pointing_is_back_in_pointing_without_fine_detumble
     assert [mname for _, mname in tl[i[0]:]] == ["SAFE", "DETUMBLE", "MEKF", "POINTING"], tl
     a = r["arrays"]
     k = int(np.searchsorted(a["t_s"], [t for t, mname in tl if mname == "MEKF"][-1]))
-    assert _m.degrees(float(np.linalg.norm(a["omega_true"][k]))) > 3.0       # it went on spinning
+    # it went on spinning (POINTING had spun it up to 3.7 deg/s), well above the tau_2 = 1 deg/s
+    # that FINE_DETUMBLE would first have damped it to
+    assert _m.degrees(float(np.linalg.norm(a["omega_true"][k]))) > 2.0
     assert r["summary"]["final_mode"] == "POINTING" and int(a["mem_errors"][-1]) >= 1
 
 

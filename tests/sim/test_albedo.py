@@ -583,7 +583,8 @@ def test_cell_kernel_equals_its_numpy_reference(model):
             if a is not None:
                 compared += 1
                 for x, y in zip(a, b):
-                    np.testing.assert_allclose(x, y, rtol=1e-13, atol=0.0)
+                    # (1e-12: a few ulps of libm cos/acos differences, e.g. 1.1e-13 on one cell on a Xeon)
+                    np.testing.assert_allclose(x, y, rtol=1e-12, atol=0.0)
                     # bit for bit where the platform's libm cos/acos are numpy's (checked here)
                     if _libm_is_numpys():
                         assert np.array_equal(x, y)

@@ -223,6 +223,8 @@ class ADCS:
                 self.cal.start_simcal_sampling()    # samples for the attitude-independent check
         elif mode in (FINE_DETUMBLE, MEKF):
             self._est_new("mekf")
+            if mode == FINE_DETUMBLE:
+                self.ctl.start_fine()
         elif mode == POINTING:
             self.ctl.start_pointing(self.health)
         elif mode == SAFE:
@@ -389,8 +391,7 @@ class ADCS:
         if mode == DETUMBLE:
             ctl.detumble(m, dt_s, dip, self.env)
         elif mode == FINE_DETUMBLE:
-            if m.ok_gyro and m.ok_mag:
-                ctl.damp(m.omega_est, m.mag_body, dip)
+            ctl.fine(m, dt_s, dip, self.env)
         elif mode == POINTING and ctl.pointer is not None and est.ready:
             if est.sigma_att_deg <= float(self.cfg.pointing_max_sigma_deg):
                 ctl.point(self.env.sun_in_body(est.q_est), m.omega_est, m.mag_body, dip)

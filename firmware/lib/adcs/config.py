@@ -286,6 +286,9 @@ def cross_check(cfg):
         cfg.errors.append("config: key 'detumble_law' must be 'bdot', 'bcross', 'projection' or 'dnm', got %r; default used"
                           % cfg.detumble_law)
         cfg.detumble_law = spec("detumble_law")[0]
+    if cfg.fine_law not in ("detumble", "bcross"):
+        cfg.errors.append("config: key 'fine_law' must be 'detumble' or 'bcross', got %r; default used" % cfg.fine_law)
+        cfg.fine_law = spec("fine_law")[0]
     if cfg.pointing_law not in ("spin", "pd"):
         cfg.errors.append("config: key 'pointing_law' must be 'spin' or 'pd', got %r; default used" % cfg.pointing_law)
         cfg.pointing_law = spec("pointing_law")[0]

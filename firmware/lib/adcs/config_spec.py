@@ -41,7 +41,7 @@ KEYS = (
     ("detumble_gain", 0.0, 0.0, 1.0),
     # fading-memory time constant (s) of the DETUMBLE gyro-bias estimate (adcs.detumble.BiasTracker)
     ("detumble_bias_tau_s", 300.0, 10.0, 86400.0),
-    # B-cross gain k in N m s for FINE_DETUMBLE and the POINTING fallback damping; 0 = Avanzini-Giulietti from
+    # B-cross gain k in N m s for FINE_DETUMBLE with fine_law 'bcross' and the PD pointing law's damping; 0 = Avanzini-Giulietti from
     # inertia and orbit (too weak for the DRV8830 dead band below VSET 6)
     ("bcross_gain", 4.0e-5, 0.0, 1.0),
     # principal inertias (kg m^2) for the controllers
@@ -74,6 +74,9 @@ KEYS = (
     ("fine_exit_deg_s", 1.0, 0.001, 360.0),  # tau_2: leave FINE_DETUMBLE when |gyro - bias| is below this
     ("fine_hold_s", 60, 0, 86400),  # the rate must stay below tau_2 this long
     ("fine_max_s", 10800, 10, 10000000),  # time cap of FINE_DETUMBLE
+    # FINE_DETUMBLE law: 'detumble' (DETUMBLE's law, detumble_law, on the MEKF's bias-corrected rate) or 'bcross'
+    # (thesis Eq. 5.1 at bcross_gain, which parks the rate along B at a few deg/s)
+    ("fine_law", "detumble", None, None),
     # --- MEKF (attitude + bias) ---------------------------------------------
     # MEKF initial attitude sigma at a TRIAD (re)start (thesis 8 deg)
     ("mekf_sigma0_att_deg", 8.0, 0.1, 180.0),

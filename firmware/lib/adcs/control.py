@@ -8,7 +8,8 @@
 #
 #     ctl = Control(cfg, detumble_mod, pointing_mod, health)
 #     ctl.detumble(meas, dt_s, out)                 # DETUMBLE's law
-#     ctl.damp(omega, B, out)                       # B-cross on a rate (fine detumble, eclipse)
+#     ctl.start_fine(); ctl.fine(meas, dt_s, out, env)   # FINE_DETUMBLE's law (fine_law)
+#     ctl.damp(omega, B, out)                       # B-cross on a rate (fine_law "bcross", PD hold)
 #     ctl.start_pointing(health); ctl.point(env.sun_in_body(q_est), omega, B, out)
 #     ctl.hold(omega, B, out)                       # POINTING without a trusted attitude
 #
@@ -28,8 +29,8 @@ class Control:
     def __init__(self, cfg, detumble_mod, pointing_mod, health, triad_mod=None, quat_mod=None):
         self.cfg = cfg
         self.pointing_mod = pointing_mod
-        self.detumbler = None            # B-cross with the bias-corrected gyro (FINE_DETUMBLE)
-        self.detumbler_rough = None      # the DETUMBLE law
+        self.detumbler = None            # B-cross with the bias-corrected gyro (damp)
+        self.detumbler_rough = None      # the DETUMBLE law (also FINE_DETUMBLE's, fine_law "detumble")
         self.detumbler_bdot = None       # DETUMBLE's gyro-free fallback (filtered B-dot)
         self.bias_tracker = None         # DETUMBLE's gyro-bias estimate
         self.predictor = None            # the "dnm" law's field prediction (adcs.detumble.FieldPredictor)
@@ -123,6 +124,33 @@ class Control:
                 if tb is not None:
                     tb.step(meas.t_ns, meas.gyro, p.q if p.n_fix > n_fix else None, bt.beta)
             dr.command(self._w, meas.mag_body, out, dt_s, ob)
+
+    def start_fine(self):
+        # FINE_DETUMBLE entry: the DETUMBLE law's dead-band modulator and field prediction afresh.
+        for d in (self.detumbler_rough, self.predictor):
+            if d is not None:
+                d.reset()
+
+    def fine(self, meas, dt_s, out, env=None):
+        # FINE_DETUMBLE (thesis 5.1's second detumble, to tau_2): with fine_law "detumble" the
+        # DETUMBLE law on the MEKF's bias-corrected rate omega_est (the field prediction of "dnm"
+        # carried by it), which, unlike B-cross, also removes the momentum along the field (B-cross
+        # at a few deg/s parks the rate along B, and the DRV8830 dead band swallows most of what it
+        # then asks); B-cross (Eq. 5.1, damp) with fine_law "bcross" or a gyro-free DETUMBLE law.
+        if not (meas.ok_gyro and meas.ok_mag):
+            return
+        w = meas.omega_est
+        dr = self.detumbler_rough
+        if self.cfg.fine_law == "bcross" or dr is None or dr is self.detumbler_bdot:
+            self.damp(w, meas.mag_body, out)
+            return
+        ob = None
+        p = self.predictor
+        if p is not None and env is not None:
+            ok = env.update(meas)
+            ob = p.update(meas.t_ns, w, meas.mag_body, meas.sun_body if (meas.in_sun and meas.sun_valid) else None,
+                          env.B_eci if ok else None, env.s_eci)
+        dr.command(w, meas.mag_body, out, dt_s, ob)
 
     def damp(self, omega, B, out):
         # Thesis Eq. 5.1 as a dipole: m = (k/|B|) (w x b^), so that tau = m x B =
