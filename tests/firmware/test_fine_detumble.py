@@ -4,7 +4,8 @@ The default, fine_law = "detumble", flies DETUMBLE's law (the discrete non-monot
 field prediction) on the MEKF's bias-corrected rate; "bcross" is the thesis's Eq. 5.1.  B-cross
 cannot remove momentum along the field (its torque is -k (I - b b^T) omega) and, at a few deg/s,
 asks for dipoles that the DRV8830 dead band mostly swallows, so it leaves the craft spinning
-about the field line for most of an orbit."""
+about the field line for most of an orbit.  Also POINTING's rule for a gyro or magnetometer outage
+(coils off), the case that sent the fault campaign's run 173 back to FINE_DETUMBLE."""
 import math
 from types import SimpleNamespace
 
@@ -89,3 +90,32 @@ def test_twin_fine_detumble_with_the_detumble_law_reaches_tau_2_long_before_bcro
     assert math.degrees(float(np.linalg.norm(a["omega_true"][k]))) < 1.5
     tl, a = fly("bcross")
     assert [m for _, m in tl] == ["FINE_DETUMBLE"], tl
+
+
+def test_twin_gyro_outage_in_pointing_leaves_the_coils_off_instead_of_steering_on_a_held_rate():
+    """A 300 s gyro outage while POINTING is still spinning up: no fresh rate, no command, so the
+    true rate stays where it was.  Before, the spin law kept steering on the estimate's held rate,
+    open loop, and the fault campaign's run 173 came out of a 300 s outage at 2.9 deg/s spinning at
+    17 deg/s, past POINTING's 15 deg/s guard."""
+    from boards.twin.faults import Fault, FaultBoard
+    from boards.twin.mission import run_mission
+    from ground.cmd_faults import _seed_store
+
+    def wrap(board, cfg):
+        return FaultBoard(board, Fault("gyro_dropout", t_s=560, dur_s=300, seed=1))
+
+    r = run_mission("pycubed_1u", seed=3, duration_s=900, config={"status_every": 0},
+                    sim_overrides={"attitude.initial": "fixed", "attitude.q0": [1.0, 0.0, 0.0, 0.0],
+                                   "attitude.omega0_rad_s": [0.002, -0.003, 0.001]},
+                    board_wrapper=wrap, drive_init=_seed_store("pointing"))
+    tl = [(t["t_s"], t["mode"]) for t in r["summary"]["timeline"]]
+    assert tl[-1][1] == "POINTING" and tl[-1][0] < 555.0, tl
+    a = r["arrays"]
+    t = a["t_s"]
+    out = (t > 562.0) & (t < 858.0)
+    assert np.all(np.asarray(a["dipole_cmd"])[out] == 0.0)
+    w = np.degrees(np.linalg.norm(a["omega_true"], axis=1))
+    k0, k1 = int(np.searchsorted(t, 561.0)), int(np.searchsorted(t, 859.0))
+    assert abs(w[k1] - w[k0]) < 0.5, (w[k0], w[k1])
+    ev = [e["text"] for e in r["summary"]["events"]]
+    assert any("gyro lost" in e for e in ev) and any("gyro back" in e for e in ev), ev

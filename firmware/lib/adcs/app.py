@@ -393,9 +393,14 @@ class ADCS:
         elif mode == FINE_DETUMBLE:
             ctl.fine(m, dt_s, dip, self.env)
         elif mode == POINTING and ctl.pointer is not None and est.ready:
-            if est.sigma_att_deg <= float(self.cfg.pointing_max_sigma_deg):
+            if not (m.ok_gyro and m.ok_mag):
+                # no fresh rate or field this cycle: coils off.  On the estimate's held rate the
+                # spin law steered open loop (a 300 s gyro outage at 2.9 deg/s in stage 1 spun the
+                # craft up to 17 deg/s, past the rate guard)
+                pass
+            elif est.sigma_att_deg <= float(self.cfg.pointing_max_sigma_deg):
                 ctl.point(self.env.sun_in_body(est.q_est), m.omega_est, m.mag_body, dip)
-            elif m.ok_gyro and m.ok_mag:
+            else:
                 # attitude too uncertain to point (eclipse): hold the spin / damp the rate
                 ctl.hold(m.omega_est, m.mag_body, dip)
         self._switch(modes.check(EXIT))
