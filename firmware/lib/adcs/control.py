@@ -117,10 +117,8 @@ class Control:
             ob = None
             p = self.predictor
             if p is not None and env is not None:
-                ok = env.update(meas)
                 n_fix = p.n_fix
-                ob = p.update(meas.t_ns, self._w, meas.mag_body, meas.sun_body if (meas.in_sun and meas.sun_valid) else None,
-                              env.B_eci if ok else None, env.s_eci)
+                ob = self._predict(meas, self._w, env)
                 if tb is not None:
                     tb.step(meas.t_ns, meas.gyro, p.q if p.n_fix > n_fix else None, bt.beta)
             dr.command(self._w, meas.mag_body, out, dt_s, ob)
@@ -145,12 +143,17 @@ class Control:
             self.damp(w, meas.mag_body, out)
             return
         ob = None
-        p = self.predictor
-        if p is not None and env is not None:
-            ok = env.update(meas)
-            ob = p.update(meas.t_ns, w, meas.mag_body, meas.sun_body if (meas.in_sun and meas.sun_valid) else None,
-                          env.B_eci if ok else None, env.s_eci)
+        if self.predictor is not None and env is not None:
+            ob = self._predict(meas, w, env)
         dr.command(w, meas.mag_body, out, dt_s, ob)
+
+    def _predict(self, meas, w, env):
+        # The "dnm" law's field prediction (FieldPredictor, carried by the rate w) from this
+        # cycle's field, the diode Sun vector when sunlit and the on-board models -> dB_orb/dt or None.
+        ok = env.update(meas)
+        return self.predictor.update(meas.t_ns, w, meas.mag_body,
+                                     meas.sun_body if (meas.in_sun and meas.sun_valid) else None,
+                                     env.B_eci if ok else None, env.s_eci)
 
     def damp(self, omega, B, out):
         # Thesis Eq. 5.1 as a dipole: m = (k/|B|) (w x b^), so that tau = m x B =
